@@ -1,0 +1,57 @@
+"""gaitcycle: walking limit cycles of hybrid mechanical systems.
+
+hybrid system → stride map → gait (fixed point, multipliers) → branch, basin → report.
+
+    >>> import gaitcycle as gc
+    >>> g = gc.find_gait(gc.models.simplest, params={"slope": 0.009})
+    >>> g.stable, round(g.period, 6)
+    (True, 3.882464)
+"""
+
+from . import _config  # noqa: F401  (float64, compilation cache)
+from . import models
+from .cycles import Gait, GaitNotFound, Newton, find_gait
+from .hybrid import DOWN, UP, Crossing, Guard, HybridSystem, Integrator, StrideStatus
+from .maps import (
+    FullState,
+    PostImpactSection,
+    Section,
+    Walk,
+    return_map,
+    saltation_jacobian,
+    simulate,
+    stride,
+    stride_jacobian,
+)
+from .models import Model, Param, get_model, list_models, register
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Crossing",
+    "DOWN",
+    "FullState",
+    "Gait",
+    "GaitNotFound",
+    "Guard",
+    "HybridSystem",
+    "Integrator",
+    "Model",
+    "Newton",
+    "Param",
+    "PostImpactSection",
+    "Section",
+    "StrideStatus",
+    "UP",
+    "Walk",
+    "find_gait",
+    "get_model",
+    "list_models",
+    "models",
+    "register",
+    "return_map",
+    "saltation_jacobian",
+    "simulate",
+    "stride",
+    "stride_jacobian",
+]

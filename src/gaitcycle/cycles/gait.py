@@ -1,0 +1,267 @@
+"""Gaits: fixed points of the k-stride map, their Floquet multipliers and stability.
+
+    >>> import gaitcycle as gc
+    >>> gait = gc.find_gait(gc.models.simplest, gait="long", params={"slope": 0.009})
+    >>> print(gait.state[:2], round(gait.period, 6))
+    [ 0.2003109 -0.1998325] 3.882464
+    >>> gait.stable
+    True
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..hybrid.integrate import Integrator, StrideStatus
+from ..models.base import Model
+from .newton import Newton, NewtonStatus, newton_kernel
+
+__all__ = ["Gait", "GaitNotFound", "find_gait", "multipliers"]
+
+
+class GaitNotFound(RuntimeError):
+    """Newton's method found no gait; ``reason`` says why and ``hint`` what to try."""
+
+    def __init__(self, reason: str, hint: str, result: "Gait | None" = None):
+        super().__init__(f"{reason}. {hint}")
+        self.reason, self.hint, self.result = reason, hint, result
+
+
+@dataclass(frozen=True)
+class Gait:
+    """A period-k gait. Arrays are numpy (read-only use), times in the model's units.
+
+    ``multipliers``: the m nontrivial Floquet multipliers (eigenvalues of DPᵏ in section
+    coordinates), by decreasing modulus. ``trivial_multipliers``: the n − m further
+    eigenvalues of the full-state DPᵏ, zero by construction of the post-impact section.
+    """
+
+    model: str
+    params: dict
+    state: np.ndarray
+    section_state: np.ndarray
+    k: int
+    step_times: np.ndarray
+    multipliers: np.ndarray
+    trivial_multipliers: np.ndarray
+    residual: float
+    iterations: int
+    converged: bool
+    reason: str
+    jacobian: np.ndarray
+
+    @property
+    def period(self) -> float:
+        """Time of one period: the sum of the k step times."""
+        return float(np.sum(self.step_times))
+
+    @property
+    def stable(self) -> bool:
+        return bool(self.converged and np.max(np.abs(self.multipliers)) < 1.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form used by the CLI (keys fixed by the CLI contract)."""
+        pairs = lambda a: [[float(np.real(v)), float(np.imag(v))] for v in a]  # noqa: E731
+        return {
+            "params": {k: float(v) for k, v in self.params.items()},
+            "state": [float(v) for v in self.state],
+            "period": self.period,
+            "k": self.k,
+            "step_times": [float(t) for t in self.step_times],
+            "multipliers": pairs(self.multipliers),
+            "trivial_multipliers": pairs(self.trivial_multipliers),
+            "stable": self.stable,
+            "residual": float(self.residual),
+            "iterations": int(self.iterations),
+        }
+
+    def to_json(self) -> str:
+        return json.dumps({"model": self.model, **self.to_dict()})
+
+
+def multipliers(J_z, J_full):
+    """(nontrivial, trivial): eig(J_z) by decreasing modulus; the n − m smallest of eig(J_full)."""
+    J_z, J_full = np.asarray(J_z), np.asarray(J_full)
+    if not (np.all(np.isfinite(J_z)) and np.all(np.isfinite(J_full))):
+        n, m = J_full.shape[0], J_z.shape[0]
+        return np.full(m, np.nan + 0j), np.full(n - m, np.nan + 0j)
+    nontrivial = np.linalg.eigvals(J_z)
+    nontrivial = nontrivial[np.lexsort((-nontrivial.imag, -np.abs(nontrivial)))]
+    full = np.linalg.eigvals(J_full)
+    n_triv = full.shape[0] - nontrivial.shape[0]
+    trivial = full[np.argsort(np.abs(full))][:n_triv]
+    return nontrivial, trivial
+
+
+@eqx.filter_jit
+def _solve(system, section, z0, p, k, integ, opts):
+    return newton_kernel(system, section, z0, p, k, integ, opts)
+
+
+_REASONS = {
+    NewtonStatus.FELL_AT_GUESS: (
+        "the walker does not complete {k} stride(s) from the guess ({why})",
+        "try a guess closer to a gait (see `gaitcycle models`), or check the parameters",
+    ),
+    NewtonStatus.LINE_SEARCH_FAILED: (
+        "Newton's method diverged: no damped step reduced the residual (last trial: {why})",
+        "try a better guess, a different --period, or parameters where the gait exists",
+    ),
+    NewtonStatus.SINGULAR: (
+        "the Jacobian DP^k - I is singular (a multiplier is at +1: a fold, or a family of gaits)",
+        "move the parameter away from the fold, or use continuation",
+    ),
+    NewtonStatus.MAX_ITER: (
+        "Newton's method did not converge in the iteration limit",
+        "try a better guess or raise Newton(max_iter=...)",
+    ),
+}
+
+
+def _newton(model, z0, p, k, integ, opts) -> tuple[Gait, str]:
+    section = model.section
+    z, ev, it, status, last = _solve(model.system, section, z0, p, int(k), integ, opts)
+    status = NewtonStatus(int(status))
+    converged = status == NewtonStatus.CONVERGED
+    reason, hint = "converged", ""
+    if not converged:
+        why = StrideStatus(int(last)).describe()
+        if int(last) == StrideStatus.FELL and model.fall_text:
+            why = f"{why}: {model.fall_text}"
+        template, hint = _REASONS[status]
+        reason = template.format(k=int(k), why=why)
+    nontrivial, trivial = multipliers(ev.J_z, ev.J_full)
+    gait = Gait(
+        model=model.name,
+        params={k_: float(v) for k_, v in p.items()},
+        state=np.asarray(section.lift(z, p)),
+        section_state=np.asarray(z),
+        k=int(k),
+        step_times=np.asarray(ev.times),
+        multipliers=nontrivial,
+        trivial_multipliers=trivial,
+        residual=float(jnp.linalg.norm(ev.R)),
+        iterations=int(it),
+        converged=bool(converged),
+        reason=reason,
+        jacobian=np.asarray(ev.J_z),
+    )
+    return gait, hint
+
+
+def _path(v0: float, v1: float, n: int) -> np.ndarray:
+    if v0 > 0 and v1 > 0 or v0 < 0 and v1 < 0:
+        return np.sign(v1) * np.geomspace(abs(v0), abs(v1), n)
+    return np.linspace(v0, v1, n)
+
+
+def _from_seed(model, entry, name, p_target, k, integ, opts, steps=16):
+    """Natural continuation of a catalogued gait from its seed parameters to p_target."""
+    names = [n for n in entry.seed if abs(float(entry.seed[n]) - float(p_target[n])) > 0]
+    if not names:
+        return None
+    paths = {n: _path(float(entry.seed[n]), float(p_target[n]), steps) for n in names}
+
+    def params_at(i):
+        return {**{a: float(b) for a, b in p_target.items()}, **{n: paths[n][i] for n in names}}
+
+    p0 = model.make_params(params_at(0))
+    z = model.section.chart(model.guess(name, p0), p0)
+    gait, _ = _newton(model, z, p0, k, integ, opts)
+    if not gait.converged:
+        return None
+    history = [(0.0, gait.section_state)]
+    s, ds = 0.0, 1.0
+    while s < steps - 1 and ds > 1.0 / 64:
+        s_new = min(s + ds, steps - 1.0)
+        i0 = int(np.floor(s_new))
+        frac = s_new - i0
+        vals = params_at(i0)
+        if frac > 0:
+            nxt = params_at(min(i0 + 1, steps - 1))
+            vals = {a: (1 - frac) * vals[a] + frac * nxt[a] for a in vals}
+        p = model.make_params(vals)
+        if len(history) >= 2:  # secant predictor in the path coordinate
+            (s1, z1), (s2, z2) = history[-2], history[-1]
+            z_pred = z2 + (z2 - z1) * (s_new - s2) / (s2 - s1)
+        else:
+            z_pred = history[-1][1]
+        trial, _ = _newton(model, jnp.asarray(z_pred), p, k, integ, opts)
+        if trial.converged:
+            history.append((s_new, trial.section_state))
+            s, ds, gait = s_new, min(2 * ds, 2.0), trial
+        else:
+            ds /= 2
+    return gait if s >= steps - 1 else None
+
+
+def find_gait(
+    model: Model,
+    guess=None,
+    *,
+    params: Mapping[str, float] | None = None,
+    gait: str | None = None,
+    k: int | None = None,
+    integrator: Integrator | None = None,
+    newton: Newton | None = None,
+    throw: bool = True,
+) -> Gait:
+    """Find a period-k gait of ``model`` by damped Newton from ``guess`` (a full state).
+
+    Without ``guess``, the catalogued gait ``gait`` (default: the model's first) is
+    used; if Newton fails from its guess or lands on another gait, the gait is
+    continued from the entry's seed parameters. A given guess is projected onto the
+    model's post-impact section. Raises ``GaitNotFound`` on failure, or with
+    ``throw=False`` returns a Gait with ``converged=False`` and the reason.
+    """
+    p = model.make_params(params)
+    integ = integrator or Integrator()
+    opts = newton or Newton()
+    entry = name = None
+    if guess is None:
+        name = gait or next(iter(model.gaits), None)
+        if name is None:
+            raise ValueError(f"model {model.name!r} has no catalogued gait: pass a guess")
+        x_guess = model.guess(name, p)
+        entry = model.gaits[name]
+        k = k if k is not None else entry.k
+    else:
+        if gait is not None:
+            raise ValueError("pass either guess= or gait=, not both")
+        x_guess = np.asarray(guess, dtype=float)
+        n = len(model.state_names)
+        if x_guess.shape != (n,):
+            raise ValueError(
+                f"guess must have {n} values ({', '.join(model.state_names)}), got shape {x_guess.shape}"
+            )
+        if not np.all(np.isfinite(x_guess)):
+            raise ValueError(f"guess must be finite numbers, got {x_guess.tolist()}")
+        k = k if k is not None else 1
+    if not (isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1):
+        raise ValueError(f"period k must be an integer ≥ 1, got {k!r}")
+    z0 = model.section.chart(jnp.asarray(x_guess), p)
+    result, hint = _newton(model, z0, p, k, integ, opts)
+    if entry is not None:
+        ok = lambda g: g is not None and g.converged and (entry.accepts is None or entry.accepts(g.step_times, g.state))  # noqa: E731
+        if not ok(result):
+            other = _from_seed(model, entry, name, p, k, integ, opts)
+            if ok(other):
+                result = other
+            elif result.converged:  # Newton found a gait, but not the one asked for
+                result = replace(
+                    result,
+                    converged=False,
+                    reason=f"Newton converged to a gait that is not the {name!r} gait (step time {result.step_times[0]:.6g})",
+                )
+                hint = "pass an explicit guess, or use continuation from a parameter value where the gait exists"
+    if not result.converged and throw:
+        raise GaitNotFound(result.reason, hint, result)
+    return result

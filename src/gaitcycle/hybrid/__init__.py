@@ -1,0 +1,6 @@
+"""Hybrid systems: flow, guard with arming rule, reset, fall predicate; and their integration."""
+
+from .integrate import Integrator, StrideStatus
+from .system import DOWN, UP, Crossing, Guard, HybridSystem
+
+__all__ = ["Crossing", "DOWN", "Guard", "HybridSystem", "Integrator", "StrideStatus", "UP"]

@@ -1,0 +1,133 @@
+"""Integration of the flow up to the armed guard, with diffrax and event root finding.
+
+Each arming crossing and the guard itself is one diffrax solve that stops at a
+directed event; the event time is located by Newton's method on the solver's dense
+interpolant (optimistix), so derivatives of the strike time and state follow by
+forward-mode autodiff (``diffrax.ForwardMode``) through the steps and the root find.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from .system import UP, HybridSystem
+
+__all__ = ["Integrator", "StrideStatus", "flow_to_guard"]
+
+
+class StrideStatus(enum.IntEnum):
+    """Outcome of one stride, carried as an integer array so batches never raise."""
+
+    STRIKE = 0  #: the armed guard was reached
+    FELL = 1  #: the fall predicate crossed zero first
+    NO_STRIKE = 2  #: no strike before the time limit ``t_max``
+    SOLVER_FAILED = 3  #: the ODE solver gave up (max_steps, or a non-finite state)
+
+    def describe(self) -> str:
+        return {
+            0: "strike reached",
+            1: "the walker fell before the next strike",
+            2: "no strike within the time limit",
+            3: "the ODE solver failed (step limit reached or non-finite state)",
+        }[int(self)]
+
+
+class Integrator(eqx.Module):
+    """How strides are integrated: solver, tolerances, time limit and step budget.
+
+    Defaults give about 1e-11 error in the strike state for the simplest walker.
+    """
+
+    solver: diffrax.AbstractSolver = eqx.field(static=True, default_factory=diffrax.Dopri8)
+    rtol: float = eqx.field(static=True, default=1e-10)
+    atol: float = eqx.field(static=True, default=1e-12)
+    t_max: float = eqx.field(static=True, default=20.0)
+    max_steps: int = eqx.field(static=True, default=4096)
+
+    def __check_init__(self):
+        if not (0 < self.rtol < 1):
+            raise ValueError(f"Integrator: rtol must be in (0, 1), got {self.rtol!r}")
+        if not (self.atol > 0):
+            raise ValueError(f"Integrator: atol must be positive, got {self.atol!r}")
+        if not (self.t_max > 0):
+            raise ValueError(f"Integrator: t_max must be positive, got {self.t_max!r}")
+        if not (isinstance(self.max_steps, int) and self.max_steps > 0):
+            raise ValueError(f"Integrator: max_steps must be a positive int, got {self.max_steps!r}")
+
+
+def _phase(system: HybridSystem, integ: Integrator, x0, t0, p, crossing, dense: int):
+    """Integrate from (t0, x0) until ``crossing`` or a fall; return (t, x, status, samples)."""
+    term = diffrax.ODETerm(lambda t, x, args: system.flow(x, args))
+    surface = crossing.surface
+    conds = [lambda t, y, args, **kw: surface(y, args)]
+    dirs = [crossing.direction == UP]
+    if system.fall is not None:
+        fall = system.fall
+        conds.append(lambda t, y, args, **kw: fall(y, args))
+        dirs.append(True)
+    root = optx.Newton(rtol=1e-14, atol=1e-14)
+    event = diffrax.Event(tuple(conds), root_finder=root, direction=tuple(dirs))
+    saveat = diffrax.SaveAt(t1=True, dense=bool(dense))
+    sol = diffrax.diffeqsolve(
+        term,
+        integ.solver,
+        t0,
+        integ.t_max,
+        None,
+        x0,
+        args=p,
+        saveat=saveat,
+        stepsize_controller=diffrax.PIDController(rtol=integ.rtol, atol=integ.atol),
+        event=event,
+        adjoint=diffrax.ForwardMode(),
+        max_steps=integ.max_steps,
+        throw=False,
+    )
+    t_end, x_end = sol.ts[-1], sol.ys[-1]
+    hit = sol.event_mask[0]
+    fell = sol.event_mask[1] if system.fall is not None else jnp.asarray(False)
+    ok_run = (sol.result == diffrax.RESULTS.successful) | (sol.result == diffrax.RESULTS.event_occurred)
+    finite = jnp.all(jnp.isfinite(x_end))
+    status = jnp.where(
+        ~finite | ~ok_run,
+        StrideStatus.SOLVER_FAILED,
+        jnp.where(hit, StrideStatus.STRIKE, jnp.where(fell, StrideStatus.FELL, StrideStatus.NO_STRIKE)),
+    )
+    samples = None
+    if dense:
+        ts = t0 + (t_end - t0) * jnp.linspace(0.0, 1.0, dense)
+        samples = (ts, jax.vmap(sol.evaluate)(ts))
+    return t_end, x_end, status.astype(jnp.int32), samples
+
+
+def flow_to_guard(system: HybridSystem, x0, p, integ: Integrator, dense: int = 0):
+    """Flow from x0 at t = 0 to the armed guard.
+
+    Returns ``(t_strike, x_minus, status, samples)``. With ``dense = n > 0``,
+    ``samples = (ts, xs, valid)`` holds n equally spaced points of each phase, with
+    shapes (phases, n), (phases, n, dim) and (phases,); ``valid`` is False for the
+    phases after a failed one, which start from its end state and mean nothing.
+    """
+    t = jnp.asarray(0.0, dtype=jnp.result_type(float))
+    x = x0
+    status = jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32)
+    all_ts, all_xs, valid = [], [], []
+    for crossing in system.guard.phases:
+        ok = status == StrideStatus.STRIKE
+        valid.append(ok)
+        t_start = jnp.where(ok, t, 0.0)  # a failed phase ran to t_max: restart so t0 < t1
+        t_new, x_new, st, samples = _phase(system, integ, x, t_start, p, crossing, dense)
+        t = jnp.where(ok, t_new, t)
+        x = jnp.where(ok, x_new, x)
+        status = jnp.where(ok, st, status)
+        if dense:
+            all_ts.append(samples[0])
+            all_xs.append(samples[1])
+    samples = (jnp.stack(all_ts), jnp.stack(all_xs), jnp.stack(valid)) if dense else None
+    return t, x, status, samples

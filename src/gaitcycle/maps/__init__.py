@@ -1,0 +1,19 @@
+"""Stride maps on sections, their Jacobians, and multi-stride simulation."""
+
+from .section import FullState, PostImpactSection, Section
+from .simulate import Walk, simulate
+from .stride import Stride, flow_map, return_map, saltation_jacobian, stride, stride_jacobian
+
+__all__ = [
+    "FullState",
+    "PostImpactSection",
+    "Section",
+    "Stride",
+    "Walk",
+    "flow_map",
+    "return_map",
+    "saltation_jacobian",
+    "simulate",
+    "stride",
+    "stride_jacobian",
+]

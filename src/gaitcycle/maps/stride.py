@@ -1,0 +1,134 @@
+"""The stride map P(x; p): from just after one impact to just after the next.
+
+    P(x; p) = Δ(φ_T(x; p), p),   T = first armed zero of h(φ_t(x; p), p)
+
+Its Jacobian comes from forward-mode autodiff through the integrator and the event
+time; ``saltation_jacobian`` gives the same matrix from the variational equations,
+
+    DP = DΔ · (I − f hₓᵀ / (hₓ·f)) · Φ(T),
+
+with f and hₓ at the pre-impact state, as an independent check.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ..hybrid.integrate import Integrator, StrideStatus, flow_to_guard
+from ..hybrid.system import HybridSystem
+from .section import Section
+
+__all__ = ["Stride", "stride", "return_map", "stride_jacobian", "saltation_jacobian", "flow_map"]
+
+
+class Stride(eqx.Module):
+    """One stride: post-impact state, pre-impact state, strike time and status."""
+
+    x_plus: jax.Array
+    x_minus: jax.Array
+    time: jax.Array
+    status: jax.Array
+
+
+def stride(system: HybridSystem, x, p, integrator: Integrator | None = None) -> Stride:
+    """One stride P(x; p). Works under jit, vmap and jacfwd; never raises on a fall."""
+    integ = integrator or Integrator()
+    x = jnp.asarray(x, dtype=float)
+    t, x_minus, status, _ = flow_to_guard(system, x, p, integ)
+    x_plus = system.reset(x_minus, p)
+    x_plus = jnp.where(status == StrideStatus.STRIKE, x_plus, jnp.nan)
+    return Stride(x_plus, x_minus, t, status)
+
+
+def return_map(system: HybridSystem, section: Section, z, p, k: int = 1, integrator=None):
+    """The k-stride map in section coordinates, z ↦ c(Pᵏ(ℓ(z))).
+
+    Returns ``(z_next, x_next, step_times, status)``, status being the first failure
+    among the k strides (STRIKE if none).
+    """
+    x = section.lift(jnp.asarray(z, dtype=float), p)
+    x_end, times, status = _iterate(system, x, p, k, integrator)
+    return section.chart(x_end, p), x_end, times, status
+
+
+def _iterate(system, x, p, k, integrator):
+    def one(carry, _):
+        x, status = carry
+        s = stride(system, x, p, integrator)
+        ok = status == StrideStatus.STRIKE
+        status = jnp.where(ok, s.status, status)
+        x_next = jnp.where(ok, s.x_plus, x)
+        return (x_next, status), s.time
+
+    init = (x, jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32))
+    (x_end, status), times = jax.lax.scan(one, init, None, length=k)
+    return x_end, times, status
+
+
+def stride_jacobian(system: HybridSystem, x, p, integrator=None, k: int = 1):
+    """(Pᵏ(x), DPᵏ(x)) with DP from jacfwd through the integrator and the event time."""
+
+    def f(x):
+        x_end, _, _ = _iterate(system, x, p, k, integrator)
+        return x_end, x_end
+
+    jac, value = jax.jacfwd(f, has_aux=True)(jnp.asarray(x, dtype=float))
+    return value, jac
+
+
+def flow_map(system: HybridSystem, x, p, t, integrator=None):
+    """φ_t(x; p) for a fixed time t, with no events (for state-transition matrices)."""
+    integ = integrator or Integrator()
+    term = diffrax.ODETerm(lambda s, y, args: system.flow(y, args))
+    sol = diffrax.diffeqsolve(
+        term,
+        integ.solver,
+        0.0,
+        t,
+        None,
+        jnp.asarray(x, dtype=float),
+        args=p,
+        stepsize_controller=diffrax.PIDController(rtol=integ.rtol, atol=integ.atol),
+        max_steps=integ.max_steps,
+        adjoint=diffrax.ForwardMode(),
+    )
+    return sol.ys[-1]
+
+
+def saltation_jacobian(system: HybridSystem, x, p, integrator=None):
+    """DP from the variational equations Φ̇ = Df Φ and the saltation matrix (no AD through events).
+
+    The strike time T comes from an ordinary stride; Φ(T) is integrated with the state
+    as the augmented ODE (x, Φ), and the saltation factor is applied at x⁻ = φ_T(x).
+    """
+    integ = integrator or Integrator()
+    x = jnp.asarray(x, dtype=float)
+    n = x.shape[0]
+    s = stride(system, x, p, integ)
+    t_strike = jax.lax.stop_gradient(s.time)
+
+    def aug(t, y, args):
+        xs, Phi = y
+        fx, jvp = jax.linearize(lambda z: system.flow(z, args), xs)
+        return fx, jax.vmap(jvp, in_axes=1, out_axes=1)(Phi)
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(aug),
+        integ.solver,
+        0.0,
+        t_strike,
+        None,
+        (x, jnp.eye(n)),
+        args=p,
+        stepsize_controller=diffrax.PIDController(rtol=integ.rtol, atol=integ.atol),
+        max_steps=integ.max_steps,
+    )
+    x_minus, Phi = sol.ys[0][-1], sol.ys[1][-1]
+    f_minus = system.flow(x_minus, p)
+    h_x = jax.grad(lambda z: system.guard.surface(z, p))(x_minus)
+    salt = jnp.eye(n) - jnp.outer(f_minus, h_x) / jnp.dot(h_x, f_minus)
+    D_reset = jax.jacfwd(lambda z: system.reset(z, p))(x_minus)
+    return D_reset @ salt @ Phi

@@ -1,0 +1,87 @@
+"""The rimless wheel (McGeer 1990; Coleman, Chatterjee & Ruina 1997): the engine's analytic test.
+
+A point mass on massless spokes of length l, 2α apart, rolling down a slope γ.
+State x = (θ, θ̇), θ the stance spoke's angle from the vertical, downhill positive.
+
+Flow:     θ̈ = (g/l) sin θ
+Guard:    θ = γ + α, crossed UP (the next spoke touches). The stride starts at
+          θ = γ − α, 2α below the guard, so no arming is needed.
+Reset:    θ⁺ = θ⁻ − 2α,  θ̇⁺ = cos 2α · θ̇⁻   (angular momentum about the new contact)
+Fall:     the wheel rolls back to θ = γ − α (it stops and rocks backward).
+
+Closed form: ω* = cot 2α · √(4 (g/l) sin α sin γ), multiplier cos² 2α.
+"""
+
+import jax.numpy as jnp
+
+from ..hybrid.system import UP, Guard, HybridSystem
+from ..maps.section import PostImpactSection
+from .base import GaitEntry, Model, Param
+
+
+def flow(x, p):
+    return jnp.stack([x[1], p["gravity"] / p["leg_length"] * jnp.sin(x[0])])
+
+
+def next_spoke(x, p):
+    return x[0] - (p["slope"] + p["alpha"])
+
+
+def reset(x, p):
+    return jnp.stack([x[0] - 2.0 * p["alpha"], jnp.cos(2.0 * p["alpha"]) * x[1]])
+
+
+def rolls_back(x, p):
+    return (p["slope"] - p["alpha"]) - x[0]
+
+
+def lift(z, p):
+    return jnp.stack([p["slope"] - p["alpha"], z[0]])
+
+
+def chart(x, p):
+    return x[1:]
+
+
+def fixed_point(p):
+    """ω* = cot 2α √(4 (g/l) sin α sin γ) and the multiplier cos² 2α."""
+    a, g = p["alpha"], p["slope"]
+    w = jnp.sqrt(4.0 * p["gravity"] / p["leg_length"] * jnp.sin(a) * jnp.sin(g)) / jnp.tan(2.0 * a)
+    return w, jnp.cos(2.0 * a) ** 2
+
+
+def _check(v):
+    if v["slope"] >= v["alpha"]:
+        raise ValueError(
+            f"slope = {v['slope']:g} rad must be smaller than alpha = {v['alpha']:g} rad: "
+            "otherwise the wheel cannot stand on two spokes and rolls without stepping"
+        )
+
+
+def _guess(p):
+    w, _ = fixed_point(p)
+    return lift(jnp.array([1.2 * w]), p)  # energy-balance estimate, perturbed: Newton does the rest
+
+
+system = HybridSystem(
+    flow=flow, guard=Guard(next_spoke, UP), reset=reset, fall=rolls_back, state_names=("theta", "theta_dot")
+)
+
+model = Model(
+    name="rimless",
+    title="Rimless wheel (McGeer 1990)",
+    citation="McGeer, Int. J. Robot. Res. 9 (1990); Coleman, Chatterjee, Ruina, Dyn. Stab. Syst. 12 (1997)",
+    system=system,
+    section=PostImpactSection(chart, lift, ("theta_dot",)),
+    params=(
+        Param("slope", 0.08, "rad", "ground slope γ", low=0.0, high=1.5, angle=True, symbol="γ",
+              hint="the wheel rolls steadily only downhill"),
+        Param("alpha", 0.4, "rad", "half the angle between spokes α", low=0.0, high=0.7853981633974483,
+              angle=True, symbol="α", hint="cos 2α must be positive for the wheel to keep rolling"),
+        Param("gravity", 9.81, "m/s^2", "gravitational acceleration g", low=0.0, symbol="g"),
+        Param("leg_length", 1.0, "m", "spoke length l", low=0.0, symbol="l"),
+    ),
+    gaits={"steady": GaitEntry(1, _guess, doc="steady rolling, one spoke per step")},
+    check=_check,
+    fall_text="the wheel rolled back onto the spoke it started on",
+)
