@@ -1,0 +1,1 @@
+"""The ``gaitcycle`` command line. Commands live in one module each; ``main`` wires them."""
