@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
@@ -203,6 +204,17 @@ def _from_seed(model, entry, name, p_target, k, integ, opts, steps=16):
     return gait if s >= steps - 1 else None
 
 
+def _accepted(entry, g) -> bool:
+    """``entry.accepts(step_times, state)``, or ``(step_times, state, params)`` if it takes three arguments."""
+    if entry.accepts is None:
+        return True
+    try:
+        n = len(inspect.signature(entry.accepts).parameters)
+    except (TypeError, ValueError):
+        n = 2
+    return bool(entry.accepts(g.step_times, g.state, g.params) if n >= 3 else entry.accepts(g.step_times, g.state))
+
+
 def find_gait(
     model: Model,
     guess=None,
@@ -250,7 +262,7 @@ def find_gait(
     z0 = model.section.chart(jnp.asarray(x_guess), p)
     result, hint = _newton(model, z0, p, k, integ, opts)
     if entry is not None:
-        ok = lambda g: g is not None and g.converged and (entry.accepts is None or entry.accepts(g.step_times, g.state))  # noqa: E731
+        ok = lambda g: g is not None and g.converged and _accepted(entry, g)  # noqa: E731
         if not ok(result):
             other = _from_seed(model, entry, name, p, k, integ, opts)
             if ok(other):

@@ -19,7 +19,8 @@ __all__ = ["Param", "Model", "GaitEntry"]
 class GaitEntry:
     """A catalogued gait: period k, a guess, and how to recognise and reach it.
 
-    ``guess(params) -> full state``. ``accepts(step_times, state) -> bool`` tells this
+    ``guess(params) -> full state``. ``accepts(step_times, state) -> bool`` (or
+    ``accepts(step_times, state, params)``, if it takes three arguments) tells this
     gait from its neighbours, so that Newton landing on another gait is not reported
     as this one. ``seed`` holds parameter values where ``guess`` is accurate; when
     Newton fails from the guess at the requested parameters, the gait is continued
