@@ -1,6 +1,7 @@
 """Built-in walker models and the model registry."""
 
 from .base import GaitEntry, Model, Param
+from .compass import model as compass
 from .rimless import model as rimless
 from .simplest import model as simplest
 
@@ -29,5 +30,6 @@ def list_models() -> list[Model]:
 
 for _m in (simplest, rimless):
     register(_m)
+register(compass)
 
-__all__ = ["GaitEntry", "Model", "Param", "get_model", "list_models", "register", "rimless", "simplest"]
+__all__ = ["compass", "GaitEntry", "Model", "Param", "get_model", "list_models", "register", "rimless", "simplest"]

@@ -1,0 +1,113 @@
+"""Euler–Lagrange equations of a walker from its energies, by automatic differentiation.
+
+For generalized coordinates q (n of them), a kinetic energy T(q, q̇, p) quadratic in q̇
+and a potential V(q, p), the equations of motion are
+
+    M(q) q̈ + c(q, q̇) + G(q) = B(q) u,
+
+    M(q)    = ∂²T/∂q̇²                       mass matrix,
+    c(q, q̇) = (∂²T/∂q̇ ∂q) q̇ − ∂T/∂q         Coriolis and centrifugal terms, c = C(q, q̇) q̇,
+    G(q)    = ∂V/∂q                          gravity vector,
+
+the first two from d/dt ∂T/∂q̇ = (∂²T/∂q̇ ∂q) q̇ + M q̈. Nothing here is specific to a
+walker; ``point_masses`` writes T and V for a chain of point masses and rigid bodies.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+__all__ = ["Lagrangian", "point_masses"]
+
+
+class Lagrangian:
+    """The mechanics of ``kinetic(q, qdot, p)`` and ``potential(q, p)`` with n coordinates.
+
+    ``input_matrix(q, p) -> (n, k)`` is B, the map from inputs u to generalized forces
+    (None for a passive system).
+    """
+
+    def __init__(self, kinetic: Callable, potential: Callable, n: int, input_matrix: Callable | None = None):
+        if not callable(kinetic):
+            raise ValueError(f"kinetic must be a function T(q, qdot, p), got {kinetic!r}")
+        if not callable(potential):
+            raise ValueError(f"potential must be a function V(q, p), got {potential!r}")
+        if not (isinstance(n, int) and n >= 1):
+            raise ValueError(f"n (number of coordinates) must be an int >= 1, got {n!r}")
+        if input_matrix is not None and not callable(input_matrix):
+            raise ValueError(f"input_matrix must be a function B(q, p) or None, got {input_matrix!r}")
+        self.kinetic, self.potential, self.n, self.input_matrix = kinetic, potential, n, input_matrix
+
+    def mass_matrix(self, q, p):
+        """M(q) = ∂²T/∂q̇² (exact for T quadratic in q̇, so evaluated at q̇ = 0)."""
+        dT = jax.grad(self.kinetic, argnums=1)
+        return jax.jacfwd(dT, argnums=1)(q, jnp.zeros_like(q), p)
+
+    def coriolis(self, q, qdot, p):
+        """c(q, q̇) = (∂²T/∂q̇∂q) q̇ − ∂T/∂q, the velocity-product terms C(q, q̇) q̇."""
+        momentum = lambda q_: jax.grad(self.kinetic, argnums=1)(q_, qdot, p)  # noqa: E731
+        _, dmom = jax.jvp(momentum, (q,), (qdot,))
+        return dmom - jax.grad(self.kinetic, argnums=0)(q, qdot, p)
+
+    def gravity(self, q, p):
+        """G(q) = ∂V/∂q."""
+        return jax.grad(self.potential, argnums=0)(q, p)
+
+    def accelerations(self, q, qdot, p, u=None):
+        """q̈ solving M q̈ = B u − c − G."""
+        rhs = -self.coriolis(q, qdot, p) - self.gravity(q, p)
+        if u is not None:
+            if self.input_matrix is None:
+                raise ValueError("an input u was given but the Lagrangian has no input_matrix B(q, p)")
+            rhs = rhs + self.input_matrix(q, p) @ u
+        return jnp.linalg.solve(self.mass_matrix(q, p), rhs)
+
+    def energy(self, q, qdot, p):
+        """Total energy T + V."""
+        return self.kinetic(q, qdot, p) + self.potential(q, p)
+
+    def flow(self, control: Callable | None = None) -> Callable:
+        """The first-order flow ẋ = f(x, p) for x = (q, q̇), with optional feedback u = control(x, p)."""
+        if control is not None and self.input_matrix is None:
+            raise ValueError("control was given but the Lagrangian has no input_matrix B(q, p)")
+        n = self.n
+
+        def flow(x, p):
+            q, qdot = x[:n], x[n:]
+            u = None if control is None else control(x, p)
+            return jnp.concatenate([qdot, self.accelerations(q, qdot, p, u)])
+
+        return flow
+
+
+def point_masses(positions: Callable, masses: Callable, gravity: Callable, *, angles=None, inertias=None):
+    """Kinetic and potential energy of planar point masses (and optional rigid-body inertias).
+
+    ``positions(q, p) -> (k, 2)`` gives the (horizontal, vertical) position of each mass,
+    ``masses(p) -> (k,)`` their masses and ``gravity(p)`` the acceleration g (vertical
+    axis up). Optional ``angles(q, p) -> (j,)`` and ``inertias(p) -> (j,)`` add the
+    rotational energy ½ I ω² of rigid bodies about their centres of mass (at ``positions``).
+
+        T = Σ ½ mᵢ |ṙᵢ|² + Σ ½ Iⱼ ωⱼ²,     V = g Σ mᵢ yᵢ,
+
+    with the velocities ṙᵢ = (∂rᵢ/∂q) q̇ by forward-mode autodiff.
+    Returns ``(kinetic, potential)``.
+    """
+    if (angles is None) != (inertias is None):
+        raise ValueError("point_masses: give both angles and inertias, or neither")
+
+    def kinetic(q, qdot, p):
+        _, v = jax.jvp(lambda q_: positions(q_, p), (q,), (qdot,))
+        T = 0.5 * jnp.sum(masses(p) * jnp.sum(v**2, axis=-1))
+        if angles is not None:
+            _, w = jax.jvp(lambda q_: angles(q_, p), (q,), (qdot,))
+            T = T + 0.5 * jnp.sum(inertias(p) * w**2)
+        return T
+
+    def potential(q, p):
+        return gravity(p) * jnp.sum(masses(p) * positions(q, p)[:, 1])
+
+    return kinetic, potential

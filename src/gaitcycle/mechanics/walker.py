@@ -1,0 +1,204 @@
+"""A planar walker from its energies: flow, impact map and relabelling, as a gaitcycle Model.
+
+    >>> import jax.numpy as jnp
+    >>> from gaitcycle.mechanics import Walker, point_masses
+    >>> def positions(qe, p):                      # qe = (q1, q2, x0, y0): angles, stance foot
+    ...     foot = qe[2:]
+    ...     hip = foot + jnp.stack([-jnp.sin(qe[0]), jnp.cos(qe[0])])
+    ...     return jnp.stack([hip])
+    >>> T, V = point_masses(positions, lambda p: jnp.array([1.0]), lambda p: 9.81)
+
+The user writes the kinetic energy T(q_e, q̇_e, p) and potential V(q_e, p) of the
+chain *free in the plane*: q_e = (q, x₀, y₀) holds the n angles q and the position
+(x₀, y₀) of the stance foot. Then
+
+- the swing phase (stance foot pinned at the origin) has the Lagrangian with
+  x₀ = y₀ = ẋ₀ = ẏ₀ = 0, whose M, c, G come from ``Lagrangian`` by autodiff;
+- the strike is the plastic impact of ``mechanics.impact`` with the swing-foot point
+  ``swing_foot(q_e, p)``, followed by the relabelling ``relabel(q, p)`` that renames
+  the legs. The angles q must not depend on the foot position (absolute or relative
+  link angles do not), so that the relabelled velocities are ∂relabel/∂q · q̇⁺.
+
+State x = (q, q̇). Parameters are the pytree ``p`` throughout, never captured.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+
+from ..hybrid.system import Guard, HybridSystem
+from ..maps.section import FullState, Section
+from .impact import contact_jacobian, plastic_impact
+from .lagrangian import Lagrangian
+
+__all__ = ["Walker", "planar_walker"]
+
+
+class Walker:
+    """Mechanics of a planar walker: ``kinetic``, ``potential`` and ``swing_foot`` in
+    extended coordinates q_e = (q, x₀, y₀); ``relabel(q, p) -> q`` after a strike.
+
+    ``coordinates`` names the n angles. ``input_matrix(q, p) -> (n, k)`` maps inputs
+    (joint torques) to generalized forces; internal torques do not act on (x₀, y₀).
+    """
+
+    def __init__(
+        self,
+        kinetic: Callable,
+        potential: Callable,
+        swing_foot: Callable,
+        relabel: Callable,
+        coordinates: Sequence[str],
+        *,
+        input_matrix: Callable | None = None,
+    ):
+        for name, fn in (("kinetic", kinetic), ("potential", potential), ("swing_foot", swing_foot), ("relabel", relabel)):
+            if not callable(fn):
+                raise ValueError(f"Walker: {name} must be a function, got {fn!r}")
+        coordinates = tuple(coordinates)
+        if not coordinates or not all(isinstance(c, str) and c.isidentifier() and c.isascii() for c in coordinates):
+            raise ValueError(f"Walker: coordinates must be ASCII identifiers, got {coordinates!r}")
+        n = len(coordinates)
+        self.n, self.coordinates = n, coordinates
+        self.swing_foot, self.relabel = swing_foot, relabel
+        B_e = None
+        if input_matrix is not None:
+            if not callable(input_matrix):
+                raise ValueError(f"Walker: input_matrix must be a function B(q, p), got {input_matrix!r}")
+
+            def B_e(qe, p):
+                B = input_matrix(qe[:n], p)
+                return jnp.concatenate([B, jnp.zeros((2, B.shape[1]), B.dtype)])
+
+        self.free = Lagrangian(kinetic, potential, n + 2, B_e)
+
+        def T(q, qdot, p):
+            return kinetic(self.extend(q), self.extend(qdot), p)
+
+        def V(q, p):
+            return potential(self.extend(q), p)
+
+        self.stance = Lagrangian(T, V, n, input_matrix)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return (*self.coordinates, *(f"{c}_dot" for c in self.coordinates))
+
+    @staticmethod
+    def extend(q):
+        """q_e = (q, 0, 0): the stance foot at the origin, or at rest for velocities."""
+        return jnp.concatenate([q, jnp.zeros(2, dtype=jnp.result_type(q, float))])
+
+    # -- swing phase -------------------------------------------------------------
+    def mass_matrix(self, q, p):
+        return self.stance.mass_matrix(q, p)
+
+    def coriolis(self, q, qdot, p):
+        return self.stance.coriolis(q, qdot, p)
+
+    def gravity(self, q, p):
+        return self.stance.gravity(q, p)
+
+    def energy(self, x, p):
+        """Total energy T + V of the state x = (q, q̇), stance foot at the origin."""
+        return self.stance.energy(x[: self.n], x[self.n :], p)
+
+    def flow(self, control: Callable | None = None) -> Callable:
+        """ẋ = f(x, p) of the swing phase, with optional feedback u = control(x, p)."""
+        return self.stance.flow(control)
+
+    # -- strike --------------------------------------------------------------------
+    def impact(self, x_minus, p, w=None):
+        """Extended velocities after the strike and the ground impulse: ``(qdot_e_plus, I)``.
+
+        Fridman et al. (5)–(6); ``w`` is an optional torque impulse (entering as B_e w).
+        """
+        q, qdot = x_minus[: self.n], x_minus[self.n :]
+        qe = self.extend(q)
+        D_e = self.free.mass_matrix(qe, p)
+        J_c = contact_jacobian(self.swing_foot, qe, p)
+        gen = None
+        if w is not None:
+            if self.free.input_matrix is None:
+                raise ValueError("a torque impulse w was given but the Walker has no input_matrix")
+            gen = self.free.input_matrix(qe, p) @ w
+        return plastic_impact(D_e, J_c, self.extend(qdot), gen)
+
+    def reset(self, impulse: Callable | None = None) -> Callable:
+        """Δ(x⁻, p): plastic impact, then relabelling; optional torque impulse w = impulse(x⁻, p)."""
+        n = self.n
+
+        def reset(x, p):
+            w = None if impulse is None else impulse(x, p)
+            qdot_e, _ = self.impact(x, p, w)
+            q_new, qdot_new = jax.jvp(lambda q: self.relabel(q, p), (x[:n],), (qdot_e[:n],))
+            return jnp.concatenate([q_new, qdot_new])
+
+        return reset
+
+    # -- as a hybrid system and a model ------------------------------------------------
+    def system(self, guard: Guard, *, fall: Callable | None = None, control=None, impulse=None) -> HybridSystem:
+        return HybridSystem(
+            flow=self.flow(control),
+            guard=guard,
+            reset=self.reset(impulse),
+            fall=fall,
+            state_names=self.state_names,
+        )
+
+    def model(
+        self,
+        name: str,
+        *,
+        guard: Guard,
+        params: Sequence,
+        section: Section | None = None,
+        fall: Callable | None = None,
+        gaits: Mapping | None = None,
+        check: Callable | None = None,
+        title: str = "",
+        citation: str = "",
+        fall_text: str = "",
+        control: Callable | None = None,
+        impulse: Callable | None = None,
+    ):
+        """A ``Model`` (registrable, usable by ``find_gait`` and the CLI) of this walker."""
+        from ..models.base import Model  # models/ imports this module for its built-in walkers
+
+        system = self.system(guard, fall=fall, control=control, impulse=impulse)
+        return Model(
+            name=name,
+            title=title or name,
+            citation=citation,
+            system=system,
+            section=section if section is not None else FullState(system.state_names),
+            params=tuple(params),
+            gaits=dict(gaits or {}),
+            check=check,
+            fall_text=fall_text,
+        )
+
+
+def planar_walker(
+    name: str,
+    *,
+    kinetic: Callable,
+    potential: Callable,
+    swing_foot: Callable,
+    relabel: Callable,
+    coordinates: Sequence[str],
+    guard: Guard,
+    params: Sequence,
+    input_matrix: Callable | None = None,
+    **model_options,
+):
+    """Build the ``Walker`` and its ``Model`` in one call; returns ``(walker, model)``.
+
+    ``model_options`` are those of ``Walker.model`` (section, fall, gaits, check, title,
+    citation, fall_text, control, impulse).
+    """
+    walker = Walker(kinetic, potential, swing_foot, relabel, coordinates, input_matrix=input_matrix)
+    return walker, walker.model(name, guard=guard, params=params, **model_options)

@@ -1,0 +1,226 @@
+"""The compass-gait biped (Goswami, Thuilot & Espiau 1998), as in Freidovich, Mettin, Shiriaev & Spong.
+
+Two straight legs of length l = a + b joined at the hip: a point mass m_H at the hip
+and a point mass m on each leg, at distance a from the foot (b from the hip). The
+ground has slope ψ (downhill positive, walking towards +x). Coordinates q = (q1, q2)
+are the absolute angles of the stance and swing leg from the vertical, both measured
+the same way, so that with the stance foot at (x₀, y₀)
+
+    hip         = foot + l (−sin q1, cos q1)
+    stance mass = foot + a (−sin q1, cos q1)
+    swing mass  = hip + b (sin q2, −cos q2)
+    swing foot  = hip + l (sin q2, −cos q2)
+
+Nothing below is written in closed form: the kinetic energy Σ ½ mᵢ|ṙᵢ|² and the
+potential g Σ mᵢ yᵢ of these points are handed to ``gaitcycle.mechanics``, which
+derives the paper's M(q) (p1, p2, p3), V(q) (p4, p5, up to a constant), the
+Euler–Lagrange equations (5) and the impact map (3)–(4) (p6, p7) by autodiff, the
+latter through extended coordinates (Fridman et al. (5)–(6)). The closed forms live
+in the tests, as the oracle.
+
+**Guard rule.** The swing foot's height above the slope is
+
+    l (cos(q1 + ψ) − cos(q2 + ψ)) = 2 l sin(s/2) sin(φ/2),   s = q1 + q2 + 2ψ,  φ = q2 − q1,
+
+the surface (2) factored into the *strike branch* s = 0 (legs symmetric about the slope
+normal) and the *scuffing branch* φ = 0 (legs side by side). A stride starts on s = 0
+with the swing foot behind (φ < 0). At mid-stance the foot passes through the ground:
+φ crosses zero upward and s crosses zero upward, in either order (for the stable gait
+at ψ = 2.87° s comes first). The heel strike is the next zero of s from above with the
+foot in front. So: **armed once φ = q2 − q1 has crossed UP (the swing leg has passed
+the stance leg); the strike is s = q1 + q2 + 2ψ crossing DOWN.** Both surfaces are
+measured from the slope normal, so the rule holds downhill, on level ground and
+uphill alike (tests/test_compass.py checks the sign cases).
+
+**Fall.** The hip reaches the slope: |q1 + ψ| = π/2.
+
+**Section.** The post-impact set is s = 0, i.e. q2 = −q1 − 2ψ, with section
+coordinates z = (q1, q1_dot, q2_dot); the full-state Jacobian has one trivial
+multiplier (zero).
+
+**Gaits.** The paper's problem (10) is the fixed point of this stride map. At
+ψ = 2.87° the stable gait (29) is q(0+) ≈ (0.21689, −0.31708), q̇(0+) ≈
+(−1.08428, −0.39728); the unstable symmetric gait is the other branch of the energy
+relation (22): given (a, b) = (q1(0+), q̇1(0+)), (22) is quadratic in the pre-impact
+stance velocity d, and the stable gait takes the root of larger |d|, the unstable gait
+the root of smaller |d| (``energy_relation_roots``). Above ψ ≈ 4.4° the stable gait
+period-doubles into an asymmetric gait (a fixed point of P², ``gait="asymmetric"``).
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..hybrid.system import DOWN, UP, Crossing, Guard
+from ..maps.section import PostImpactSection
+from ..mechanics import Walker, point_masses
+from .base import GaitEntry, Param
+
+NAMES = ("q1", "q2")
+
+
+def positions(qe, p):
+    """Stance-leg mass, hip, swing-leg mass; qe = (q1, q2, x0, y0)."""
+    q1, q2, foot = qe[0], qe[1], qe[2:]
+    up1 = jnp.stack([-jnp.sin(q1), jnp.cos(q1)])  # foot → hip along the stance leg
+    down2 = jnp.stack([jnp.sin(q2), -jnp.cos(q2)])  # hip → foot along the swing leg
+    hip = foot + p["leg_length"] * up1
+    return jnp.stack([foot + p["a"] * up1, hip, hip + p["b"] * down2])
+
+
+def masses(p):
+    return jnp.stack([p["leg_mass"], p["hip_mass"], p["leg_mass"]])
+
+
+def swing_foot(qe, p):
+    q1, q2, foot = qe[0], qe[1], qe[2:]
+    hip = foot + p["leg_length"] * jnp.stack([-jnp.sin(q1), jnp.cos(q1)])
+    return hip + p["leg_length"] * jnp.stack([jnp.sin(q2), -jnp.cos(q2)])
+
+
+def relabel(q, p):
+    return jnp.stack([q[1], q[0]])  # the renaming matrix P of (3)
+
+
+kinetic, potential = point_masses(positions, masses, lambda p: p["gravity"])
+walker = Walker(kinetic, potential, swing_foot, relabel, NAMES)
+
+
+def legs_cross(x, p):
+    return x[1] - x[0]  # φ = q2 − q1: the scuffing branch of (2)
+
+
+def heel_strike(x, p):
+    return x[0] + x[1] + 2.0 * p["slope"]  # s = q1 + q2 + 2ψ: the strike branch of (2)
+
+
+def fall(x, p):
+    return jnp.abs(x[0] + p["slope"]) - 0.5 * jnp.pi  # hip on the slope
+
+
+def foot_height(x, p):
+    """Swing-foot height above the slope, l (cos(q1 + ψ) − cos(q2 + ψ)), from surface (2)."""
+    return p["leg_length"] * (jnp.cos(x[0] + p["slope"]) - jnp.cos(x[1] + p["slope"]))
+
+
+guard = Guard(heel_strike, DOWN, armed_after=(Crossing(legs_cross, UP),))
+
+
+def lift(z, p):
+    return jnp.stack([z[0], -z[0] - 2.0 * p["slope"], z[1], z[2]])
+
+
+def chart(x, p):
+    return jnp.stack([x[0], x[2], x[3]])
+
+
+section = PostImpactSection(chart, lift, ("q1", "q1_dot", "q2_dot"))
+
+
+def energy_relation_roots(a, b, p):
+    """The two roots d of the energy relation (22) for post-impact (q1, q̇1) = (a, b), larger |d| first.
+
+    With q⁻ = (c, a), c = −a − 2ψ (8)–(9), the derived reset gives (b, f) = A (d, h);
+    its first row fixes h and the second f as linear functions of d, and
+    E(c, a, d, h) = E(a, c, b, f) is then quadratic in d. Returns
+    ``(roots, f_of_roots)``; NaN where the roots are complex.
+    """
+    reset = system.reset
+    c = -a - 2.0 * p["slope"]
+    q_minus = jnp.stack([c, a])
+    A = jax.jacfwd(lambda v: reset(jnp.concatenate([q_minus, v]), p)[2:])(jnp.zeros(2))
+
+    def states(d):
+        h = (b - A[0, 0] * d) / A[0, 1]
+        f = A[1, 0] * d + A[1, 1] * h
+        return jnp.stack([c, a, d, h]), jnp.stack([a, c, b, f])
+
+    def F(d):
+        pre, post = states(d)
+        return walker.energy(pre, p) - walker.energy(post, p)
+
+    F0, F1, Fm = F(0.0), F(1.0), F(-1.0)
+    A2, A1 = 0.5 * (F1 + Fm) - F0, 0.5 * (F1 - Fm)
+    disc = A1**2 - 4.0 * A2 * F0
+    sq = jnp.sqrt(jnp.where(disc >= 0, disc, jnp.nan))
+    r = jnp.stack([(-A1 - sq) / (2 * A2), (-A1 + sq) / (2 * A2)])
+    r = jnp.where(jnp.abs(r[0]) >= jnp.abs(r[1]), r, r[::-1])
+    f = jax.vmap(lambda d: states(d)[1][3])(r)
+    return r, f
+
+
+def branch(state, p) -> int:
+    """Which root of (22) a symmetric gait's post-impact state lies on: 0 (larger |d|, stable), 1, or −1."""
+    state = jnp.asarray(state, dtype=float)
+    roots, f = energy_relation_roots(state[0], state[2], p)
+    err = np.abs(np.asarray(f) - float(state[3]))
+    scale = 1e-6 * (1.0 + abs(float(state[3])))
+    if not np.any(err < scale):
+        return -1
+    return int(np.argmin(err))
+
+
+def _check(v):
+    l, s = v["leg_length"], v["a"] + v["b"]
+    if abs(s - l) > 1e-9 * l:
+        raise ValueError(
+            f"a + b = {v['a']:g} + {v['b']:g} = {s:g} m must equal leg_length = {l:g} m "
+            f"(the leg masses sit on the leg): set b = {l - v['a']:g} or leg_length = {s:g}"
+        )
+
+
+def _guess(z):
+    return lambda p: lift(jnp.asarray(z, dtype=float), p)
+
+
+def _on_branch(i):
+    def accepts(times, state, params):
+        p = {k: jnp.asarray(v, dtype=float) for k, v in params.items()}
+        return branch(state, p) == i
+
+    return accepts
+
+
+_PSI0 = math.radians(2.87)
+_PSI2 = math.radians(4.5)
+gaits = {
+    # the paper's (29), rounded, as the starting point
+    "stable": GaitEntry(1, _guess([0.217, -1.084, -0.397]), accepts=_on_branch(0), seed={"slope": _PSI0},
+                        doc="symmetric gait on the larger-|d| root of (22); stable for slope below about 4.4 deg"),
+    # the other root of (22), from a scipy solve of problem (10) at 2.87 deg, rounded
+    "unstable": GaitEntry(1, _guess([0.203, -1.197, -0.721]), accepts=_on_branch(1), seed={"slope": _PSI0},
+                          doc="symmetric gait on the smaller-|d| root of (22); always unstable"),
+    # period-2 gait born at the period doubling near 4.4 deg; its two steps differ
+    "asymmetric": GaitEntry(2, _guess([0.2415, -1.1663, -0.1139]),
+                            accepts=lambda times, x: abs(float(times[0]) - float(times[1])) > 1e-3,
+                            seed={"slope": _PSI2},
+                            doc="asymmetric (period-2) gait past the period doubling, slope above about 4.4 deg"),
+}
+
+PARAMS = (
+    Param("hip_mass", 10.0, "kg", "hip mass m_H", low=0.0, symbol="m_H", hint="masses must be positive"),
+    Param("leg_mass", 5.0, "kg", "mass m of each leg", low=0.0, symbol="m", hint="masses must be positive"),
+    Param("a", 0.5, "m", "foot to leg mass", low=0.0, symbol="a", hint="lengths must be positive"),
+    Param("b", 0.5, "m", "leg mass to hip", low=0.0, symbol="b", hint="lengths must be positive"),
+    Param("leg_length", 1.0, "m", "leg length l = a + b", low=0.0, symbol="l", hint="lengths must be positive"),
+    Param("gravity", 9.81, "m/s^2", "gravitational acceleration g", low=0.0, symbol="g",
+          hint="gravity must be positive"),
+    Param("slope", _PSI0, "rad", "ground slope ψ (downhill positive)", low=-0.5 * math.pi, high=0.5 * math.pi,
+          angle=True, symbol="ψ", hint="|slope| must be below 90 deg; passive gaits exist for small downhill slopes"),
+)
+
+model = walker.model(
+    "compass",
+    guard=guard,
+    params=PARAMS,
+    section=section,
+    fall=fall,
+    gaits=gaits,
+    check=_check,
+    title="Compass-gait biped (Goswami et al. 1998)",
+    citation="Goswami, Thuilot, Espiau, Int. J. Robot. Res. 17 (1998); Freidovich, Mettin, Shiriaev, Spong, eqs. (1)-(4), (10), (22)",
+    fall_text="the hip reached the ground (|q1 + slope| = pi/2)",
+)
+system = model.system
