@@ -1,0 +1,175 @@
+"""Compiled kernels of continuation: the bordered Newton corrector and the tangent.
+
+Unknowns u = (z, λ): section state z ∈ Rᵐ and the continued parameter λ. The branch
+is the zero set of
+
+    G(z, λ) = c(Pᵏ(ℓ(z, λ); λ), λ) − z,          G: Rᵐ⁺¹ → Rᵐ,
+
+and the corrector solves the bordered system (Keller 1977)
+
+    [ G_u ] du = −[ G(u)         ]
+    [ cᵀ  ]       [ cᵀ(u − û)     ]
+
+with û the predicted point and c the constraint row: c = W t (the weighted tangent,
+pseudo-arclength) or c = e_λ (natural continuation). G_u = [G_z, G_λ] comes from one
+``jacfwd`` over the m + 1 unknowns, through the integrator and the event times. The
+tangent at the solution solves [G_u; (W t_ref)ᵀ] t = e_{m+1}, normalised in the W norm.
+
+The number of strides k is a traced loop bound (``fori_loop``), so one compilation
+serves every period of a cascade; ``kmax`` fixes the size of the per-stride buffers.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ..hybrid.integrate import StrideStatus
+from ..maps.stride import stride
+
+__all__ = ["CorrectorStatus", "Lens", "Point", "correct"]
+
+
+class CorrectorStatus(enum.IntEnum):
+    CONVERGED = 0
+    STRIDE_FAILED = 1  #: a stride from a corrector iterate did not end in a strike
+    NOT_CONVERGED = 2  #: the iteration limit was reached
+    SINGULAR = 3  #: the bordered matrix is singular or the step is not finite
+
+
+class Lens(eqx.Module):
+    """The continued leaf of the parameter pytree: a key, or a path of keys into nested dicts."""
+
+    path: tuple = eqx.field(static=True)
+
+    def get(self, p):
+        for key in self.path:
+            p = p[key]
+        return p
+
+    def set(self, p, value):
+        def put(tree, keys):
+            out = dict(tree)
+            out[keys[0]] = value if len(keys) == 1 else put(tree[keys[0]], keys[1:])
+            return out
+
+        return put(p, self.path)
+
+    @property
+    def name(self) -> str:
+        return ".".join(str(k) for k in self.path)
+
+
+class Point(eqx.Module):
+    """A corrected point: u, residual norm, G_u, tangent, status, and the k strides' data."""
+
+    u: jax.Array
+    residual: jax.Array
+    J: jax.Array
+    tangent: jax.Array
+    iterations: jax.Array
+    status: jax.Array
+    stride_status: jax.Array
+    states: jax.Array  # (kmax, n) post-impact states x_0 … x_{k-1}; NaN beyond k
+    times: jax.Array  # (kmax,) step times; NaN beyond k
+
+
+def iterate(system, x, p, k, integ, kmax: int):
+    """k strides from x with a traced k; returns (x_k, first failure, states, times)."""
+    n = x.shape[0]
+    states0 = jnp.full((kmax, n), jnp.nan).at[0].set(x)
+    times0 = jnp.full((kmax,), jnp.nan)
+
+    def body(i, c):
+        x, status, states, times = c
+        s = stride(system, x, p, integ)
+        ok = status == StrideStatus.STRIKE
+        status = jnp.where(ok, s.status, status)
+        x_next = jnp.where(ok, s.x_plus, x)
+        times = times.at[i].set(jnp.where(ok, s.time, jnp.nan))
+        j = jnp.minimum(i + 1, kmax - 1)
+        states = states.at[j].set(jnp.where(i + 1 < k, x_next, states[j]))
+        return x_next, status, states, times
+
+    init = (x, jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32), states0, times0)
+    return jax.lax.fori_loop(0, k, body, init)
+
+
+def _evaluate(system, section, lens, integ, kmax, u, p, k):
+    def G(u):
+        z, lam = u[:-1], u[-1]
+        pl = lens.set(p, lam)
+        x0 = section.lift(z, pl)
+        x_end, status, states, times = iterate(system, x0, pl, k, integ, kmax)
+        R = section.chart(x_end, pl) - z
+        return R, (R, status, states, times)
+
+    J, (R, status, states, times) = jax.jacfwd(G, has_aux=True)(u)
+    return R, J, status, states, times
+
+
+def _tangent(J, t_ref, w):
+    m1 = J.shape[1]
+    A = jnp.vstack([J, (w * t_ref)[None, :]])
+    t = jnp.linalg.solve(A, jnp.zeros(m1).at[-1].set(1.0))
+    return t / jnp.sqrt(jnp.sum(w * t * t))
+
+
+@eqx.filter_jit
+def correct(system, section, lens, integ, kmax, u_pred, c, t_ref, w, p, k, tol, max_iter):
+    """Bordered Newton from ``u_pred`` with constraint row ``c``; see the module docstring.
+
+    ``max_iter = 0`` evaluates at ``u_pred`` only. Every argument but the model
+    structure (system, section, lens, integrator, kmax) is traced.
+    """
+    scale = lambda u: 1.0 + jnp.max(jnp.abs(u[:-1]))  # noqa: E731
+
+    def ev(u):
+        R, J, st, states, times = _evaluate(system, section, lens, integ, kmax, u, p, k)
+        rn = jnp.linalg.norm(R)
+        ok = (st == StrideStatus.STRIKE) & jnp.isfinite(rn) & jnp.all(jnp.isfinite(J))
+        return R, J, st, states, times, rn, ok
+
+    R, J, st, states, times, rn, ok = ev(u_pred)
+    status0 = jnp.where(
+        ~ok, CorrectorStatus.STRIDE_FAILED, jnp.where(rn <= tol * scale(u_pred), CorrectorStatus.CONVERGED, -1)
+    )
+    status0 = jnp.where((status0 < 0) & (max_iter <= 0), CorrectorStatus.NOT_CONVERGED, status0)
+
+    def cond(carry):
+        return carry[-1] < 0
+
+    def body(carry):
+        u, R, J, st, states, times, rn, dn_prev, it, _ = carry
+        A = jnp.vstack([J, c[None, :]])
+        b = jnp.concatenate([R, jnp.atleast_1d(jnp.dot(c, u - u_pred))])
+        du = jnp.linalg.solve(A, -b)
+        finite = jnp.all(jnp.isfinite(du))
+        dn = jnp.where(finite, jnp.linalg.norm(du), jnp.inf)
+        u_new = jnp.where(finite, u + du, u)
+        R, J, st, states, times, rn, ok = ev(u_new)
+        it = it + 1
+        status = jnp.where(
+            ~finite,
+            CorrectorStatus.SINGULAR,
+            jnp.where(
+                ~ok,
+                CorrectorStatus.STRIDE_FAILED,
+                jnp.where(
+                    # G carries the integrator's noise: once Newton stops contracting (|du| no longer halves)
+                    # with the residual within 100 tol, the iterate sits on the noise floor: converged
+                    (rn <= tol * scale(u_new)) | ((dn > 0.5 * dn_prev) & (rn <= 1e2 * tol * scale(u_new))),
+                    CorrectorStatus.CONVERGED,
+                    jnp.where(it >= max_iter, CorrectorStatus.NOT_CONVERGED, -1),
+                ),
+            ),
+        )
+        return u_new, R, J, st, states, times, rn, dn, it, status.astype(jnp.int32)
+
+    init = (u_pred, R, J, st, states, times, rn, jnp.asarray(jnp.inf), jnp.asarray(0), status0.astype(jnp.int32))
+    u, R, J, st, states, times, rn, _, it, status = jax.lax.while_loop(cond, body, init)
+    t = _tangent(J, t_ref, w)
+    return Point(u, rn, J, t, it, status, st, states, times)

@@ -1,0 +1,1 @@
+"""Results as files: branches (CSV/Parquet)."""
