@@ -8,20 +8,30 @@ to disable it.
 import os
 from pathlib import Path
 
-import jax
+# Equinox runtime checks as NaNs, not host callbacks: callbacks make compiled kernels
+# impossible to cache on disk, and every numerical failure is a status in our results.
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
 
-def _enable_cache() -> None:
+def cache_dir() -> Path | None:
+    """Where compiled and exported kernels are kept (None when disabled)."""
     where = os.environ.get("GAITCYCLE_CACHE", str(Path.home() / ".cache" / "gaitcycle" / "jax"))
-    if where.lower() == "off":
+    return None if where.lower() == "off" else Path(where)
+
+
+def _enable_cache() -> None:
+    where = cache_dir()
+    if where is None:
         return
     try:
         Path(where).mkdir(parents=True, exist_ok=True)
     except OSError:  # read-only home: run without the cache rather than fail
         return
-    jax.config.update("jax_compilation_cache_dir", where)
+    jax.config.update("jax_compilation_cache_dir", str(where))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 

@@ -16,14 +16,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..models.base import Model
-from .newton import Newton, NewtonStatus, newton_kernel
+from .._kernels import disk_jit
+from .newton import Newton, NewtonStatus, _Eval, newton_kernel
 
 __all__ = ["Gait", "GaitNotFound", "find_gait", "multipliers"]
 
@@ -102,9 +102,16 @@ def multipliers(J_z, J_full):
     return nontrivial, trivial
 
 
-@eqx.filter_jit
+def _flat_kernel(system, section, k, integ, opts, z0, p):
+    z, ev, it, status, last = newton_kernel(system, section, z0, p, k, integ, opts)
+    return z, ev.R, ev.J_z, ev.J_full, ev.x, ev.times, ev.status, it, status, last
+
+
 def _solve(system, section, z0, p, k, integ, opts):
-    return newton_kernel(system, section, z0, p, k, integ, opts)
+    z, R, J_z, J_full, x, times, st, it, status, last = disk_jit(
+        _flat_kernel, (system, section, k, integ, opts), (z0, p)
+    )
+    return z, _Eval(R, J_z, J_full, x, times, st), it, status, last
 
 
 _REASONS = {

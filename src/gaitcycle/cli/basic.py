@@ -1,0 +1,198 @@
+"""Core commands: ``models``, ``cycle``, ``gaits``, ``simulate``."""
+
+from __future__ import annotations
+
+import csv
+from typing import Annotated, Optional
+
+import typer
+
+from .common import CliError, cli_errors, emit_json, parse_sets, parse_vector
+
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object instead of text.")]
+SetOpt = Annotated[
+    Optional[list[str]],
+    typer.Option("--set", help="Parameter NAME=VALUE; angles accept a 'deg' suffix (slope=2.87deg). Repeatable."),
+]
+
+
+def _model(name: str):
+    from ..models import get_model
+
+    try:
+        return get_model(name)
+    except ValueError as e:
+        raise CliError(str(e), "run `gaitcycle models` to list them") from None
+
+
+def _gait_text(g, model) -> str:
+    lines = [f"{model.title}: period-{g.k} gait ({'stable' if g.stable else 'unstable'})"]
+    lines.append("  params:  " + ", ".join(f"{k}={v:.10g}" for k, v in g.params.items()))
+    lines.append("  state:   " + ", ".join(f"{n}={v:+.10f}" for n, v in zip(model.state_names, g.state)))
+    lines.append(f"  period:  {g.period:.8f}" + (f"  (steps {', '.join(f'{t:.8f}' for t in g.step_times)})" if g.k > 1 else ""))
+    fmt = lambda v: f"{v.real:+.6f}{v.imag:+.6f}i" if abs(v.imag) > 0 else f"{v.real:+.6f}"  # noqa: E731
+    lines.append("  multipliers: " + ", ".join(fmt(v) for v in g.multipliers) + f"   |max| = {max(abs(g.multipliers)):.6f}")
+    lines.append("  trivial (zero by the reset's rank): " + ", ".join(f"{abs(v):.1e}" for v in g.trivial_multipliers))
+    lines.append(f"  residual {g.residual:.2e} after {g.iterations} Newton steps")
+    return "\n".join(lines)
+
+
+def models_cmd(json: JsonOpt = False):
+    """List the models, their parameters (units, defaults, valid ranges) and catalogued gaits."""
+    from ..models import list_models
+
+    out = []
+    for m in list_models():
+        out.append(
+            {
+                "name": m.name,
+                "title": m.title,
+                "citation": m.citation,
+                "state": list(m.state_names),
+                "params": [
+                    {"name": p.name, "default": p.default, "unit": p.unit, "range": p.range_text, "doc": p.doc}
+                    for p in m.params
+                ],
+                "gaits": {k: {"k": e.k, "doc": e.doc} for k, e in m.gaits.items()},
+            }
+        )
+    if json:
+        emit_json(out)
+        return
+    for m in out:
+        print(f"{m['name']}: {m['title']}")
+        print(f"  state: ({', '.join(m['state'])})")
+        for p in m["params"]:
+            print(f"  {p['name']:<12} = {p['default']:<8g} {p['unit']:<6} {p['range']:<16} {p['doc']}")
+        for k, e in m["gaits"].items():
+            print(f"  gait {k} (period {e['k']}): {e['doc']}")
+        print()
+
+
+@cli_errors
+def cycle_cmd(
+    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    set_: SetOpt = None,
+    guess: Annotated[Optional[str], typer.Option(help="Full-state guess V1,V2,... in the model's coordinates.")] = None,
+    gait: Annotated[Optional[str], typer.Option(help="Catalogued gait to find (default: the model's first).")] = None,
+    period: Annotated[Optional[int], typer.Option("--period", help="Period k in strides (default 1).")] = None,
+    max_iter: Annotated[int, typer.Option("--max-iter", help="Newton iteration limit.")] = 30,
+    tol: Annotated[float, typer.Option("--tol", help="Newton residual tolerance.")] = 1e-10,
+    json: JsonOpt = False,
+):
+    """Find a gait (a fixed point of the k-stride map) by damped Newton, with its multipliers."""
+    from ..cycles.gait import find_gait
+    from ..cycles.newton import Newton
+
+    m = _model(model)
+    params = parse_sets(m, set_)
+    if period is not None and period < 1:
+        raise CliError(f"--period must be ≥ 1, got {period}", "e.g. --period 2 for an asymmetric gait")
+    x0 = None
+    if guess is not None:
+        if gait is not None:
+            raise CliError("give either --guess or --gait, not both")
+        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
+    if max_iter < 1 or not tol > 0:
+        raise CliError(f"--max-iter must be ≥ 1 and --tol > 0, got {max_iter} and {tol}", "e.g. --max-iter 30 --tol 1e-10")
+    g = find_gait(m, x0, params=params, gait=gait, k=period, newton=Newton(tol=tol, max_iter=max_iter))
+    if json:
+        emit_json({"model": m.name, **g.to_dict()})
+    else:
+        print(_gait_text(g, m))
+
+
+@cli_errors
+def gaits_cmd(
+    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    set_: SetOpt = None,
+    json: JsonOpt = False,
+):
+    """Find every catalogued gait of a model (the main job: `gaitcycle gaits simplest`)."""
+    from ..cycles.gait import GaitNotFound, find_gait
+
+    m = _model(model)
+    params = parse_sets(m, set_)
+    results = {}
+    for name in m.gaits:
+        try:
+            results[name] = find_gait(m, params=params, gait=name)
+        except GaitNotFound as e:
+            results[name] = e
+    if json:
+        emit_json(
+            {
+                "model": m.name,
+                "gaits": {
+                    k: ({"found": True, **v.to_dict()} if not isinstance(v, Exception) else {"found": False, "reason": v.reason})
+                    for k, v in results.items()
+                },
+            }
+        )
+        return
+    for name, g in results.items():
+        print(f"[{name}]")
+        print(_gait_text(g, m) if not isinstance(g, Exception) else f"  not found: {g.reason}")
+        print()
+
+
+@cli_errors
+def simulate_cmd(
+    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    steps: Annotated[int, typer.Option("--steps", help="Number of strides to walk.")] = 10,
+    x0: Annotated[Optional[str], typer.Option("--x0", help="Post-impact start state V1,V2,... (default: the model's first gait guess).")] = None,
+    set_: SetOpt = None,
+    out: Annotated[Optional[str], typer.Option("--out", help="Write the dense trajectory to this CSV file.")] = None,
+    json: JsonOpt = False,
+):
+    """Walk N strides; report strike times and whether and when the walker fell."""
+    import numpy as np
+
+    from ..maps.simulate import simulate
+
+    m = _model(model)
+    if steps < 1:
+        raise CliError(f"--steps must be ≥ 1, got {steps}", "e.g. --steps 20")
+    p = m.make_params(parse_sets(m, set_))
+    if x0 is None:
+        if not m.gaits:
+            raise CliError(f"model {m.name!r} has no catalogued gait", "give --x0")
+        start = np.asarray(m.guess(next(iter(m.gaits)), p))
+    else:
+        start = np.asarray(parse_vector(x0, len(m.state_names), what="--x0", names=m.state_names))
+    walk = simulate(m.system, start, p, steps, fall_text=m.fall_text)
+    if out:
+        try:
+            with open(out, "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(["t", "stride", *m.state_names])
+                for t, i, x in zip(walk.t, walk.stride_index, walk.x):
+                    w.writerow([f"{t:.12g}", int(i), *(f"{v:.12g}" for v in x)])
+        except OSError as e:
+            raise CliError(f"cannot write {out}: {e.strerror}", "check the path") from None
+    result = {
+        "model": m.name,
+        "params": {k: float(v) for k, v in p.items()},
+        "steps_completed": walk.steps,
+        "strike_times": [float(t) for t in walk.strike_times],
+        "fell": walk.fell,
+        "fell_at_stride": walk.fell_at,
+        "reason": walk.reason,
+        "final_state": [float(v) for v in walk.post_impact[-1]],
+    }
+    if json:
+        emit_json(result)
+        return
+    print(f"{m.title}: {walk.steps} of {steps} strides completed")
+    for i, t in enumerate(walk.strike_times):
+        print(f"  strike {i + 1:>3}: t = {t:.8f}")
+    print(f"  {'FELL: ' if walk.fell else ''}{walk.reason}")
+    if out:
+        print(f"  trajectory written to {out}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("models")(models_cmd)
+    app.command("cycle")(cycle_cmd)
+    app.command("gaits")(gaits_cmd)
+    app.command("simulate")(simulate_cmd)

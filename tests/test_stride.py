@@ -1,0 +1,122 @@
+"""Stride map properties: energy between impacts, Jacobians, jit/vmap, determinism, tolerances."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gaitcycle as gc
+
+M = gc.models.simplest
+P = M.make_params({"slope": 0.009})
+X_LONG = M.section.lift(jnp.array([0.2003109005, -0.1998324730]), P)
+X_SHORT = M.section.lift(jnp.array([0.1939373698, -0.2038669274]), P)
+
+
+@pytest.fixture(scope="module")
+def jstride():
+    return jax.jit(lambda x, p: gc.stride(M.system, x, p))
+
+
+def test_stance_energy_conserved_between_impacts():
+    # the stance equation θ̈ = sin(θ − γ) conserves E = θ̇²/2 + cos(θ − γ)
+    walk = gc.simulate(M.system, X_LONG, P, 2)
+    E = 0.5 * walk.x[:, 1] ** 2 + np.cos(walk.x[:, 0] - 0.009)
+    for i in range(2):
+        Ei = E[walk.stride_index == i]
+        assert np.ptp(Ei) < 1e-9 * np.abs(Ei).max()
+    # the impact removes energy: cos 2θ < 1 scales θ̇
+    assert E[walk.stride_index == 1][0] < E[walk.stride_index == 0][-1]
+
+
+def test_rimless_energy_conserved_between_impacts():
+    m = gc.models.rimless
+    p = m.make_params()
+    walk = gc.simulate(m.system, m.guess("steady", p), p, 3)
+    E = 0.5 * walk.x[:, 1] ** 2 + 9.81 * np.cos(walk.x[:, 0])
+    for i in range(3):
+        assert np.ptp(E[walk.stride_index == i]) < 1e-8
+
+
+@pytest.mark.parametrize("x0", [X_LONG, X_SHORT], ids=["long", "short"])
+def test_ad_jacobian_matches_saltation_formula(x0):
+    _, J = gc.stride_jacobian(M.system, x0, P)
+    S = gc.saltation_jacobian(M.system, x0, P, gc.Integrator(rtol=1e-12, atol=1e-14))
+    np.testing.assert_allclose(J, S, atol=2e-6 * np.abs(S).max())
+
+
+def test_ad_jacobian_matches_central_differences(jstride):
+    _, J = gc.stride_jacobian(M.system, X_LONG, P)
+    h = 1e-5
+    cols = []
+    for e in np.eye(4):
+        up = jstride(X_LONG + h * e, P).x_plus
+        dn = jstride(X_LONG - h * e, P).x_plus
+        cols.append((up - dn) / (2 * h))
+    # truncation O(h²·P''') plus roundoff O(tol/h) ≈ 1e-5 relative
+    np.testing.assert_allclose(J, np.column_stack(cols), atol=5e-5 * np.abs(J).max())
+
+
+def test_parameter_derivative_through_event_matches_central_differences(jstride):
+    d = jax.jacfwd(lambda g: gc.stride(M.system, X_LONG, {"slope": g}).x_plus)(P["slope"])
+    h = 1e-6
+    fd = (jstride(X_LONG, {"slope": P["slope"] + h}).x_plus - jstride(X_LONG, {"slope": P["slope"] - h}).x_plus) / (2 * h)
+    np.testing.assert_allclose(d, fd, atol=1e-4 * np.abs(d).max())
+
+
+def test_jit_vmap_and_plain_agree(jstride):
+    xs = jnp.stack([X_LONG, X_SHORT, X_LONG * 1.01])
+    batched = jax.vmap(lambda x: gc.stride(M.system, x, P))(xs)
+    for i in range(3):
+        single = jstride(xs[i], P)
+        np.testing.assert_allclose(batched.x_plus[i], single.x_plus, rtol=1e-12, atol=1e-14)
+        assert batched.time[i] == pytest.approx(float(single.time), rel=1e-12)
+    plain = gc.stride(M.system, X_LONG, P)
+    np.testing.assert_allclose(plain.x_plus, batched.x_plus[0], rtol=1e-12)
+
+
+def test_vmap_over_parameters(jstride):
+    slopes = jnp.array([0.008, 0.009, 0.010])
+    out = jax.vmap(lambda g: gc.stride(M.system, X_LONG, {"slope": g}))(slopes)
+    for i, g in enumerate(slopes):
+        np.testing.assert_allclose(out.x_plus[i], jstride(X_LONG, {"slope": g}).x_plus, rtol=1e-12)
+
+
+def test_deterministic(jstride):
+    a, b = jstride(X_LONG, P), jstride(X_LONG, P)
+    assert np.array_equal(np.asarray(a.x_plus), np.asarray(b.x_plus)) and float(a.time) == float(b.time)
+
+
+def test_a_falling_state_in_a_batch_does_not_spoil_the_others():
+    falling = M.section.lift(jnp.array([0.2, 0.3]), P)  # moving backwards: falls
+    out = jax.vmap(lambda x: gc.stride(M.system, x, P))(jnp.stack([X_LONG, falling]))
+    assert list(np.asarray(out.status)) == [gc.StrideStatus.STRIKE, gc.StrideStatus.FELL]
+    assert np.all(np.isfinite(np.asarray(out.x_plus[0]))) and np.all(np.isnan(np.asarray(out.x_plus[1])))
+
+
+def test_simulation_reports_a_fall():
+    falling = M.section.lift(jnp.array([0.2, 0.3]), P)
+    walk = gc.simulate(M.system, falling, P, 5, fall_text=M.fall_text)
+    assert walk.fell and walk.fell_at == 0 and walk.steps == 0
+    assert "fell" in walk.reason
+    assert abs(abs(walk.x[-1, 0] - 0.009) - np.pi / 2) < 1e-8  # ended on the fall surface
+
+
+def test_simulation_walks_the_gait():
+    g = gc.find_gait(M, gait="long", params={"slope": 0.009})
+    walk = gc.simulate(M.system, g.state, P, 4)
+    assert not walk.fell and walk.steps == 4
+    np.testing.assert_allclose(np.diff(np.r_[0, walk.strike_times]), g.period, rtol=1e-8)
+    np.testing.assert_allclose(walk.post_impact[-1], g.state, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_tolerance_study_state_and_multipliers_converge():
+    errs_z, errs_mu = [], []
+    ref = gc.find_gait(M, gait="long", params={"slope": 0.009}, integrator=gc.Integrator(rtol=1e-13, atol=1e-15))
+    for rtol in (1e-7, 1e-9, 1e-11):
+        g = gc.find_gait(M, gait="long", params={"slope": 0.009}, integrator=gc.Integrator(rtol=rtol, atol=rtol * 1e-2))
+        errs_z.append(np.abs(g.state - ref.state).max())
+        errs_mu.append(np.abs(g.multipliers - ref.multipliers).max())
+    assert errs_z[0] > errs_z[1] > errs_z[2] and errs_z[2] < 1e-10
+    assert errs_mu[0] > errs_mu[2] and errs_mu[2] < 1e-7
