@@ -1,0 +1,1 @@
+"""The papers' methods on top of the engine: perturbation theory, reductions, constraints."""
