@@ -96,3 +96,15 @@ def test_bad_arguments_raise_value_errors():
         gc.find_gait(m, [0.2, -0.2], params={"slope": GAMMA})
     with pytest.raises(ValueError, match="integer"):
         gc.find_gait(m, gait="long", params={"slope": GAMMA}, k=0)
+
+
+def test_garcia_value_is_a_forward_difference_with_h_1e_5(scipy_gaits):
+    from oracles import simplest_lift, simplest_stride
+
+    z0 = scipy_gaits["long"][0]
+    f0 = simplest_stride(simplest_lift(z0), GAMMA)[0][:2]
+    h = 1e-5
+    J = np.column_stack([(simplest_stride(simplest_lift(z0 + h * e), GAMMA)[0][:2] - f0) / h for e in np.eye(2)])
+    mu = np.linalg.eigvals(J)
+    mu = mu[np.argmax(mu.imag)]
+    assert abs(mu - GARCIA_CODE_LONG) < 2e-5
