@@ -218,7 +218,7 @@ def test_stride_jacobian_and_saltation_agree_with_central_differences(model, gai
         [(oracle.stride(x + h * e, PSI, c)[0] - oracle.stride(x - h * e, PSI, c)[0]) / (2 * h) for e in np.eye(4)]
     )
     np.testing.assert_allclose(np.asarray(J_ad), J_fd, rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(np.asarray(J_salt), np.asarray(J_ad), rtol=1e-7, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(J_salt), np.asarray(J_ad), rtol=1e-6, atol=1e-7)  # two integrations at rtol 1e-10
 
 
 @pytest.mark.slow
