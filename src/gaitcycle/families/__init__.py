@@ -3,6 +3,7 @@
 from .branch import Branch, SpecialPoint
 from .continuation import continuation, multipliers_of
 from .kernel import Lens
+from .orbit import OrbitDiagram, orbit_diagram
 from .problem import ContinuationOptions, GaitProblem, Natural, PseudoArclength
 from .switching import cascade, switch_branch
 
@@ -12,10 +13,12 @@ __all__ = [
     "GaitProblem",
     "Lens",
     "Natural",
+    "OrbitDiagram",
     "PseudoArclength",
     "SpecialPoint",
     "cascade",
     "continuation",
     "multipliers_of",
+    "orbit_diagram",
     "switch_branch",
 ]

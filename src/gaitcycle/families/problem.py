@@ -118,7 +118,7 @@ class ContinuationOptions:
     p_max: float = math.inf
     ds: float = 1e-3
     ds_min: float = 1e-8
-    ds_max: float = 2e-2
+    ds_max: float = 5e-3
     max_points: int = 300
     tol: float = 1e-10
     max_iter: int = 10

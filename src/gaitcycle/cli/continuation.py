@@ -1,0 +1,253 @@
+"""``continue`` (branches, bifurcations, period-doubling cascades) and ``orbit-diagram``."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from .common import CliError, cli_errors, console, emit_json, parse_number, parse_sets, parse_vector
+
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object instead of text.")]
+SetOpt = Annotated[
+    Optional[list[str]],
+    typer.Option("--set", help="Parameter NAME=VALUE; angles accept a 'deg' suffix (slope=2.87deg). Repeatable."),
+]
+
+
+def _model(name: str):
+    from ..models import get_model
+
+    try:
+        return get_model(name)
+    except ValueError as e:
+        raise CliError(str(e), "run `gaitcycle models` to list them") from None
+
+
+def _param(model, name: str):
+    try:
+        return model.param(name)
+    except ValueError as e:
+        raise CliError(str(e), "see `gaitcycle models`") from None
+
+
+class _Bar:
+    """A rich progress bar on stderr over the parameter interval; silent when stderr is not a terminal."""
+
+    def __init__(self, lo: float, hi: float, what: str):
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        con = console()
+        self.lo, self.span = lo, max(abs(hi - lo), 1e-300)
+        self.progress = Progress(
+            TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
+            console=con, transient=True, disable=not con.is_terminal,
+        )
+        self.task = self.progress.add_task(what, total=1.0, info="")
+
+    def __enter__(self):
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.progress.__exit__(*exc)
+
+    def branch(self, level: int, n: int, lam: float):
+        frac = min(abs(lam - self.lo) / self.span, 1.0)
+        self.progress.update(self.task, completed=frac, info=f"level {level}  {n} points  λ = {lam:.8g}")
+
+    def count(self, done: int, total: int):
+        self.progress.update(self.task, completed=done / max(total, 1), info=f"{done}/{total} values")
+
+
+def _branch_text(br) -> str:
+    lines = [f"period-{br.k} branch in {br.param_name}: {len(br)} points, {br.param.min():.8g} .. {br.param.max():.8g}"]
+    if br.origin.get("from"):
+        lines[0] += f"  (switched at the {br.origin['from']} at {br.origin['param']:.10g})"
+    n_st = int(br.stable.sum())
+    lines.append(f"  stable at {n_st} of {len(br)} points; stop: {br.stop_reason}")
+    for sp in br.special_points:
+        lo, hi = sp.bracket
+        mu = ", ".join(f"{v.real:+.6f}{v.imag:+.6f}i" if abs(v.imag) > 0 else f"{v.real:+.6f}" for v in sp.multipliers)
+        lines.append(f"  {sp.kind:<16} {br.param_name} = {sp.param:.12g}  bracket [{lo:.12g}, {hi:.12g}]  μ: {mu}")
+    return "\n".join(lines)
+
+
+def _out_path(out: Path, k: int, level: int) -> Path:
+    return out if level == 0 else out.with_name(f"{out.stem}.k{k}{out.suffix}")
+
+
+@cli_errors
+def continue_cmd(
+    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    param: Annotated[str, typer.Option("--param", help="Parameter to continue in.")],
+    to: Annotated[str, typer.Option("--to", help="End value of the parameter (sets the direction).")],
+    from_: Annotated[Optional[str], typer.Option("--from", help="Start value (default: --set value or the model default).")] = None,
+    set_: SetOpt = None,
+    guess: Annotated[Optional[str], typer.Option(help="Full-state guess V1,V2,... at the start value.")] = None,
+    gait: Annotated[Optional[str], typer.Option(help="Catalogued gait to start from (default: the model's first).")] = None,
+    period: Annotated[Optional[int], typer.Option("--period", help="Period k in strides.")] = None,
+    ds: Annotated[float, typer.Option(help="First step (θ-norm for arclength, parameter units for natural).")] = 1e-3,
+    ds_max: Annotated[float, typer.Option(help="Largest step.")] = 1e-3,
+    max_points: Annotated[int, typer.Option(help="Point budget per branch.")] = 300,
+    natural: Annotated[bool, typer.Option("--natural", help="Natural-parameter continuation (stops at folds).")] = False,
+    cascade: Annotated[int, typer.Option(help="Follow this many period doublings by branch switching.")] = 0,
+    out: Annotated[Optional[Path], typer.Option(help="Write the branch to .csv or .parquet (cascade: NAME.k2.csv, ...).")] = None,
+    plot: Annotated[Optional[Path], typer.Option(help="Write a figure (state against parameter, multipliers).")] = None,
+    json: JsonOpt = False,
+):
+    """Continue a gait in a parameter; detect and locate folds, period doublings, Neimark-Sacker points and falls."""
+    from ..families import ContinuationOptions, GaitProblem, Natural, PseudoArclength
+    from ..families import cascade as run_cascade
+    from ..families import continuation
+
+    m = _model(model)
+    p_info = _param(m, param)
+    sets = parse_sets(m, set_)
+    end = parse_number(to, what="--to", angle_ok=p_info.angle)
+    if from_ is not None:
+        sets[param] = parse_number(from_, what="--from", angle_ok=p_info.angle)
+    start_value = sets.get(param, p_info.default)
+    if end == start_value:
+        raise CliError(f"--to {end:g} equals the start value", "give --from or --to a different value")
+    if cascade < 0:
+        raise CliError(f"--cascade must be >= 0, got {cascade}", "e.g. --cascade 4")
+    if natural and cascade:
+        raise CliError("--cascade needs pseudo-arclength continuation", "drop --natural")
+    up = end > start_value
+    try:
+        opts = ContinuationOptions(
+            p_min=-math.inf if up else end,
+            p_max=end if up else math.inf,
+            ds=abs(ds) if up else -abs(ds),
+            ds_max=max(ds_max, abs(ds)),
+            max_points=max_points,
+        )
+    except ValueError as e:
+        raise CliError(str(e), "check --ds, --ds-max and --max-points") from None
+    x0 = None
+    if guess is not None:
+        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
+    prob = GaitProblem(m, param, params=sets, start=x0, gait=gait if x0 is None else None, k=period)
+    alg = Natural() if natural else PseudoArclength()
+    with _Bar(start_value, end, f"continuing {param}") as bar:
+        if cascade:
+            branches = run_cascade(prob, alg, opts, depth=cascade, progress=bar.branch)
+        else:
+            branches = [continuation(prob, alg, opts, progress=lambda n, lam: bar.branch(0, n, lam))]
+    if out is not None:
+        for level, br in enumerate(branches):
+            try:
+                br.save(_out_path(out, br.k, level))
+            except OSError as e:
+                raise CliError(f"cannot write {out}: {e.strerror}", "check the directory exists and is writable") from None
+    if plot is not None:
+        _plot_branches(branches, plot, m)
+    if json:
+        first = branches[0].to_dict()
+        if len(branches) > 1:
+            first["branches"] = [b.to_dict() for b in branches[1:]]
+        emit_json(first)
+        return
+    for br in branches:
+        print(_branch_text(br))
+
+
+def _plot_branches(branches, path: Path, model, od=None) -> None:
+    from ..plot.branch import figure, plot_branch, plot_multipliers, plot_orbit_diagram, save
+
+    fig, axs = figure(ncols=2)
+    if od is not None:
+        plot_orbit_diagram(od, coord=0, ax=axs[0, 0])
+    plot_branch(list(branches), coord=0, ax=axs[0, 0])
+    axs[0, 0].legend(fontsize=8)
+    axs[0, 0].set_title(f"{model.title}: solid stable, dashed unstable", fontsize=9)
+    plot_multipliers(branches[0], ax=axs[0, 1])
+    axs[0, 1].set_title(f"multipliers along the period-{branches[0].k} branch", fontsize=9)
+    try:
+        save(fig, path)
+    except (OSError, ValueError) as e:
+        raise CliError(f"cannot write the figure {path}: {e}", "use a .png, .pdf or .svg path in an existing directory") from None
+
+
+@cli_errors
+def orbit_cmd(
+    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    param: Annotated[str, typer.Option("--param", help="Parameter on the grid.")],
+    range_: Annotated[tuple[str, str], typer.Option("--range", help="LO HI of the grid.")],
+    n: Annotated[int, typer.Option("--n", help="Number of grid values.")] = 100,
+    set_: SetOpt = None,
+    guess: Annotated[Optional[str], typer.Option(help="Full-state start V1,V2,... (default: the catalogued gait at LO).")] = None,
+    transient: Annotated[int, typer.Option(help="Strides dropped at each value.")] = 300,
+    keep: Annotated[int, typer.Option(help="Post-impact states kept at each value.")] = 32,
+    follow: Annotated[bool, typer.Option("--follow/--no-follow", help="Start each value from the previous value's final state.")] = True,
+    out: Annotated[Optional[Path], typer.Option(help="Write the diagram (.csv long table or .npz).")] = None,
+    plot: Annotated[Optional[Path], typer.Option(help="Write a figure.")] = None,
+    json: JsonOpt = False,
+):
+    """Brute-force orbit diagram: iterate the stride map over a parameter grid, keep the last states."""
+    import numpy as np
+
+    from ..families import orbit_diagram
+
+    m = _model(model)
+    p_info = _param(m, param)
+    sets = parse_sets(m, set_)
+    lo = parse_number(range_[0], what="--range LO", angle_ok=p_info.angle)
+    hi = parse_number(range_[1], what="--range HI", angle_ok=p_info.angle)
+    if not lo < hi:
+        raise CliError(f"--range needs LO < HI, got {lo:g} {hi:g}", "e.g. --range 0.014 0.0195")
+    if n < 2 or keep < 1 or transient < 0:
+        raise CliError(f"need --n >= 2, --keep >= 1, --transient >= 0; got {n}, {keep}, {transient}", "e.g. --n 100 --keep 32")
+    for v in (lo, hi):
+        try:
+            p_info.check(v)
+        except ValueError as e:
+            raise CliError(str(e), "see `gaitcycle models` for valid ranges") from None
+    x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names) if guess else None
+    values = np.linspace(lo, hi, n)
+    with _Bar(0.0, 1.0, "orbit diagram") as bar:
+        od = orbit_diagram(
+            m, param, values, params={**sets, param: lo}, start=x0, n_transient=transient, n_keep=keep,
+            follow=follow, progress=bar.count,
+        )
+    if out is not None:
+        try:
+            od.save(str(out))
+        except OSError as e:
+            raise CliError(f"cannot write {out}: {e.strerror}", "check the directory exists and is writable") from None
+    if plot is not None:
+        from ..plot.branch import figure, plot_orbit_diagram, save
+
+        fig, axs = figure()
+        plot_orbit_diagram(od, ax=axs[0, 0])
+        axs[0, 0].set_title(f"{m.title}: orbit diagram ({transient} strides dropped, {keep} kept)", fontsize=9)
+        save(fig, plot)
+    periods = od.periods()
+    loss = od.loss_of_gait()
+    if json:
+        emit_json(
+            {
+                "model": m.name,
+                "param_name": param,
+                "values": od.values.tolist(),
+                "periods": periods.tolist(),
+                "fell": od.fell.tolist(),
+                "fell_at": od.fell_at.tolist(),
+                "states": np.where(np.isfinite(od.states), od.states, None).tolist(),
+                "loss_of_gait": list(loss) if loss else None,
+            }
+        )
+        return
+    print(f"{m.title}: orbit diagram over {param} in [{lo:g}, {hi:g}], {n} values")
+    for v, per, f in zip(od.values, periods, od.fell):
+        print(f"  {param} = {v:.8g}: " + ("fell" if f else (f"period {per}" if per > 0 else "no period <= keep/2 (chaotic or slow)")))
+    if loss:
+        print(f"  the walker falls from {loss[1]:.8g} on (last walking value {loss[0]:.8g})")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("continue")(continue_cmd)
+    app.command("orbit-diagram")(orbit_cmd)
