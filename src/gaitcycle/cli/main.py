@@ -10,7 +10,7 @@ import importlib
 
 import typer
 
-COMMAND_MODULES = ("gaitcycle.cli.basic",)
+COMMAND_MODULES = ("gaitcycle.cli.basic", "gaitcycle.cli.continuation")
 
 app = typer.Typer(
     name="gaitcycle",
