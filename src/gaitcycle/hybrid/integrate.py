@@ -113,7 +113,12 @@ def flow_to_guard(system: HybridSystem, x0, p, integ: Integrator, dense: int = 0
     ``samples = (ts, xs, valid)`` holds n equally spaced points of each phase, with
     shapes (phases, n), (phases, n, dim) and (phases,); ``valid`` is False for the
     phases after a failed one, which start from its end state and mean nothing.
+
+    An integrator object that defines its own ``flow_to_guard(system, x0, p, dense)``
+    method (another stepper with the same contract) is used instead of diffrax.
     """
+    if hasattr(integ, "flow_to_guard"):
+        return integ.flow_to_guard(system, x0, p, dense)
     t = jnp.asarray(0.0, dtype=jnp.result_type(float))
     x = x0
     status = jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32)
