@@ -90,6 +90,11 @@ class Model:
     gaits: Mapping[str, GaitEntry] = field(default_factory=dict)
     check: Callable[[dict], None] | None = None
     fall_text: str = ""
+    geometry: Callable[[Any, dict], dict] | None = None
+    """``geometry(x, params) -> {name: (k, 2) array}``: the walker's links as polylines in
+    world coordinates (x forward, y up) with the stance foot at the origin, including the
+    key ``"swing_foot"`` (a (1, 2) array: where the next stance foot lands). Used by the
+    animation and the report; optional."""
 
     @property
     def state_names(self) -> tuple[str, ...]:

@@ -50,6 +50,18 @@ def fixed_point(p):
     return w, jnp.cos(2.0 * a) ** 2
 
 
+def geometry(x, p, spokes: int | None = None):
+    """Hub and spokes in world coordinates; the stance spoke's foot at the origin."""
+    n = spokes or int(round(float(jnp.pi / p["alpha"])))
+    hub = p["leg_length"] * jnp.stack([jnp.sin(x[0]), jnp.cos(x[0])])
+    angles = x[0] + 2.0 * p["alpha"] * jnp.arange(n)
+    tips = hub - p["leg_length"] * jnp.stack([jnp.sin(angles), jnp.cos(angles)], axis=1)
+    out = {f"spoke{i}": jnp.stack([hub, tips[i]]) for i in range(n)}
+    nxt = hub - p["leg_length"] * jnp.stack([jnp.sin(x[0] - 2.0 * p["alpha"]), jnp.cos(x[0] - 2.0 * p["alpha"])])
+    out.update(hip=hub[None], swing_foot=nxt[None])
+    return out
+
+
 def _check(v):
     if v["slope"] >= v["alpha"]:
         raise ValueError(
@@ -84,4 +96,5 @@ model = Model(
     gaits={"steady": GaitEntry(1, _guess, doc="steady rolling, one spoke per step")},
     check=_check,
     fall_text="the wheel rolled back onto the spoke it started on",
+    geometry=geometry,
 )

@@ -70,6 +70,18 @@ def chart(x, p):
     return x[:2]
 
 
+def geometry(x, p):
+    """Legs of length 1 in world coordinates; the slope frame is rotated by −γ."""
+    theta, phi = x[0], x[2]
+    c, s = jnp.cos(p["slope"]), jnp.sin(p["slope"])
+    rot = lambda v: jnp.stack([c * v[0] + s * v[1], -s * v[0] + c * v[1]])  # noqa: E731
+    hip = rot(jnp.stack([-jnp.sin(theta), jnp.cos(theta)]))
+    foot = hip - rot(jnp.stack([-jnp.sin(theta - phi), jnp.cos(theta - phi)]))
+    zero = jnp.zeros(2)
+    return {"stance_leg": jnp.stack([zero, hip]), "swing_leg": jnp.stack([hip, foot]),
+            "hip": hip[None], "swing_foot": foot[None]}
+
+
 def _asymptotic(Theta0, tau0, Theta1=0.0, c1=0.0):
     alpha = -(1.0 + math.exp(tau0)) / (math.exp(tau0) - 1.0)
 
@@ -128,4 +140,5 @@ model = Model(
     ),
     gaits={"long": _long, "short": _short},
     fall_text="the hip reached the ground (|θ − γ| = π/2)",
+    geometry=geometry,
 )

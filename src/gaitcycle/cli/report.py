@@ -1,0 +1,119 @@
+"""``animate`` and ``report``: a walking GIF, and a self-contained HTML page of a gait."""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated, Optional
+
+import typer
+
+from .basic import JsonOpt, SetOpt, _model
+from .common import CliError, cli_errors, emit_json, parse_sets, parse_vector
+
+GuessOpt = Annotated[Optional[str], typer.Option(help="Full-state guess for Newton (V1,V2,...).")]
+X0Opt = Annotated[Optional[str], typer.Option("--x0", help="Start the walk here, without Newton (may fall).")]
+StepsOpt = Annotated[int, typer.Option("--steps", help="Number of strides to draw.")]
+
+
+def gait_and_walk(m, params: dict, guess, x0, steps: int, gait_name=None):
+    """(gait or None, walk, params pytree, note) for the commands that draw a walker."""
+    from ..cycles.gait import GaitNotFound, find_gait
+    from ..maps.simulate import simulate
+
+    if steps < 1:
+        raise CliError(f"--steps must be ≥ 1, got {steps}", "e.g. --steps 6")
+    if m.geometry is None:
+        raise CliError(f"model {m.name!r} has no geometry to draw", "give the Model a geometry(x, params) function")
+    p = m.make_params(params)
+    n = len(m.state_names)
+    gait, note = None, ""
+    if x0 is not None:
+        start = parse_vector(x0, n, what="--x0", names=m.state_names)
+    else:
+        g0 = parse_vector(guess, n, what="--guess", names=m.state_names) if guess else None
+        try:
+            gait = find_gait(m, g0, params=params, gait=gait_name if g0 is None else None)
+            start = gait.state
+        except GaitNotFound as e:
+            if g0 is None:
+                raise
+            start, note = g0, f"no gait from the guess ({e.reason}); drawing the walk from the guess itself"
+    walk = simulate(m.system, start, p, steps, fall_text=m.fall_text)
+    return gait, walk, p, note
+
+
+@cli_errors
+def animate_cmd(
+    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    out: Annotated[str, typer.Option("--out", help="GIF file to write.")] = "walk.gif",
+    steps: StepsOpt = 6,
+    set_: SetOpt = None,
+    guess: GuessOpt = None,
+    x0: X0Opt = None,
+    gait: Annotated[Optional[str], typer.Option(help="Catalogued gait (default: the model's first).")] = None,
+    fps: Annotated[int, typer.Option(help="Frames per second of model time.")] = 25,
+    json: JsonOpt = False,
+):
+    """Draw the walker on its slope stepping through N strides of a simulated gait (GIF)."""
+    from ..plot.animate import animate_gif
+    from ..plot.frames import walk_frames
+
+    m = _model(model)
+    if fps < 1:
+        raise CliError(f"--fps must be ≥ 1, got {fps}")
+    g, walk, p, note = gait_and_walk(m, parse_sets(m, set_), guess, x0, steps, gait)
+    frames = walk_frames(m, walk, p, fps=fps)
+    try:
+        animate_gif(frames, out, title=m.title, fps=fps)
+    except OSError as e:
+        raise CliError(f"cannot write {out}: {e.strerror or e}", "check the path") from None
+    res = {"model": m.name, "out": out, "frames": int(len(frames.times)), "steps_completed": walk.steps,
+           "fell": walk.fell, "fell_at_stride": walk.fell_at, "reason": walk.reason, "note": note}
+    if json:
+        emit_json(res)
+    else:
+        if note:
+            print(f"note: {note}", file=sys.stderr)
+        print(f"wrote {out}: {res['frames']} frames, {walk.steps} strides; {walk.reason}")
+
+
+@cli_errors
+def report_cmd(
+    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    out: Annotated[str, typer.Option("--out", help="HTML file to write.")] = "report.html",
+    steps: StepsOpt = 6,
+    set_: SetOpt = None,
+    guess: GuessOpt = None,
+    x0: X0Opt = None,
+    gait: Annotated[Optional[str], typer.Option(help="Catalogued gait (default: the model's first).")] = None,
+    json: JsonOpt = False,
+):
+    """Write one self-contained HTML page: parameters, gait, multipliers, figures, animated walker."""
+    from ..plot import gait as gplot
+    from ..plot.frames import walk_frames
+    from ..report.html import figure_to_data_uri, render_report
+
+    m = _model(model)
+    g, walk, p, note = gait_and_walk(m, parse_sets(m, set_), guess, x0, steps, gait)
+    params = {k: float(v) for k, v in p.items()}
+    figs = [("Phase portrait over the walk", figure_to_data_uri(gplot.phase_portrait(m, walk))),
+            ("Joint angles against time", figure_to_data_uri(gplot.time_series(m, walk, unit="model time")))]
+    if g is not None:
+        figs.append(("Floquet multipliers and the unit circle", figure_to_data_uri(gplot.multipliers_plot(g))))
+    page = render_report(title=f"{m.title}", model=m, params=params, gait=g,
+                         frames=walk_frames(m, walk, p), figures=figs, notes=note or walk.reason)
+    try:
+        with open(out, "w", encoding="utf-8") as fh:
+            fh.write(page)
+    except OSError as e:
+        raise CliError(f"cannot write {out}: {e.strerror or e}", "check the path") from None
+    res = {"model": m.name, "out": out, "bytes": len(page.encode()), "gait_found": g is not None, "fell": walk.fell}
+    if json:
+        emit_json(res)
+    else:
+        print(f"wrote {out} ({res['bytes'] / 1e3:.0f} kB)")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("animate")(animate_cmd)
+    app.command("report")(report_cmd)
