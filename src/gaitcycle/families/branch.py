@@ -29,7 +29,9 @@ class SpecialPoint:
     """A located bifurcation or loss of gait on a branch.
 
     ``kind``: fold, branch-point, period-doubling, neimark-sacker or fall.
-    ``param``: the located value; ``bracket``: (λ_lo, λ_hi) of the final bracket.
+    ``param``: the located value; ``bracket``: (λ_lo, λ_hi) of the final bracket,
+    the values at two branch points either side of the sign change (for a fold, where λ
+    is extremal, both ends lie on the same side of the fold value, within O(width)).
     ``state``: full post-impact state there; ``eigenvector``: the critical
     multiplier's eigenvector in section coordinates (real part), for branch switching.
     ``test``: the test function's values at the two bracket ends.
