@@ -12,6 +12,8 @@ Fall:     the wheel rolls back to θ = γ − α (it stops and rocks backward).
 Closed form: ω* = cot 2α · √(4 (g/l) sin α sin γ), multiplier cos² 2α.
 """
 
+import math
+
 import jax.numpy as jnp
 
 from ..hybrid.system import UP, Guard, HybridSystem
@@ -52,7 +54,7 @@ def fixed_point(p):
 
 def geometry(x, p, spokes: int | None = None):
     """Hub and spokes in world coordinates; the stance spoke's foot at the origin."""
-    n = spokes or int(round(float(jnp.pi / p["alpha"])))
+    n = spokes or int(round(math.pi / float(p["alpha"])))  # needs concrete params (drawing only)
     hub = p["leg_length"] * jnp.stack([jnp.sin(x[0]), jnp.cos(x[0])])
     angles = x[0] + 2.0 * p["alpha"] * jnp.arange(n)
     tips = hub - p["leg_length"] * jnp.stack([jnp.sin(angles), jnp.cos(angles)], axis=1)
