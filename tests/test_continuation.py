@@ -97,8 +97,10 @@ def test_natural_continuation_stops_at_the_fold(quad_fold):
     away = br.param < 0.2  # z(c) has a square-root end at the fold: interpolate away from it
     z_interp = np.interp(br.param[away], quad_fold.param[lower], quad_fold.section_state[lower, 0])
     assert np.max(np.abs(z_interp - br.section_state[away, 0])) < 2e-3  # linear interpolation error only
-    exact = 0.5 * (1 - np.sqrt(1 - 4 * br.param))
-    assert np.max(np.abs(br.section_state[:, 0] - exact)) < 1e-9
+    z = br.section_state[:, 0]
+    assert np.max(np.abs(z**2 + br.param - z)) < 1e-7  # on G = 0 up to the accepted residual
+    exact = 0.5 * (1 - np.sqrt(1 - 4 * br.param[away]))
+    assert np.max(np.abs(z[away] - exact)) < 1e-9
 
 
 def test_period_doubling_cascade_on_the_quadratic_map(quad_cascade):
