@@ -207,3 +207,14 @@ def test_bad_walker_arguments_raise():
         C.walker.stance.flow(control=lambda x, p: jnp.zeros(1))
     with pytest.raises(ValueError, match="both angles and inertias"):
         point_masses(C.positions, C.masses, lambda p: 9.81, angles=lambda q, p: q)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 6, 8])
+def test_spd_solve(n):
+    from gaitcycle.mechanics.lagrangian import spd_solve
+
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(n, n))
+    A = A @ A.T + n * np.eye(n)
+    b = rng.normal(size=n)
+    np.testing.assert_allclose(np.asarray(spd_solve(jnp.asarray(A), jnp.asarray(b))), np.linalg.solve(A, b), rtol=1e-12)

@@ -1,0 +1,153 @@
+"""One stride of the compass gait (and, beside it, the simplest walker): gaitcycle against scipy DOP853.
+
+Run:  .venv/bin/python benchmarks/bench_compass.py [--batch 10000] [--repeats 5]
+
+For each model, in one process: one stride from its stable gait's post-impact state
+(perturbed for the batch), by gaitcycle jit (single), gaitcycle jit+vmap (batch) and
+scipy ``solve_ivp(method="DOP853")`` with the same two-phase event rule, all at
+rtol 1e-10, atol 1e-12. Accuracy is max |x⁺ − x⁺_ref| against scipy at rtol 1e-13.
+The scipy right-hand sides are scalar closed forms (math, no numpy arrays inside),
+the fastest honest baseline; the compass one is the paper's (5), not the derived one.
+Medians of repeats; the ratio is scipy time / gaitcycle time (> 1: gaitcycle faster).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.integrate import solve_ivp
+
+import gaitcycle as gc
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import compass_oracle  # noqa: E402
+from oracles import simplest_lift, simplest_stride  # noqa: E402
+
+RTOL, ATOL = 1e-10, 1e-12
+PSI = math.radians(2.87)
+CO = compass_oracle.coefficients(**compass_oracle.DEFAULTS)
+
+
+def compass_rhs(t, x):
+    """The paper's (5) in scalars: M q̈ = −C q̇ − G with the 2×2 M inverted by Cramer's rule."""
+    q1, q2, w1, w2 = x
+    p1, p2, p3, p4, p5 = CO["p1"], CO["p2"], CO["p3"], CO["p4"], CO["p5"]
+    c, s = math.cos(q1 - q2), math.sin(q1 - q2)
+    r1 = p2 * s * w2 * w2 + p4 * math.sin(q1)
+    r2 = -p2 * s * w1 * w1 - p5 * math.sin(q2)
+    m12 = -p2 * c
+    det = p1 * p3 - m12 * m12
+    return [w1, w2, (p3 * r1 - m12 * r2) / det, (p1 * r2 - m12 * r1) / det]
+
+
+def _cross(t, x):
+    return x[1] - x[0]
+
+
+def _strike(t, x):
+    return x[0] + x[1] + 2 * PSI
+
+
+_cross.terminal, _cross.direction = True, 1
+_strike.terminal, _strike.direction = True, -1
+
+
+def compass_scipy(x0, rtol=RTOL, atol=ATOL):
+    s1 = solve_ivp(compass_rhs, (0, 10), x0, method="DOP853", rtol=rtol, atol=atol, events=_cross)
+    t1, x1 = s1.t_events[0][0], s1.y_events[0][0]
+    s2 = solve_ivp(compass_rhs, (t1, 10), x1, method="DOP853", rtol=rtol, atol=atol, events=_strike)
+    return compass_oracle.reset(s2.y_events[0][0], CO)
+
+
+def median_time(fn, repeats, number=1):
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(number):
+            fn()
+        ts.append((time.perf_counter() - t) / number)
+    return statistics.median(ts)
+
+
+def measure(name, model, p, x0, perturb, scipy_stride, scipy_ref, batch, repeats):
+    integ = gc.Integrator(rtol=RTOL, atol=ATOL)
+    x0 = np.asarray(x0, float)
+    ref = scipy_ref(x0)
+    single = jax.jit(lambda x, p: gc.stride(model.system, x, p, integ))
+    t = time.perf_counter()
+    out = jax.block_until_ready(single(jnp.asarray(x0), p))
+    compile_single = time.perf_counter() - t
+    t_ours = median_time(lambda: jax.block_until_ready(single(jnp.asarray(x0), p)), repeats, 50)
+    err_ours = float(np.max(np.abs(np.asarray(out.x_plus) - ref)))
+
+    t_scipy = median_time(lambda: scipy_stride(x0), repeats, 10)
+    err_scipy = float(np.max(np.abs(scipy_stride(x0) - ref)))
+
+    rng = np.random.default_rng(0)
+    xs = jnp.asarray(np.stack([perturb(rng) for _ in range(batch)]))
+    batched = jax.jit(jax.vmap(lambda x, p: gc.stride(model.system, x, p, integ), in_axes=(0, None)))
+    t = time.perf_counter()
+    res = jax.block_until_ready(batched(xs, p))
+    compile_batched = time.perf_counter() - t
+    t_batch = median_time(lambda: jax.block_until_ready(batched(xs, p)), max(2, repeats // 2)) / batch
+    ok = np.asarray(res.status) == 0
+    sample = np.flatnonzero(ok)[:5]
+    err_batch = max(float(np.max(np.abs(np.asarray(res.x_plus[i]) - scipy_ref(np.asarray(xs[i]))))) for i in sample)
+    return dict(name=name, t_scipy=t_scipy, err_scipy=err_scipy, t_ours=t_ours, err_ours=err_ours, t_batch=t_batch,
+                err_batch=err_batch, compile=(compile_single, compile_batched), strikes=ok.mean())
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--batch", type=int, default=10_000)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--no-simplest", action="store_true", help="skip the simplest walker's rows")
+    args = ap.parse_args()
+
+    rows = []
+    compass = gc.get_model("compass")
+    pc = compass.make_params({"slope": PSI})
+    zc = np.array([0.21689478039793, -1.08427652948967, -0.39727734650329])  # stable gait, tests/test_compass.py
+    rows.append(measure(
+        "compass", compass, pc, compass_oracle.lift(zc, PSI),
+        lambda rng: compass_oracle.lift(zc * (1 + 0.01 * rng.standard_normal(3)), PSI),
+        compass_scipy, lambda x: compass_scipy(x, 1e-13, 1e-15), args.batch, args.repeats,
+    ))
+    if not args.no_simplest:
+        g = 0.009
+        zs = np.array([0.2003109005, -0.1998324730])
+        rows.append(measure(
+            "simplest", gc.get_model("simplest"), gc.get_model("simplest").make_params({"slope": g}), simplest_lift(zs),
+            lambda rng: simplest_lift(zs * (1 + 0.02 * rng.standard_normal(2))),
+            lambda x: simplest_stride(x, g, rtol=RTOL, atol=ATOL)[0],
+            lambda x: simplest_stride(x, g, rtol=1e-13, atol=1e-15)[0], args.batch, args.repeats,
+        ))
+
+    print(f"machine: {platform.machine()} {os.cpu_count()} cores, {platform.python_implementation()} "
+          f"{platform.python_version()}, jax {jax.__version__} ({jax.devices()[0].platform})")
+    print(f"one stride at rtol {RTOL:g}, atol {ATOL:g}; error = max |x+ - x+_ref| (ref: scipy rtol 1e-13); "
+          f"ratio = scipy time / this time")
+    print(f"{'model':<10}{'implementation':<30}{'per stride':>14}{'error':>11}{'ratio':>10}")
+    for r in rows:
+        print(f"{r['name']:<10}{'scipy solve_ivp DOP853':<30}{r['t_scipy'] * 1e6:>11.1f} µs{r['err_scipy']:>11.1e}{1.0:>9.2f}x")
+        print(f"{'':<10}{'gaitcycle single (jit)':<30}{r['t_ours'] * 1e6:>11.1f} µs{r['err_ours']:>11.1e}"
+              f"{r['t_scipy'] / r['t_ours']:>9.2f}x")
+        label = f"gaitcycle batch (vmap {args.batch})"
+        print(f"{'':<10}{label:<30}{r['t_batch'] * 1e6:>11.1f} µs{r['err_batch']:>11.1e}"
+              f"{r['t_scipy'] / r['t_batch']:>9.2f}x")
+        print(f"{'':<10}compile: single {r['compile'][0]:.1f} s, batch {r['compile'][1]:.1f} s; "
+              f"batch strikes {r['strikes'] * 100:.1f}%")
+
+
+if __name__ == "__main__":
+    main()
