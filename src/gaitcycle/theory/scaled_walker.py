@@ -56,6 +56,8 @@ __all__ = [
     "strike_time",
     "system",
     "to_exact",
+    "truncated_map",
+    "truncated_strike_time",
     "zero_delta_solution",
 ]
 
@@ -187,6 +189,48 @@ def to_exact(z, delta):
 def from_exact(x, slope):
     """Exact (θ, θ̇) at slope γ to scaled (θ, ω) with δ = γ^{2/3}, by (1.3)."""
     return np.asarray(x, dtype=float) / slope ** (1.0 / 3.0)
+
+
+# ---- (2.1)-(2.2) truncated: the o_i(δ) remainders set to zero ------------------------------------
+
+
+def flow_truncated(x, p):
+    Theta, Theta_dot, Phi, Phi_dot = x
+    d = p["delta"]
+    Theta_dd = Theta - d - d * Theta**3 / 6.0  # (2.1a), o1 = 0
+    Phi_dd = Theta_dd - Phi + d * Theta_dot**2 * Phi + 0.5 * d * Theta**2 * Phi + d * Phi**3 / 6.0  # (2.1b), o2 = 0
+    return jnp.stack([Theta_dot, Theta_dd, Phi_dot, Phi_dd])
+
+
+def reset_truncated(x, p):
+    Theta, Theta_dot = x[0], x[1]
+    e = 2.0 * p["delta"] * Theta**2  # ½δ(2Θ)²
+    return jnp.stack([-Theta, (1.0 - e) * Theta_dot, -2.0 * Theta, (1.0 - e) * e * Theta_dot])  # (2.2), o3 = o4 = 0
+
+
+def lift_truncated(z, p):
+    theta, omega = z[0], z[1]
+    return jnp.stack([theta, omega, 2.0 * theta, 2.0 * p["delta"] * theta**2 * omega])  # (3.3), o4 = 0
+
+
+#: (2.1)-(2.2) exactly as printed, remainders dropped: the same map at δ = 0 and the same
+#: P_δ, but different second δ-derivatives, hence a different Θ1 and τ2.
+system_truncated = HybridSystem(
+    flow=flow_truncated,
+    guard=Guard(heel_strike, UP, armed_after=(Crossing(heel_strike, DOWN),)),
+    reset=reset_truncated,
+    state_names=NAMES,
+)
+section_truncated = PostImpactSection(chart, lift_truncated, ("theta", "omega"))
+
+
+def truncated_map(z, delta, integrator: Integrator | None = None):
+    """P(θ, ω, δ) of the truncated (2.1)-(2.2), o_i = 0."""
+    return return_map(system_truncated, section_truncated, z, _p(delta), 1, integrator)[0]
+
+
+def truncated_strike_time(z, delta, integrator: Integrator | None = None):
+    return return_map(system_truncated, section_truncated, z, _p(delta), 1, integrator)[2][0]
 
 
 # ---- δ = 0: closed forms of Section 4 --------------------------------------------------------

@@ -67,6 +67,8 @@ PAPER = {
     "P_delta_z_family": [[[218.645, -3.99563], [209.189, -4.82387]], [[-21.9105, -94.324], [-20.9629, -95.2869]]],
     "y": [15.6468, -16.3541],
     "stability_coefficient": -2.95323,
+    "T_integrated": 3.81209,  # T(θ, ω, δ) → T2 (Section 4)
+    "X_half": [0.0, 0.0],  # (4.7)
 }
 
 #: Garcia et al. (1998) asymptotic table, long gait (as quoted in the issue); short: Θ0 only.
@@ -186,7 +188,9 @@ class WalkerMelnikov:
             "stable": b.stable,
             "verdict": b.verdict,
             "first_order": {"Theta1": self.Theta1, "c1": self.c1, "tau1": self.tau1},
+            "crossings": q.get("crossings", []),
             "paper": PAPER if self.gait == "long" else {},
+            "notes": {k: v for k, v in NOTES.items() if v},
         }
 
 
@@ -276,6 +280,14 @@ def analyse(gait: str = "long", s_grid=(0.5, 1.0, 1.5)) -> WalkerMelnikov:
     q["y"] = bif.point.y.tolist()
     q["stability_coefficient"] = bif.lambda_star
     q["stability_coefficient_unit_y"] = bif.lambda_star * float(np.linalg.norm(bif.point.y))
+    q["T_integrated"] = T_int
+    # (4.7): the crossings of Φ − 2Θ on (0, T) along the family (closed form), and (Θ, Φ) there
+    ts = np.linspace(1e-6, T - 1e-6, 4001)
+    X0 = np.asarray(sw.zero_delta_solution(ts, 1.0, a))
+    hs = X0[2] - 2 * X0[0]
+    cross = ts[:-1][np.sign(hs[:-1]) != np.sign(hs[1:])]
+    q["crossings"] = cross.tolist()
+    q["X_half"] = np.asarray(sw.zero_delta_solution(T / 2, s0, a * s0))[[0, 2]].tolist()
     J_cf = sw.closed_form_jacobian(T, 1.0)[0]
     return WalkerMelnikov(
         gait=gait,
@@ -305,6 +317,13 @@ NOTES = {
     "Delta_delta_T": "the printed '(Θ, Θ̇)_δ(τ) = (−θ, α(T2)θ)' is (Θ, Θ̇)(τ), the pre-impact state of (4.3), not a δ-derivative (that is (h, ḣ)(T2))",
     "eq_7_3": "misprints in (7.3): '+ (1/6)Θ' should be '+ (1/6)Θ³' (from δΘ³/6 in (2.1)) and the second '(Θ̇)²Φ' should be 'Θ²Φ' "
     "(from δΘ²Φ/2); the printed (7.4) polynomials are those of the correct equations",
+    "P_delta_z_family": "the printed matrix agrees with ours along the family tangent xi' = (1, alpha) ((P_δ)_z xi' = 3θ²B with "
+    "P_δ = A + Bθ³, the only direction that enters (5.7), (5.9)), but not transversally. Its first row is reproduced (to 2e-6) by "
+    "assembling Section 7.3's formula with T_δ,(θ,ω) taken, as the paper says, by differentiating the fixed-T2 formula (7.2): that "
+    "omits the term d/dt(−F_δ/F_t)·T_(θ,ω), non-zero off the family where T(θ, ω, 0) ≠ T2. The second row carries a further "
+    "transverse error e2 ⊗ k(θ)T_(θ,ω), k ≈ 11.71 − 3.82θ³, not traced. The autodiff matrix agrees with central differences of P_δ to 3e-6",
+    "T_integrated": "",
+    "X_half": "",
     "eq_4_1": "misprint in (4.1): 'Φ̈ − Φ − Φ̇ = 0' should be 'Θ̈ − Φ − Φ̈ = 0', i.e. Φ̈ + Φ = Θ; (4.2) solves the correct one",
 }
 
@@ -341,10 +360,14 @@ def table_rows(r: WalkerMelnikov) -> list[dict]:
         ("P_delta_z_family", "Sec. 7.3 θ·(P_δ)_(θ,ω): entries (1, θ³)"),
         ("y", "Sec. 7.4 y"),
         ("stability_coefficient", "Sec. 7.4 z^T (P_δ)_(θ,ω) y"),
+        ("T_integrated", "(3.4) strike time of the integrated map at (θ0, αθ0, 0)"),
+        ("X_half", "(4.7) (Θ, Φ)(T2/2), the only crossing in (0, T2)"),
     ]
     for key, label in labels:
         paper = np.asarray(PAPER[key], dtype=float)
         comp = np.asarray(q[key], dtype=float)
+        if key in ("T_integrated", "X_half") and r.gait != "long":
+            continue
         flat_p = np.atleast_1d(paper).ravel()
         flat_c = np.atleast_1d(comp).ravel()
         units = np.array([abs(c - p) / _last_unit(p) for p, c in zip(flat_p, flat_c)])
@@ -366,6 +389,8 @@ def table_rows(r: WalkerMelnikov) -> list[dict]:
 
 def _last_unit(p: float) -> float:
     """One unit in the last printed decimal of ``p`` (as stored in PAPER)."""
+    if p == 0.0:
+        return 1e-9  # a printed exact zero: matched to 1e-9
     text = repr(float(p))
     if "e" in text:
         return 10.0 ** (int(text.split("e")[1]) - 6)
