@@ -10,7 +10,7 @@ import importlib
 
 import typer
 
-COMMAND_MODULES = ("gaitcycle.cli.basic", "gaitcycle.cli.continuation", "gaitcycle.cli.report", "gaitcycle.cli.melnikov")
+COMMAND_MODULES = ("gaitcycle.cli.basic", "gaitcycle.cli.continuation", "gaitcycle.cli.report", "gaitcycle.cli.melnikov", "gaitcycle.cli.reproduce")
 
 app = typer.Typer(
     name="gaitcycle",

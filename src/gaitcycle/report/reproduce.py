@@ -1,0 +1,149 @@
+"""The papers' printed numbers against ours: one table per paper, with a verdict per row.
+
+A row is *matches to printed digits* when |ours − printed| is at most half a unit of the
+last printed digit; *differs (explained: see docs)* when the difference has a documented
+cause; otherwise *differs (unexplained)*, which makes ``gaitcycle reproduce`` exit
+non-zero.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Row", "PaperTable", "PAPERS", "reproduce", "last_unit", "verdict"]
+
+MATCH = "matches to printed digits"
+EXPLAINED = "differs (explained: see docs)"
+UNEXPLAINED = "differs (unexplained)"
+
+
+def last_unit(printed: str) -> float:
+    """One unit in the last printed digit of the decimal string ``printed``."""
+    s = printed.strip().lower().replace("−", "-")
+    exp = 0
+    if "e" in s:
+        s, e = s.split("e")
+        exp = int(e)
+    dec = len(s.split(".")[1]) if "." in s else 0
+    return 10.0 ** (exp - dec)
+
+
+def verdict(printed, ours, explanation: str = "") -> tuple[str, float]:
+    """(verdict, worst difference in units of the last printed digit) for scalars or arrays."""
+    p_list = printed if isinstance(printed, (list, tuple)) else [printed]
+    o_list = np.atleast_1d(np.asarray(ours, dtype=float)).ravel().tolist()
+    if len(p_list) != len(o_list):
+        raise ValueError(f"printed has {len(p_list)} values, ours {len(o_list)}")
+    worst = 0.0
+    for p, o in zip(p_list, o_list):
+        pv = float(str(p).replace("−", "-"))
+        worst = max(worst, abs(o - pv) / last_unit(str(p)))
+    if worst <= 0.5 + 1e-9:
+        return MATCH, worst
+    return (EXPLAINED if explanation else UNEXPLAINED), worst
+
+
+@dataclass(frozen=True)
+class Row:
+    quantity: str
+    location: str
+    printed: str
+    ours: str
+    diff: str
+    verdict: str
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class PaperTable:
+    paper: str
+    title: str
+    rows: list
+    doc: str
+    figures: list = field(default_factory=list)
+
+    @property
+    def unexplained(self) -> int:
+        return sum(r.verdict == UNEXPLAINED for r in self.rows)
+
+
+def _fmt(v) -> str:
+    a = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
+    txt = ", ".join(f"{x:.7g}" for x in a)
+    return txt if a.size == 1 else f"[{txt}]"
+
+
+def make_row(quantity, location, printed, ours, explanation="") -> Row:
+    """``printed``: decimal string or list of strings, as printed in the paper."""
+    v, units = verdict(printed, ours, explanation)
+    ptxt = printed if isinstance(printed, str) else "[" + ", ".join(printed) + "]"
+    p_arr = np.atleast_1d(np.asarray([float(str(x).replace("−", "-")) for x in (printed if isinstance(printed, (list, tuple)) else [printed])]))
+    o_arr = np.atleast_1d(np.asarray(ours, dtype=float)).ravel()
+    diff = float(np.max(np.abs(o_arr - p_arr)))
+    return Row(quantity, location, ptxt, _fmt(ours), f"{diff:.2g} ({units:.2g} u)", v, explanation)
+
+
+# --- the papers --------------------------------------------------------------------------
+
+
+def _makarenkov(quick: bool, outdir=None) -> PaperTable:
+    from ..theory.simplest_melnikov import analyse, table_rows
+
+    rows = []
+    for r in table_rows(analyse("long")):
+        printed = [_printed_text(p) for p in np.atleast_1d(np.asarray(r["paper"], dtype=float)).ravel()]
+        m = re.match(r"^(\(\d+\.\d+\)|Sec\. [\d.]+|after \(\d+\.\d+\):?)\s*(.*)$", r["label"])
+        loc, qty = (m.group(1), m.group(2)) if m else ("", r["label"])
+        rows.append(make_row(qty or r["key"], loc, printed[0] if len(printed) == 1 else printed, r["computed"], r["note"]))
+    figures = _figures("makarenkov", outdir)
+    return PaperTable("makarenkov", "Makarenkov: the simplest walker's cycle from the zero-slope family", rows,
+                      "docs/melnikov.md", figures)
+
+
+def _figures(paper: str, outdir) -> list[str]:
+    """Figures of a paper's reproduction written to ``outdir`` (PNG and SVG)."""
+    if outdir is None:
+        return []
+    from pathlib import Path
+
+    import gaitcycle as gc
+
+    from ..plot import gait as gplot
+
+    out = []
+    model = {"makarenkov": "simplest", "freidovich": "compass", "fridman": "torso3"}[paper]
+    try:
+        m = gc.get_model(model)
+    except ValueError:
+        return out
+    g = gc.find_gait(m)
+    walk = gc.simulate(m.system, g.state, g.params, 4)
+    stem = str(Path(outdir) / f"{paper}_")
+    out += gplot.save(gplot.phase_portrait(m, walk), stem + "phase_portrait")
+    out += gplot.save(gplot.time_series(m, walk), stem + "time_series")
+    out += gplot.save(gplot.multipliers_plot(g), stem + "multipliers")
+    return out
+
+
+def _printed_text(p: float) -> str:
+    from ..theory.simplest_melnikov import _last_unit
+
+    u = _last_unit(float(p))
+    dec = max(0, -int(round(math.log10(u))))
+    return f"{p:.{dec}f}"
+
+
+PAPERS: dict[str, Callable[..., PaperTable]] = {"makarenkov": _makarenkov}
+
+
+def reproduce(which: str = "all", quick: bool = True, outdir=None) -> list[PaperTable]:
+    names = list(PAPERS) if which == "all" else [which]
+    for n in names:
+        if n not in PAPERS:
+            raise ValueError(f"unknown paper {n!r}; choose from: {', '.join(PAPERS)} or all")
+    return [PAPERS[n](quick, outdir) for n in names]
