@@ -147,7 +147,7 @@ def test_limit_theta_over_cbrt_slope(long_branch):
     assert b.ratio[-1] == pytest.approx(0.970956, abs=2e-6)
     assert np.all(np.diff(err) < 0)  # monotone approach
     # the two-term law θ0 + Θ1 δ (Θ1 = −0.186569 from Theorem A.1) removes the O(δ) error; what is left is
-    # O(δ²) and the integrator's map error (~5e-11) amplified by 1/(δ|λ*|) at the smallest slopes
+    # O(δ²) and the Newton residual (<= 2e-13) amplified by 1/(δ|λ*|) at the smallest slopes
     two_term = np.abs(b.ratio - (theta0 - 0.186569 * b.delta))
     small = b.slopes <= 1e-4
     assert np.all(two_term[small] < 5e-7)

@@ -39,8 +39,9 @@ __all__ = [
     "fit_asymptotics",
 ]
 
-#: Angles are ~γ^{1/3} (2e-3 at γ = 1e-8): a relative tolerance, with atol far below it.
-EXACT_INTEGRATOR = Integrator(rtol=1e-13, atol=1e-16)
+#: Angles are ~γ^{1/3} (2e-3 at γ = 1e-8): a relative tolerance, with atol far below it. At
+#: rtol = 1e-13 the map error (~5e-11) over δ|λ*| leaves 3e-7 in θ*/γ^{1/3} at γ = 1e-8; at 1e-14, 1e-9.
+EXACT_INTEGRATOR = Integrator(rtol=1e-14, atol=1e-17, max_steps=16384)
 #: The multiplier near 1 is 1 + δλ* (1 − 3e-4 at γ = 1e-8), so the fixed point's error is the
 #: residual over δ|λ*|: the residual must be small. Newton may stop just above this, at the
 #: integrator's noise floor; such a gait is kept when its residual is below ``NOISE_FLOOR``.
