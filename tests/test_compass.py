@@ -50,8 +50,9 @@ def test_gait_matches_scipy(gaits, scipy_gaits, name):
     g = gaits[name]
     z, times, mu, _ = scipy_gaits[name]
     assert g.converged and g.k == 1
-    np.testing.assert_allclose(g.section_state, z, rtol=1e-9, atol=1e-10)
-    np.testing.assert_allclose(g.step_times, times, rtol=1e-9)
+    # Newton stops at |R| <= 1e-10 (scaled); |dz| <= |(DP - I)^-1| |R|, about 10 |R| here
+    np.testing.assert_allclose(g.section_state, z, rtol=0, atol=3e-9)
+    np.testing.assert_allclose(g.step_times, times, rtol=3e-9)
     np.testing.assert_allclose(np.sort_complex(g.multipliers), np.sort_complex(mu), rtol=1e-5, atol=1e-6)
     # on the post-impact set q2 = −q1 − 2ψ; one trivial (zero) multiplier
     assert g.state[1] == pytest.approx(-g.state[0] - 2 * PSI, abs=1e-15)
@@ -81,6 +82,9 @@ def test_gaits_are_the_two_roots_of_energy_relation_22(gaits, p):
         q_minus = x[[1, 0]]
         d, h = np.linalg.solve(oracle.Pq(q_minus, c), x[2:])
         assert oracle.energy(np.r_[q_minus, d, h], c) == pytest.approx(oracle.energy(x, c), rel=1e-9)
+        # (9): f = (b cos(2a + 2ψ) p2 − p6 d) / p3  (the printed h of (9) does not check; (4) is used)
+        a, b = x[0], x[2]
+        assert x[3] == pytest.approx((b * np.cos(2 * a + 2 * PSI) * c["p2"] - c["p6"] * d) / c["p3"], rel=1e-9)
         roots, _ = C.energy_relation_roots(x[0], x[2], p)
         assert float(roots[expected]) == pytest.approx(d, rel=1e-9)
         # the other root also satisfies (22) with the closed forms
