@@ -13,9 +13,12 @@ Newton, no Jacobians.
 
     >>> import numpy as np, gaitcycle as gc
     >>> from gaitcycle.families import orbit_diagram
-    >>> od = orbit_diagram(gc.models.simplest, "slope", np.linspace(0.014, 0.016, 5), n_transient=200, n_keep=8)
-    >>> od.periods().tolist()
-    [1, 1, 1, 2, 2]
+    >>> od = orbit_diagram(gc.models.simplest, "slope", [0.0145, 0.0165], n_transient=400, n_keep=8)
+    >>> od.periods().tolist()       # period 1 below the doubling at 0.0150884, period 2 above
+    [1, 2]
+
+Near a period doubling the transient decays like |μ|ⁿ with |μ| → 1, so there the
+detected period is unreliable for any finite ``n_transient``.
 """
 
 from __future__ import annotations
@@ -165,8 +168,9 @@ def orbit_diagram(
 ) -> OrbitDiagram:
     """Brute-force orbit diagram of ``model`` over ``values`` of the parameter ``param``.
 
-    ``start``: a full post-impact state or a Gait (default: the model's first
-    catalogued gait at ``values[0]``). ``chains``: contiguous pieces walked side by
+    ``start``: a full post-impact state, a Gait, or one state per grid value (G, n)
+    (default: the model's first catalogued gait at ``values[0]``); when following,
+    each chain starts from the state of its first value. ``chains``: contiguous pieces walked side by
     side (default 1 when following, all values otherwise). ``batch``: values per
     chain per compiled call. ``progress(done, total)`` after each call.
     """
@@ -187,17 +191,21 @@ def orbit_diagram(
         start = find_gait(model, params=base, integrator=integ)
     x0 = np.asarray(start.state if isinstance(start, Gait) else start, dtype=float)
     n = len(model.state_names)
-    if x0.shape != (n,):
-        raise ValueError(f"orbit_diagram: start must be a Gait or a full state of {n} values, got shape {x0.shape}")
     G = values.size
+    if x0.shape not in ((n,), (G, n)):
+        raise ValueError(
+            f"orbit_diagram: start must be a Gait, a full state of {n} values or one per grid value ({G}, {n}); got shape {x0.shape}"
+        )
     C = int(chains) if chains is not None else (1 if follow else min(G, batch))
     if not (1 <= C <= G):
         raise ValueError(f"orbit_diagram: chains must be in [1, {G}], got {chains!r}")
     L = -(-G // C)
     padded = np.concatenate([values, np.full(C * L - G, values[-1])]).reshape(C, L)
+    starts = np.broadcast_to(x0, (G, n)) if x0.ndim == 1 else x0
+    starts = np.concatenate([starts, np.repeat(starts[-1:], C * L - G, axis=0)]).reshape(C, L, n)
     step = min(batch, L) if follow else 1
     kept_all, st_all, fa_all = [], [], []
-    x_chain = np.tile(x0, (C, 1))
+    x_chain = starts[:, 0].copy()
     done = 0
     for j0 in range(0, L, step):
         block = padded[:, j0 : j0 + step]
@@ -212,6 +220,8 @@ def orbit_diagram(
         fa_all.append(np.asarray(fa)[:, :take])
         if follow:
             x_chain = np.asarray(final)
+        elif j0 + step < L:
+            x_chain = starts[:, j0 + step].copy()
         done += take * C
         if progress is not None:
             progress(min(done, G), G)

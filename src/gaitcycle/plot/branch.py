@@ -118,7 +118,7 @@ def plot_multipliers(branch, *, ax=None, color_by_param: bool = True):
         else:
             ax.plot(mu[:, i].real, mu[:, i].imag, ".", ms=3)
     if color_by_param and mu.shape[1]:
-        plt.colorbar(sc, ax=ax, label=branch.param_name)
+        plt.colorbar(sc, ax=ax, label=branch.param_name, shrink=0.75)
     for sp in branch.special_points:
         mk, c = _MARK.get(sp.kind, ("o", "k"))
         ax.plot(sp.multipliers.real, sp.multipliers.imag, mk, color=c, mfc="none", ms=8, mew=1.5, label=sp.kind)
@@ -140,7 +140,7 @@ def plot_orbit_diagram(od, *, coord=0, ax=None, scale: float = 1.0, color="0.25"
     lam = np.repeat(od.values, K) * scale
     y = od.states[:, :, i].ravel()
     ok = np.isfinite(y)
-    ax.plot(lam[ok], y[ok], ",", color=color, marker=".", ms=size, ls="none", label="orbit diagram")
+    ax.plot(lam[ok], y[ok], ".", color=color, ms=size, ls="none", label="orbit diagram")
     if np.any(od.fell):
         lo = np.nanmin(y) if np.any(ok) else 0.0
         ax.plot(od.values[od.fell] * scale, np.full(int(np.sum(od.fell)), lo), "x", color="tab:red", ms=3, label="fell")
