@@ -235,3 +235,39 @@ def test_both_gaits_at_other_slopes(model, deg):
         assert C.branch(g.state, model.make_params({"slope": slope})) == i
         z, times, _, _ = oracle.gait(g.section_state * (1 + 1e-4), slope, c)
         np.testing.assert_allclose(g.section_state, z, rtol=1e-8, atol=1e-9)
+
+
+# -- CLI ----------------------------------------------------------------------------------------
+
+
+def test_cli_cycle_compass_json(gaits):
+    from typer.testing import CliRunner
+
+    from gaitcycle.cli.main import app
+
+    r = CliRunner().invoke(app, ["cycle", "compass", "--set", "slope=2.87deg", "--json"])
+    assert r.exit_code == 0, r.output
+    import json
+
+    out = json.loads(r.stdout)
+    for key in ("model", "params", "state", "period", "k", "step_times", "multipliers", "trivial_multipliers",
+                "stable", "residual", "iterations"):
+        assert key in out
+    assert out["model"] == "compass" and out["stable"] is True and out["params"]["slope"] == pytest.approx(PSI)
+    np.testing.assert_allclose(out["state"], gaits["stable"].state, atol=1e-12)
+    assert len(out["multipliers"]) == 3 and len(out["trivial_multipliers"]) == 1
+
+
+@pytest.mark.parametrize(
+    "setting,words",
+    [("a=0.6", "must equal leg_length"), ("slope=90deg", "slope"), ("hip_mass=-1", "hip_mass"),
+     ("leg_length=0", "leg_length")],
+)
+def test_cli_rejects_unphysical_parameters(setting, words):
+    from typer.testing import CliRunner
+
+    from gaitcycle.cli.main import app
+
+    r = CliRunner().invoke(app, ["cycle", "compass", "--set", setting, "--json"])
+    assert r.exit_code == 2 and "Traceback" not in r.output
+    assert "error:" in r.output and words in r.output
