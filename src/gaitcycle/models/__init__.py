@@ -4,6 +4,7 @@ from .base import GaitEntry, Model, Param
 from .compass import model as compass
 from .rimless import model as rimless
 from .simplest import model as simplest
+from .torso3 import model as torso3
 
 _REGISTRY: dict[str, Model] = {}
 
@@ -31,5 +32,6 @@ def list_models() -> list[Model]:
 for _m in (simplest, rimless):
     register(_m)
 register(compass)
+register(torso3)
 
 __all__ = ["compass", "GaitEntry", "Model", "Param", "get_model", "list_models", "register", "rimless", "simplest"]

@@ -1,0 +1,275 @@
+"""Three-link biped with a heavy torso under virtual constraints (Fridman, Aoustin & Plestan, model (2)).
+
+Two identical straight legs (mass m, inertia I about their centre of mass, which is
+at distance r from the hip, length L) and a torso (mass m3, inertia I3, centre of
+mass at r3 above the hip), with one torque Γ1 between torso and stance leg and one
+Γ2 between torso and swing leg. Coordinates q = (q1, q2, q3) are the *absolute*
+orientations of the stance leg, the swing leg and the torso from the vertical,
+counter-clockwise positive, each leg measured along foot → hip, as in the paper.
+Walking is towards +x on level ground, so q1 decreases during a step. With the
+stance foot at (x₀, y₀), in the extended coordinates q_e = (q, x₀, y₀) of (5)–(6):
+
+    hip          = foot + L (−sin q1, cos q1)
+    stance leg G = foot + (L − r) (−sin q1, cos q1)
+    swing leg G  = hip + r (sin q2, −cos q2)
+    torso G      = hip + r3 (−sin q3, cos q3)
+    swing foot   = hip + L (sin q2, −cos q2)
+
+T = Σ ½ mᵢ|ṙ_Gᵢ|² + ½ (I q̇1² + I q̇2² + I3 q̇3²), V = g Σ mᵢ y_Gᵢ, handed to
+``gaitcycle.mechanics``, which derives D, H q̇, G of (2) and the passive plastic
+impact (5)–(6) with the relabelling q⁺ = (q2⁻, q1⁻, q3⁻) by autodiff. The hip
+torques act on the relative angles q1 − q3 and q2 − q3, so B Γ = (Γ1, Γ2, −Γ1 − Γ2)
+(the paper's B "of 1 and 0" is for relative coordinates; here 1ᵀB = 0 says the
+torques are internal).
+
+**Reference gait (29)–(30).** q_{i,ref}(q1), i = 2, 3, are quartics fixed by
+q1(0) = −q1(T) = q1_0; q2(0) = q1(T), q2(T) = q1(0); q3(0) = q3(T) = q3_0; q2 = 0 and
+q3 = q3_mid at q1 = 0; q̇1(T) = q̇2(T), q̇3(T) = 0 (slopes 1 and 0 at q1(T)); and the
+slopes at q1(0) equal the velocity ratios after the strike from q̇⁻ ∝ (1, 1, 0), so
+the surface y = 0 is invariant under the impact (``reference_coefficients``). The
+hip torques zero y = (q2 − q2ref, q3 − q3ref) by input–output linearisation with
+ÿ = −k_p y − k_d ẏ (``theory.virtual_constraints``).
+
+**Guard rule.** The swing foot height is L (cos q1 − cos q2) = 2 L sin(s/2) sin(φ/2),
+s = q1 + q2, φ = q2 − q1. The reference passes q1 = q2 = 0 at mid-stance, where both
+factors vanish together: the legs are side by side and the foot grazes the ground
+(the paper: "touches the ground without impact"). So, as for the compass gait: armed
+once φ has crossed UP (the swing leg has passed the stance leg); the strike is s
+crossing DOWN.
+
+**Fall.** The biped falls back: q1 returns to q1_0 (q1 − q1_0 crossing up). The
+other failure, the vertical ground reaction R_N = M (g + ÿ_G) on the stance foot
+reaching zero (``lifts_off``), is computed and reported but does not stop the
+integration: the identified reference gait itself has R_N < 0 mid-step, so the
+contact is integrated as bilateral and its violation is a diagnostic.
+
+**Section.** The post-impact set s = 0: z = (q1, q3, q̇1, q̇2, q̇3), q2 = −q1; the full
+state Jacobian has one trivial multiplier (zero).
+
+**Parameters.** The paper prints m = 0.4 kg, I = 0.406 kg·m², r = 0.215 m, L = 0.68 m,
+m3 = 10 kg, but neither I3 nor r3. I = 0.406 exceeds what a 0.4 kg, 0.68 m leg can
+have (a mass on the segment with its centre at r from one end has I ≤ m r (L − r) =
+0.0400 kg·m²; even 0.0406 exceeds it slightly). I3 and r3 are identified from the
+printed step time and fixed point for both readings of I (``theory.torso3``,
+docs/torso3.md); only the printed I = 0.406 gives a solution on which the reduced
+model (31) is regular (f_σ > 0), so it is the default.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from ..hybrid.system import DOWN, UP, Crossing, Guard
+from ..maps.section import PostImpactSection
+from ..mechanics import Walker, point_masses
+from ..theory.hzd import ZeroDynamics
+from ..theory.virtual_constraints import outputs, polynomial, polyval, tracking_control
+from .base import GaitEntry, Param
+
+NAMES = ("q1", "q2", "q3")
+
+
+def _up(a):
+    return jnp.stack([-jnp.sin(a), jnp.cos(a)])
+
+
+def positions(qe, p):
+    """Centres of mass of stance leg, swing leg and torso; qe = (q1, q2, q3, x0, y0)."""
+    q1, q2, q3, foot = qe[0], qe[1], qe[2], qe[3:]
+    hip = foot + p["L"] * _up(q1)
+    return jnp.stack([foot + (p["L"] - p["r"]) * _up(q1), hip - p["r"] * _up(q2), hip + p["r3"] * _up(q3)])
+
+
+def masses(p):
+    return jnp.stack([p["m"], p["m"], p["m3"]])
+
+
+def inertias(p):
+    return jnp.stack([p["I"], p["I"], p["I3"]])
+
+
+def swing_foot(qe, p):
+    hip = qe[3:] + p["L"] * _up(qe[0])
+    return hip - p["L"] * _up(qe[1])
+
+
+def relabel(q, p):
+    return jnp.stack([q[1], q[0], q[2]])  # the legs swap roles; the torso keeps its angle
+
+
+def input_matrix(q, p):
+    """B: Γ1 acts on q1 − q3, Γ2 on q2 − q3 (torques of the torso on each leg)."""
+    return jnp.array([[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]], dtype=jnp.result_type(q, float))
+
+
+kinetic, potential = point_masses(
+    positions, masses, lambda p: p["g"], angles=lambda qe, p: qe[:3], inertias=inertias
+)
+walker = Walker(kinetic, potential, swing_foot, relabel, NAMES, input_matrix=input_matrix)
+
+
+def total_mass(p):
+    return 2.0 * p["m"] + p["m3"]
+
+
+def com(q, p):
+    """Centre of mass (x_G, y_G) with the stance foot at the origin."""
+    r = positions(walker.extend(q), p)
+    return masses(p) @ r / total_mass(p)
+
+
+# -- the reference gait (29) -------------------------------------------------------------
+def impact_ratios(p):
+    """(q̇2⁺/q̇1⁺, q̇3⁺/q̇1⁺, J) after the strike at q1(T) with q̇⁻ ∝ (1, 1, 0), J = q̇1⁺/q̇1⁻ (34)."""
+    th0 = p["q1_0"]
+    x_minus = jnp.stack([-th0, th0, p["q3_0"], -1.0, -1.0, 0.0])
+    x_plus = walker.reset()(x_minus, p)
+    return x_plus[4] / x_plus[3], x_plus[5] / x_plus[3], -x_plus[3]
+
+
+def reference_coefficients(p):
+    """Rows (a2, a3): coefficients a_{i0..i4} of (29) from the conditions of Section IV.A."""
+    th0 = p["q1_0"]
+    thT = -th0
+    r2, r3, _ = impact_ratios(p)
+    a2 = polynomial([(th0, thT), (0.0, 0.0), (thT, th0)], [(thT, 1.0), (th0, r2)])
+    a3 = polynomial([(th0, p["q3_0"]), (0.0, p["q3_mid"]), (thT, p["q3_0"])], [(thT, 0.0), (th0, r3)])
+    return jnp.stack([a2, a3])
+
+
+def reference(theta, p):
+    """(q2ref(q1), q3ref(q1)) of (30)."""
+    return jax.vmap(polyval, (0, None))(reference_coefficients(p), theta)
+
+
+def _gravity(p):
+    return p["g"]
+
+
+def _bounds(p):
+    return p["q1_0"], -p["q1_0"]
+
+
+def tracking_outputs(x, p):
+    """(y, ẏ) of (30): y = (q2 − q2ref(q1), q3 − q3ref(q1))."""
+    return outputs(reference_coefficients(p), x)
+
+
+zero_dynamics = ZeroDynamics(walker, reference_coefficients, com, total_mass, _gravity, _bounds)
+control = tracking_control(walker, reference_coefficients)
+closed_loop_flow = walker.flow(control)
+
+
+# -- guard, fall, section ----------------------------------------------------------------
+def legs_cross(x, p):
+    return x[1] - x[0]  # φ = q2 − q1
+
+
+def heel_strike(x, p):
+    return x[0] + x[1]  # s = q1 + q2
+
+
+def foot_height(x, p):
+    return p["L"] * (jnp.cos(x[0]) - jnp.cos(x[1]))
+
+
+def ground_reaction(x, p):
+    """Vertical force R_N = M (g + ÿ_G) on the stance foot in the closed loop."""
+    q, qd = x[:3], x[3:]
+    qdd = closed_loop_flow(x, p)[3:]
+    yg = lambda q_: com(q_, p)[1]  # noqa: E731
+    grad_y, hess_qd = jax.jvp(jax.grad(yg), (q,), (qd,))
+    return total_mass(p) * (p["g"] + grad_y @ qdd + hess_qd @ qd)
+
+
+def falls_back(x, p):
+    return x[0] - p["q1_0"]  # q1 back at its initial value: the biped returns
+
+
+def lifts_off(x, p):
+    return -ground_reaction(x, p) / (total_mass(p) * p["g"])
+
+
+def fall(x, p):
+    """Falling back ends a step; a negative R_N does not (reported by ``theory.torso3``):
+    the reference gait itself needs R_N < 0 (docs/torso3.md), so contact is treated as bilateral."""
+    return falls_back(x, p)
+
+
+guard = Guard(heel_strike, DOWN, armed_after=(Crossing(legs_cross, UP),))
+
+
+def lift(z, p):
+    return jnp.stack([z[0], -z[0], z[1], z[2], z[3], z[4]])
+
+
+def chart(x, p):
+    return jnp.stack([x[0], x[2], x[3], x[4], x[5]])
+
+
+section = PostImpactSection(chart, lift, ("q1", "q3", "q1_dot", "q2_dot", "q3_dot"))
+
+
+def gait_guess(p):
+    """The zero dynamics' fixed point (37), lifted onto the constraint surface."""
+    a = zero_dynamics.analyse(p)
+    th0 = p["q1_0"]
+    return jnp.concatenate([jnp.stack([th0, -th0, p["q3_0"]]), a["qdot_0"]])
+
+
+gaits = {
+    "nominal": GaitEntry(1, gait_guess, doc="the reference gait (29)-(30): fixed point Q* of the 1-D map (37)"),
+}
+
+# I3 and r3 are not printed: these are identified from T = 0.2310 s and Q* = 2.4408
+# (theory.torso3.identify, docs/torso3.md). Only I = 0.406 gives a valid reduced model
+# there; with I = 0.0406 the solution has f_sigma changing sign (31 is singular).
+I_PRINTED = 0.406
+I3_ID = 0.5482937233891627
+R3_ID = 0.21450761168692578
+
+PARAMS = (
+    Param("m", 0.4, "kg", "mass of each leg", low=0.0, symbol="m", hint="masses must be positive"),
+    Param("I", I_PRINTED, "kg m^2", "leg inertia about its centre of mass (as printed; see docs/torso3.md)", low=0.0,
+          closed="low", symbol="I", hint="inertias cannot be negative"),
+    Param("r", 0.215, "m", "hip to leg centre of mass", low=0.0, symbol="r", hint="r must lie on the leg, 0 < r < L"),
+    Param("L", 0.68, "m", "leg length", low=0.0, symbol="L", hint="lengths must be positive"),
+    Param("m3", 10.0, "kg", "torso mass", low=0.0, symbol="m_3", hint="masses must be positive"),
+    Param("I3", I3_ID, "kg m^2", "torso inertia about its centre of mass (identified)", low=0.0, closed="low",
+          symbol="I_3", hint="inertias cannot be negative"),
+    Param("r3", R3_ID, "m", "hip to torso centre of mass (identified)", low=0.0, closed="low", symbol="r_3",
+          hint="the torso's centre of mass is above the hip, r3 >= 0"),
+    Param("g", 9.81, "m/s^2", "gravitational acceleration", low=0.0, symbol="g", hint="gravity must be positive"),
+    Param("q1_0", 0.2269, "rad", "stance-leg angle at the start of a step, q1(0) = -q1(T)", low=0.0,
+          high=0.5 * math.pi, angle=True, symbol="q_1(0)", hint="the step needs 0 < q1_0 < 90 deg"),
+    Param("q3_0", -0.1396, "rad", "torso angle at the start and end of a step", low=-0.5 * math.pi,
+          high=0.5 * math.pi, angle=True, symbol="q_3(0)", hint="|q3_0| must be below 90 deg"),
+    Param("q3_mid", 0.2094, "rad", "torso angle at q1 = 0", low=-0.5 * math.pi, high=0.5 * math.pi, angle=True,
+          symbol="q_3(mid)", hint="|q3_mid| must be below 90 deg"),
+    Param("kp", 2500.0, "1/s^2", "output stiffness of the tracking law", low=0.0, symbol="k_p",
+          hint="the PD gains must be positive"),
+    Param("kd", 100.0, "1/s", "output damping of the tracking law", low=0.0, symbol="k_d",
+          hint="the PD gains must be positive"),
+)
+
+
+def _check(v):
+    if not v["r"] < v["L"]:
+        raise ValueError(f"r = {v['r']:g} m must be below L = {v['L']:g} m (the leg's centre of mass is on the leg)")
+
+
+model = walker.model(
+    "torso3",
+    guard=guard,
+    params=PARAMS,
+    section=section,
+    fall=fall,
+    gaits=gaits,
+    check=_check,
+    control=control,
+    title="Three-link biped with a heavy torso (Fridman, Aoustin, Plestan)",
+    citation="Fridman, Aoustin, Plestan, model (2), impact (5)-(6), reference (29)-(30), zero dynamics (31)-(39)",
+    fall_text="the biped fell back (q1 returned to q1_0)",
+)
+system = model.system
