@@ -218,3 +218,11 @@ def test_spd_solve(n):
     A = A @ A.T + n * np.eye(n)
     b = rng.normal(size=n)
     np.testing.assert_allclose(np.asarray(spd_solve(jnp.asarray(A), jnp.asarray(b))), np.linalg.solve(A, b), rtol=1e-12)
+
+
+def test_walker_docstring_example_runs():
+    import doctest
+
+    import gaitcycle.mechanics.walker as mod
+
+    assert doctest.testmod(mod).failed == 0

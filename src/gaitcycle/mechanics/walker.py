@@ -1,12 +1,14 @@
 """A planar walker from its energies: flow, impact map and relabelling, as a gaitcycle Model.
 
     >>> import jax.numpy as jnp
-    >>> from gaitcycle.mechanics import Walker, point_masses
-    >>> def positions(qe, p):                      # qe = (q1, q2, x0, y0): angles, stance foot
-    ...     foot = qe[2:]
-    ...     hip = foot + jnp.stack([-jnp.sin(qe[0]), jnp.cos(qe[0])])
-    ...     return jnp.stack([hip])
-    >>> T, V = point_masses(positions, lambda p: jnp.array([1.0]), lambda p: 9.81)
+    >>> import gaitcycle as gc
+    >>> from gaitcycle.models.compass import walker      # built from point positions only
+    >>> p = gc.get_model("compass").make_params()
+    >>> walker.mass_matrix(jnp.array([0.2, -0.3]), p)  # the paper's [[p1, -p2 cos(q1 - q2)], [., p3]]
+    Array([[16.25     , -2.1939564],
+           [-2.1939564,  1.25     ]], dtype=float64)
+    >>> walker.reset()(jnp.array([-0.3, 0.2, -1.4, -1.7]), p)  # impact (4), then relabelling (3)
+    Array([ 0.2       , -0.3       , -1.06721785, -0.47314356], dtype=float64)
 
 The user writes the kinetic energy T(q_e, q̇_e, p) and potential V(q_e, p) of the
 chain *free in the plane*: q_e = (q, x₀, y₀) holds the n angles q and the position
