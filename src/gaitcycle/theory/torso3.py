@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Mapping, Sequence
 
 import jax
@@ -24,7 +25,8 @@ import numpy as np
 
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..maps.simulate import simulate
-from ..models import torso3 as model_mod
+
+model_mod = importlib.import_module("gaitcycle.models.torso3")  # the package binds ``torso3`` to the Model
 
 __all__ = ["PRINTED", "TABLE_I", "closed_loop", "decomposition", "failure_modes", "identify", "params", "predict",
            "table_one"]
@@ -68,22 +70,29 @@ def predict(p: Mapping | None = None) -> dict:
 
 
 def failure_modes(r: Mapping) -> dict:
-    """The interval of q̇1(0) that converges to the gait and what happens at each end.
+    """The interval of q̇1(0) that converges to the gait and the failure at each end.
 
-    Small |q̇1(0)| (Q below Q_min) falls back: σ² reaches zero before q1(T). Large
-    |q̇1(0)| (Q above Q_max) loses contact: R_N reaches zero. The paper's text assigns
-    them the other way round (Section IV.C).
+    Slow starts (|q̇1(0)| below √Q_min) fall back: σ² reaches zero before q1(T). Fast
+    starts (|q̇1(0)| above √Q_max) lose contact: R_N reaches zero. The paper's text
+    assigns them the other way round (Section IV.C). ``basin`` is [−√Q_max, −√Q_min]
+    or None when empty; ``basin_bilateral`` ignores the contact (None = unbounded).
     """
     lo = max(r["Q_min"], r["Q_min_contact"])
     hi = r["Q_max"]
-    slow_end = "falls back" if r["Q_min"] >= r["Q_min_contact"] else "loses contact"
+    slow = -float(np.sqrt(max(lo, 0.0)))
+    fast = -float(np.sqrt(hi)) if np.isfinite(hi) else None
+    modes = [
+        {"mode": "falls back" if r["Q_min"] >= r["Q_min_contact"] else "loses contact",
+         "end": "slow", "qdot1_0_above": slow, "at_q1": r["theta_fall_back"]},
+        {"mode": "loses contact", "end": "fast", "qdot1_0_below": fast, "at_q1": r["theta_lift_off"]},
+    ]
+    basin = [fast if fast is not None else None, slow]
+    empty = fast is not None and fast >= slow
     return {
-        "basin": [-float(np.sqrt(hi)) if np.isfinite(hi) else -np.inf, -float(np.sqrt(max(lo, 0.0)))],
-        "slow_end": {"qdot1_0_above": -float(np.sqrt(max(lo, 0.0))), "mode": slow_end,
-                     "at_q1": r["theta_fall_back"] if slow_end == "falls back" else None},
-        "fast_end": {"qdot1_0_below": -float(np.sqrt(hi)) if np.isfinite(hi) else -np.inf,
-                     "mode": "loses contact (R_N = 0)", "at_q1": r["theta_lift_off"]},
-        "contains_fixed_point": bool(lo < r["Q_star"] < hi),
+        "basin": None if empty else basin,
+        "basin_bilateral": [None, -float(np.sqrt(max(r["Q_min"], 0.0)))],
+        "failure_modes": modes,
+        "fixed_point_inside": bool(lo < r["Q_star"] < hi),
     }
 
 

@@ -1,0 +1,128 @@
+"""``torso3`` and ``torso3-sweep``: the three-link biped of Fridman, Aoustin & Plestan (Section IV)."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Optional
+
+import typer
+
+from .common import CliError, cli_errors, emit_json, parse_sets
+
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object instead of text.")]
+SetOpt = Annotated[
+    Optional[list[str]],
+    typer.Option("--set", help="Parameter NAME=VALUE of model torso3 (see `gaitcycle models`). Repeatable."),
+]
+
+
+def _params(set_):
+    from ..models import get_model
+
+    m = get_model("torso3")
+    return m, m.make_params(parse_sets(m, set_))
+
+
+def _summary(p) -> dict:
+    from ..theory import torso3 as th
+
+    r = th.predict(p)
+    if not (math.isfinite(r["Q_star"]) and r["Q_star"] > 0):
+        raise CliError(
+            f"the reference gait has no fixed point: Q* = {r['Q_star']:g} (the work F(q1(T)) = {r['F_T']:g} "
+            "and the impact do not balance)",
+            "change the torso (r3, I3, m3) or the reference angles (q1_0, q3_0, q3_mid)",
+        )
+    fm = th.failure_modes(r)
+    return {
+        "step_time": r["step_time"],
+        "Q_star": r["Q_star"],
+        "qdot1_0": r["qdot1_0"],
+        "qdot1_T": r["qdot1_T"],
+        "qdot_0": r["qdot_0"],
+        "delta": r["delta"],
+        "slope": r["slope"],
+        "J": r["J"],
+        "basin": fm["basin"],
+        "basin_bilateral": fm["basin_bilateral"],
+        "failure_modes": fm["failure_modes"],
+        "fixed_point_inside_basin": fm["fixed_point_inside"],
+        "regular": r["f_sigma_min"] > 0,
+        "f_sigma_min": r["f_sigma_min"],
+        "params": {k: float(v) for k, v in p.items()},
+        "printed": {k: list(v) if isinstance(v, tuple) else v for k, v in th.PRINTED.items()},
+    }
+
+
+def _fmt_interval(b):
+    if b is None:
+        return "empty"
+    lo = "-inf" if b[0] is None else f"{b[0]:.4f}"
+    return f"[{lo}, {b[1]:.4f}] rad/s"
+
+
+@cli_errors
+def torso3_cmd(set_: SetOpt = None, json: JsonOpt = False):
+    """Reference gait of the heavy-torso biped: step time, fixed point Q* (37), slope (38), delta (39), basin."""
+    _, p = _params(set_)
+    out = _summary(p)
+    if json:
+        emit_json(out)
+        return
+    pr = out["printed"]
+    print("Three-link biped with a heavy torso (Fridman, Aoustin, Plestan), reference gait (29)-(30)")
+    print("  params:  " + ", ".join(f"{k}={v:.6g}" for k, v in out["params"].items()))
+    if not out["regular"]:
+        print(f"  WARNING: f_sigma changes sign (min {out['f_sigma_min']:.4g}): the reduced model (31) is singular")
+    rows = [
+        ("step time T (s)", out["step_time"], pr["step_time"]),
+        ("Q* = qdot1(0)^2 (37)", out["Q_star"], pr["Q_star"]),
+        ("qdot1(0) (rad/s)", out["qdot1_0"], pr["qdot1_0"]),
+        ("qdot1(T) (rad/s)", out["qdot1_T"], pr["qdot1_T"]),
+        ("qdot3(0) (rad/s)", out["qdot_0"][2], pr["qdot3_0"]),
+        ("delta = |sigma+/sigma-| (39)", out["delta"], pr["delta"]),
+        ("dP/dQ = delta^2 (38)", out["slope"], None),
+    ]
+    print(f"  {'':<30} {'computed':>12} {'printed':>10}")
+    for name, v, ref in rows:
+        print(f"  {name:<30} {v:>12.5f} {'' if ref is None else f'{ref:>10.4f}'}")
+    print(f"  basin of qdot1(0): {_fmt_interval(out['basin'])}   (printed [{pr['basin'][0]}, {pr['basin'][1]}])")
+    print(f"  ignoring contact:  {_fmt_interval(out['basin_bilateral'])}")
+    for f in out["failure_modes"]:
+        bound = f.get("qdot1_0_above", f.get("qdot1_0_below"))
+        side = "above" if "qdot1_0_above" in f else "below"
+        at = "" if f["at_q1"] is None else f" (first at q1 = {f['at_q1']:.4f} rad)"
+        txt = "never" if bound is None else f"qdot1(0) {side} {bound:.4f} rad/s"
+        print(f"  {f['mode']:<14} when {txt}{at}")
+    print(f"  fixed point inside the basin: {out['fixed_point_inside_basin']}")
+
+
+@cli_errors
+def torso3_sweep_cmd(
+    set_: SetOpt = None,
+    scale_torso_inertia: Annotated[
+        bool, typer.Option("--scale-torso-inertia", help="Keep I3/m3 fixed (a torso of fixed shape) instead of I3.")
+    ] = False,
+    json: JsonOpt = False,
+):
+    """Table I: step time T^mu and fixed point Q* against mu = 1/m3, beside the printed values."""
+    from ..theory import torso3 as th
+
+    _, p = _params(set_)
+    rows = th.table_one(p, scale_torso_inertia=scale_torso_inertia)
+    for r, (mu, T, Q) in zip(rows, th.TABLE_I):
+        r["printed_step_time"], r["printed_Q_star"] = T, Q
+    if json:
+        emit_json({"rows": rows, "params": {k: float(v) for k, v in p.items()},
+                   "scale_torso_inertia": scale_torso_inertia})
+        return
+    print("Table I (Fridman et al.): mu = 1/m3; I3 " + ("scaled with m3" if scale_torso_inertia else "fixed"))
+    print(f"  {'mu':>8} {'T^mu (s)':>12} {'printed':>12} {'Q*':>10} {'printed':>10} {'dQ*':>10} {'dT':>12}")
+    for r in rows:
+        print(f"  {r['mu']:>8.0e} {r['step_time']:>12.8f} {r['printed_step_time']:>12.8f} {r['Q_star']:>10.6f} "
+              f"{r['printed_Q_star']:>10.6f} {r['dQ']:>10.5f} {r['dT']:>12.9f}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("torso3")(torso3_cmd)
+    app.command("torso3-sweep")(torso3_sweep_cmd)
