@@ -598,7 +598,7 @@ class _Executor:
         from dask.distributed import Client, LocalCluster
 
         if scheduler is not None:
-            self.client = Client(scheduler)
+            self.client = Client(scheduler, timeout="10s")
         else:
             import os
 
@@ -724,6 +724,8 @@ def compute_basin(
                     progress(done, total)
         if discover_new:
             _final_discovery(model, pf, sink, gaits, tol, names, base_state, grid, steps, integ)
+        if hasattr(sink, "finalize"):
+            sink.finalize()
     finally:
         if executor is not None:
             executor.close()

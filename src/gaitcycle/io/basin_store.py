@@ -88,7 +88,7 @@ class BasinStore:
                 return None
             raise ValueError(f"{path} exists and is not a Zarr store: give a new path for the basin store")
         _remove_partials(path)
-        group = zarr.open_group(str(path), mode="r+")
+        group = zarr.open_group(str(path), mode="r+", use_consolidated=False)
         attrs = dict(group.attrs)
         if "fingerprint" not in attrs:
             raise ValueError(f"{path} is a Zarr store but not a gaitcycle basin store: give a new path")
@@ -102,8 +102,13 @@ class BasinStore:
         """A new, empty store: coordinates, fill-valued arrays, metadata; no chunk done."""
         import zarr
 
+        import shutil
+
         path = Path(path)
-        group = zarr.open_group(str(path), mode="w", zarr_format=3)
+        # built under a temporary name and renamed into place, so a kill never leaves half a store
+        tmp = path.with_name(path.name + ".creating")
+        shutil.rmtree(tmp, ignore_errors=True)
+        group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
         dims = list(grid.axes)
         for name, values in zip(grid.axes, grid.coords()):
             a = group.create_array(name, shape=values.shape, chunks=values.shape, dtype="float64",
@@ -125,7 +130,10 @@ class BasinStore:
                            dimension_names=[f"chunk_{a}" for a in dims])
         group.attrs.update({**meta, "fingerprint": json.dumps(fingerprint, sort_keys=True), "format": _FORMAT,
                             "section": list(section_names)})
-        return cls(path, group)
+        if path.exists():
+            path.rmdir()  # an empty directory (open_existing refuses anything else)
+        os.replace(tmp, path)
+        return cls(path, zarr.open_group(str(path), mode="r+", use_consolidated=False))
 
     # -- state
     @property
@@ -162,6 +170,17 @@ class BasinStore:
             self.group.attrs.update(kw)
 
 
+    def finalize(self) -> None:
+        """Consolidate the metadata, so that a plain ``xarray.open_zarr(path)`` opens it quietly."""
+        import warnings
+
+        import zarr
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            zarr.consolidate_metadata(str(self.path))
+
+
 def _remove_partials(path: Path) -> None:
     for root, _, files in os.walk(path):
         for f in files:
@@ -176,7 +195,7 @@ def open_basin(path):
     """The store as an xarray Dataset (lazy, dask-backed)."""
     import xarray as xr
 
-    return xr.open_zarr(str(path), consolidated=False, mask_and_scale=False)
+    return xr.open_zarr(str(path), consolidated=False, mask_and_scale=False)  # consolidated may lag a running job
 
 
 def load_basin(path):

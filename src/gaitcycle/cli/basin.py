@@ -1,0 +1,178 @@
+"""``basin``: basins of attraction on a grid of section states, chunked over Dask, stored in Zarr."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from .common import CliError, cli_errors, console, emit_json, parse_number, parse_sets
+
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON summary instead of text.")]
+SetOpt = Annotated[
+    Optional[list[str]],
+    typer.Option("--set", help="Parameter NAME=VALUE; angles accept a 'deg' suffix (slope=2.87deg). Repeatable."),
+]
+
+
+def _model(name: str):
+    from ..models import get_model
+
+    try:
+        return get_model(name)
+    except ValueError as e:
+        raise CliError(str(e), "run `gaitcycle models` to list them") from None
+
+
+def _list(text: str, what: str, example: str) -> list[str]:
+    parts = [s.strip() for s in text.split(",")]
+    if any(s == "" for s in parts):
+        raise CliError(f"{what}: empty entry in {text!r}", f"e.g. {what} {example}")
+    return parts
+
+
+class _Bar:
+    """A rich progress bar over chunks with an ETA, on stderr; silent when stderr is not a terminal."""
+
+    def __init__(self, what: str):
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        con = console()
+        self.progress = Progress(
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("chunks"),
+            TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=con, transient=True,
+            disable=not con.is_terminal,
+        )
+        self.task = self.progress.add_task(what, total=None)
+        self.first = None
+
+    def __enter__(self):
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.progress.__exit__(*exc)
+
+    def __call__(self, done: int, total: int):
+        if self.first is None:  # chunks found in the store do not count towards the rate
+            self.first = done
+            self.progress.update(self.task, total=total - done, completed=0)
+            return
+        self.progress.update(self.task, completed=done - self.first)
+
+
+def _summary_text(b, store) -> str:
+    from ..families.basin import FELL, UNDECIDED
+
+    g = b.grid
+    lines = [f"{b.model}: basin on {' x '.join(f'{a} [{lo:g}, {hi:g}] ({n})' for a, lo, hi, n in zip(g.axes, g.lo, g.hi, g.shape))}"
+             f", {b.labels.size} points, up to {b.n_steps} strides, tol {b.tol:g}"]
+    lines.append("  params: " + ", ".join(f"{k}={v:.10g}" for k, v in b.params.items()))
+    for i, gait in enumerate(b.gaits):
+        n = int((b.labels == i).sum())
+        z = ", ".join(f"{v:+.6f}" for v in gait.orbit[0])
+        lines.append(f"  label {i:>2}: {gait.label:<28} {'stable' if gait.stable else 'unstable':<8} z = ({z})  "
+                     f"{n} points  [{gait.source}]")
+    for code in (FELL, UNDECIDED):
+        lines.append(f"  label {code:>2}: {b.legend()[code]:<28} {int((b.labels == code).sum())} points")
+    lines.append(f"  converged: {100 * b.fraction_converged:.2f}%   strides: {b.strides}   "
+                 f"chunks computed now: {b.chunks_computed}   wall time {b.wall_time:.2f} s")
+    lines.append(f"  store: {store}")
+    return "\n".join(lines)
+
+
+@cli_errors
+def basin_cmd(
+    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    axes: Annotated[str, typer.Option("--axes", help="Section coordinates on the grid, NAME1,NAME2 (e.g. theta,theta_dot).")],
+    range_: Annotated[str, typer.Option("--range", help="LO1,HI1,LO2,HI2: the grid's extent on each axis.")],
+    shape: Annotated[str, typer.Option("--shape", help="N1,N2: grid points on each axis.")],
+    store: Annotated[Path, typer.Option("--store", help="Zarr store (a directory); a rerun resumes it.")],
+    set_: SetOpt = None,
+    fix: Annotated[
+        Optional[list[str]],
+        typer.Option("--fix", help="Other section coordinate NAME=VALUE (default: the gait's value). Repeatable."),
+    ] = None,
+    steps: Annotated[int, typer.Option("--steps", help="Stride budget per point.")] = 100,
+    tol: Annotated[float, typer.Option("--tol", help="Max-norm distance to a gait's section state that counts as converged.")] = 1e-4,
+    chunk: Annotated[int, typer.Option("--chunk", help="Points per chunk (one compiled, vmapped computation).")] = 256,
+    workers: Annotated[Optional[int], typer.Option("--workers", help="Local Dask workers (default: CPU count; 0: this process, no Dask).")] = None,
+    scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Address of a running Dask scheduler (tcp://host:port).")] = None,
+    discover: Annotated[bool, typer.Option("--discover/--no-discover", help="Find new attractors (period-2, ...) by Newton.")] = True,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the basin figure (.png, .pdf, .svg).")] = None,
+    json: JsonOpt = False,
+):
+    """Basin of attraction: label each grid point by the gait it walks to, or fell / undecided.
+
+    Labels: >= 0 the gait's index in the legend; -1 fell; -2 undecided after --steps strides.
+    """
+    from ..families.basin import BasinGrid, compute_basin
+    from ..io.basin_store import BasinStoreMismatch
+
+    m = _model(model)
+    params = parse_sets(m, set_)
+    names = list(m.section.names)
+    ax = _list(axes, "--axes", ",".join(names[:2]))
+    for a in ax:
+        if a not in names:
+            raise CliError(f"--axes: {a!r} is not a section coordinate of {m.name}",
+                           f"choose from {', '.join(names)}")
+    rng = [parse_number(s, what="--range") for s in _list(range_, "--range", "0.1,0.3,-0.4,-0.05")]
+    if len(rng) != 2 * len(ax):
+        raise CliError(f"--range needs {2 * len(ax)} numbers (LO,HI for each axis), got {len(rng)}",
+                       "e.g. --range 0.1,0.3,-0.4,-0.05")
+    try:
+        shp = [int(s) for s in _list(shape, "--shape", "100,100")]
+    except ValueError:
+        raise CliError(f"--shape: {shape!r} is not a list of integers", "e.g. --shape 100,100") from None
+    if len(shp) != len(ax):
+        raise CliError(f"--shape needs {len(ax)} integers, got {len(shp)}", "e.g. --shape 100,100")
+    fixed = {}
+    for item in fix or ():
+        if "=" not in item:
+            raise CliError(f"--fix expects NAME=VALUE, got {item!r}", f"e.g. --fix {names[0]}=0.2")
+        k, v = item.split("=", 1)
+        k = k.strip()
+        if k not in names or k in ax:
+            raise CliError(f"--fix: {k!r} is not a section coordinate off the grid",
+                           f"choose from {', '.join(n for n in names if n not in ax) or 'none'}")
+        fixed[k] = parse_number(v, what=f"--fix {k}")
+    if steps < 1 or chunk < 1 or not (0 < tol < 1):
+        raise CliError(f"need --steps >= 1, --chunk >= 1 and 0 < --tol < 1; got {steps}, {chunk}, {tol:g}",
+                       "e.g. --steps 100 --chunk 256 --tol 1e-4")
+    if workers is not None and workers < 0:
+        raise CliError(f"--workers must be >= 0, got {workers}", "0 runs in this process; e.g. --workers 2")
+    try:
+        grid = BasinGrid(tuple(ax), tuple(rng[0::2]), tuple(rng[1::2]), tuple(shp), fixed)
+    except ValueError as e:
+        raise CliError(str(e), "e.g. --axes theta,theta_dot --range 0.1,0.3,-0.4,-0.05 --shape 100,100") from None
+    if plot is not None and plot.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise CliError(f"--plot {plot}: unknown figure format", "use a .png, .pdf or .svg path")
+    try:
+        with _Bar(f"basin {m.name}") as bar:
+            b = compute_basin(m, grid, params=params, steps=steps, tol=tol, chunk=chunk, store=store, workers=workers,
+                              scheduler=scheduler, discover_new=discover, progress=bar)
+    except BasinStoreMismatch as e:
+        raise CliError(str(e), f"rerun with the store's settings, pass another --store, or delete {store}") from None
+    except OSError as e:
+        if scheduler is not None:
+            raise CliError(f"cannot reach the Dask scheduler at {scheduler}: {e}", "check the address, or drop --scheduler") from None
+        raise CliError(f"cannot use the store {store}: {e}", "check the path is writable") from None
+    if plot is not None:
+        from ..plot.basin import plot_basin, save
+
+        try:
+            save(plot_basin(b), plot)
+        except (OSError, ValueError) as e:
+            raise CliError(f"cannot write the figure {plot}: {e}", "use a .png, .pdf or .svg path in an existing directory") from None
+    if json:
+        emit_json({**b.summary(), "store": str(store), "plot": str(plot) if plot else None})
+        return
+    print(_summary_text(b, store))
+    if plot is not None:
+        print(f"  figure: {plot}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("basin")(basin_cmd)
