@@ -1,0 +1,383 @@
+"""A lean DOP853 stepper for strides: one compiled loop per stride, events on the dense output.
+
+    >>> import jax.numpy as jnp, gaitcycle as gc
+    >>> from gaitcycle.hybrid.lean import LeanDOP853
+    >>> m = gc.models.simplest
+    >>> p = m.make_params({"slope": 0.009})
+    >>> x0 = m.section.lift(jnp.array([0.2003109005, -0.1998324730]), p)
+    >>> s = gc.stride(m.system, x0, p, LeanDOP853())
+    >>> print(int(s.status), round(float(s.time), 6))
+    0 3.882464
+
+Method (Hairer, Norsett & Wanner, *Solving ODEs I*, II.5 and II.10; coefficients of
+Hairer's ``dop853.f``, as in scipy):
+
+- **Steps.** Dormand-Prince 8(5,3), 12 stages. Local error in the scaled RMS norm,
+  sc = atol + rtol max(|y0|, |y1|), e5 = h sum E5_j K_j / sc, e3 = h sum E3_j K_j / sc:
+  err = |e5|^2 / sqrt(n (|e5|^2 + 0.01 |e3|^2)); accepted when err <= 1.
+- **Controller.** PI (Hairer's stabilised controller), h_new = h clip(0.9 err^-(1/8 - 0.2 b)
+  err_prev^b, 0.2, 10) with b = 0.04, no growth right after a rejection. Step sizes and
+  decisions are under ``stop_gradient``: jacfwd differentiates the discrete map with
+  the step sequence frozen.
+- **One loop per stride.** The carry holds the phase index (the arming crossings, then
+  the guard, as in ``hybrid.system``); a crossing of the phase's surface is counted when
+  its value goes from the before-side or zero at the step's start strictly to the
+  after-side at its end; the fall surface (UP) is watched in every phase.
+- **Events on the dense output.** On a step whose endpoints show a crossing, the loop
+  spends one more iteration on the three extra stages of the degree-7 dense output
+  X(theta), using the slots of the ordinary stages (so under vmap no lane pays for them on
+  ordinary steps), and locates theta* by safeguarded Newton on s(X(theta)) -- a polynomial,
+  no vector-field evaluations. The step is truncated at theta*; the next phase starts there.
+- **Derivative of the event time.** theta* carries the implicit-function tangent
+  d theta* = -(s_x . dX + s_p . dp) / (s_x . X'(theta*)), i.e. dt* = -(h_x . dx)/(h_x . f) on the
+  interpolant; the state at the event carries dX + X' d theta*.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from .integrate import StrideStatus
+from .system import UP, HybridSystem
+
+__all__ = ["LeanDOP853"]
+
+_C = (0.0, 0.05260015195876773, 0.0789002279381516, 0.1183503419072274, 0.2816496580927726, 0.3333333333333333, 0.25, 0.3076923076923077, 0.6512820512820513, 0.6, 0.8571428571428571, 1.0, 1.0, 0.1, 0.2, 0.7777777777777778)
+_A = {  # row i: stage i+1 = f(x + h sum_j a_ij K_j); row 12 is the solution (b_j), rows 13-15 the dense stages
+    1: ((0, 0.05260015195876773),),
+    2: ((0, 0.0197250569845379), (1, 0.0591751709536137)),
+    3: ((0, 0.02958758547680685), (2, 0.08876275643042054)),
+    4: ((0, 0.2413651341592667), (2, -0.8845494793282861), (3, 0.924834003261792)),
+    5: ((0, 0.037037037037037035), (3, 0.17082860872947386), (4, 0.12546768756682242)),
+    6: ((0, 0.037109375), (3, 0.17025221101954405), (4, 0.06021653898045596), (5, -0.017578125)),
+    7: ((0, 0.03709200011850479), (3, 0.17038392571223998), (4, 0.10726203044637328), (5, -0.015319437748624402), (6, 0.008273789163814023)),
+    8: ((0, 0.6241109587160757), (3, -3.3608926294469414), (4, -0.868219346841726), (5, 27.59209969944671), (6, 20.154067550477894), (7, -43.48988418106996)),
+    9: ((0, 0.47766253643826434), (3, -2.4881146199716677), (4, -0.590290826836843), (5, 21.230051448181193), (6, 15.279233632882423), (7, -33.28821096898486), (8, -0.020331201708508627)),
+    10: ((0, -0.9371424300859873), (3, 5.186372428844064), (4, 1.0914373489967295), (5, -8.149787010746927), (6, -18.52006565999696), (7, 22.739487099350505), (8, 2.4936055526796523), (9, -3.0467644718982196)),
+    11: ((0, 2.273310147516538), (3, -10.53449546673725), (4, -2.0008720582248625), (5, -17.9589318631188), (6, 27.94888452941996), (7, -2.8589982771350235), (8, -8.87285693353063), (9, 12.360567175794303), (10, 0.6433927460157636)),
+    12: ((0, 0.054293734116568765), (5, 4.450312892752409), (6, 1.8915178993145003), (7, -5.801203960010585), (8, 0.3111643669578199), (9, -0.1521609496625161), (10, 0.20136540080403034), (11, 0.04471061572777259)),
+    13: ((0, 0.056167502283047954), (6, 0.25350021021662483), (7, -0.2462390374708025), (8, -0.12419142326381637), (9, 0.15329179827876568), (10, 0.00820105229563469), (11, 0.007567897660545699), (12, -0.008298)),
+    14: ((0, 0.03183464816350214), (5, 0.028300909672366776), (6, 0.053541988307438566), (7, -0.05492374857139099), (10, -0.00010834732869724932), (11, 0.0003825710908356584), (12, -0.00034046500868740456), (13, 0.1413124436746325)),
+    15: ((0, -0.42889630158379194), (5, -4.697621415361164), (6, 7.683421196062599), (7, 4.06898981839711), (8, 0.3567271874552811), (12, -0.0013990241651590145), (13, 2.9475147891527724), (14, -9.15095847217987)),
+}
+_E3 = ((0, -0.18980075407240762), (5, 4.450312892752409), (6, 1.8915178993145003), (7, -5.801203960010585), (8, -0.4226823213237919), (9, -0.1521609496625161), (10, 0.20136540080403034), (11, 0.02265179219836082))
+_E5 = ((0, 0.01312004499419488), (5, -1.2251564463762044), (6, -0.4957589496572502), (7, 1.6643771824549864), (8, -0.35032884874997366), (9, 0.3341791187130175), (10, 0.08192320648511571), (11, -0.022355307863886294))
+_D = (
+    ((0, -8.428938276109013), (5, 0.5667149535193777), (6, -3.0689499459498917), (7, 2.38466765651207), (8, 2.117034582445028), (9, -0.871391583777973), (10, 2.2404374302607883), (11, 0.6315787787694688), (12, -0.08899033645133331), (13, 18.148505520854727), (14, -9.194632392478356), (15, -4.436036387594894)),
+    ((0, 10.427508642579134), (5, 242.28349177525817), (6, 165.20045171727028), (7, -374.5467547226902), (8, -22.113666853125306), (9, 7.733432668472264), (10, -30.674084731089398), (11, -9.332130526430229), (12, 15.697238121770845), (13, -31.139403219565178), (14, -9.35292435884448), (15, 35.81684148639408)),
+    ((0, 19.985053242002433), (5, -387.0373087493518), (6, -189.17813819516758), (7, 527.8081592054236), (8, -11.57390253995963), (9, 6.8812326946963), (10, -1.0006050966910838), (11, 0.7777137798053443), (12, -2.778205752353508), (13, -60.19669523126412), (14, 84.32040550667716), (15, 11.99229113618279)),
+    ((0, -25.69393346270375), (5, -154.18974869023643), (6, -231.5293791760455), (7, 357.6391179106141), (8, 93.40532418362432), (9, -37.45832313645163), (10, 104.0996495089623), (11, 29.8402934266605), (12, -43.53345659001114), (13, 96.32455395918828), (14, -39.17726167561544), (15, -149.72683625798564)),
+)
+
+_SAFETY, _MIN_FACTOR, _MAX_FACTOR, _BETA = 0.9, 0.2, 10.0, 0.04
+_EXPO = 1.0 / 8.0 - 0.2 * _BETA  # PI exponents of Hairer's dop853 (beta = 0.04)
+_ROOT_ITERS = 8  # safeguarded Newton on the interpolant: quadratic from a secant start
+_RUNNING = -1
+_sg = lax.stop_gradient
+
+
+def _comb(K, coeffs):
+    """sum_j c_j K_j over the static nonzero coefficients: one fused expression."""
+    out = None
+    for j, c in coeffs:
+        out = c * K[j] if out is None else out + c * K[j]
+    return out
+
+
+def _dense(x0, x1, K, h):
+    """F_0..F_6 of the degree-7 dense output on the step x0 -> x1 (Hairer's contd8)."""
+    d = x1 - x0
+    return [d, h * K[0] - d, 2.0 * d - h * (K[12] + K[0])] + [h * _comb(K, row) for row in _D]
+
+
+def _interp(x0, F, th):
+    """X(th) = x0 + th (F0 + (1-th)(F1 + th (F2 + (1-th)(F3 + th (F4 + (1-th)(F5 + th F6))))))."""
+    y = F[6] * th
+    for i in (5, 4, 3, 2, 1, 0):
+        y = (F[i] + y) * (th if i % 2 == 0 else 1.0 - th)
+    return x0 + y
+
+
+def _root(u):
+    """theta in [0, 1] with u(theta) = 0, given u(0) <= 0 < u(1): Newton kept inside the bracket."""
+    u0, u1 = u(0.0), u(1.0)
+    th0 = jnp.clip(u0 / (u0 - u1), 0.0, 1.0)
+
+    def it(_, c):
+        th, a, b = c
+        v, dv = jax.jvp(u, (th,), (jnp.ones_like(th),))
+        a = jnp.where(v <= 0, th, a)
+        b = jnp.where(v > 0, th, b)
+        tn = th - v / dv
+        ok = jnp.isfinite(tn) & (tn >= a) & (tn <= b)
+        return jnp.where(v == 0, th, jnp.where(ok, tn, 0.5 * (a + b))), a, b
+
+    th, _, _ = lax.fori_loop(0, _ROOT_ITERS, it, (th0, jnp.zeros_like(th0), jnp.ones_like(th0)))
+    return th
+
+
+def _rms(v):
+    return jnp.sqrt(jnp.mean(v * v))
+
+
+def _initial_step(f, x0, integ):
+    """Hairer's starting step (scipy's select_initial_step), order 8."""
+    f0 = f(x0)
+    sc = integ.atol + jnp.abs(x0) * integ.rtol
+    d0, d1 = _rms(x0 / sc), _rms(f0 / sc)
+    h0 = jnp.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / jnp.maximum(d1, 1e-300))
+    h0 = jnp.minimum(h0, integ.t_max)
+    d2 = _rms((f(x0 + h0 * f0) - f0) / sc) / h0
+    h1 = jnp.where(
+        (d1 <= 1e-15) & (d2 <= 1e-15),
+        jnp.maximum(1e-6, h0 * 1e-3),
+        (0.01 / jnp.maximum(jnp.maximum(d1, d2), 1e-300)) ** (1.0 / 8.0),
+    )
+    return _sg(jnp.minimum(jnp.minimum(100.0 * h0, h1), integ.t_max))
+
+
+def _select(values, index):
+    out = values[0]
+    for j in range(1, len(values)):
+        out = jnp.where(index == j, values[j], out)
+    return out
+
+
+def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
+    phases = system.guard.phases
+    n_ph = len(phases)
+    dirs = [c.direction for c in phases]
+    fall = system.fall
+    record = dense > 0
+    n = x0.shape[-1]
+    dt = x0.dtype
+    f = lambda x: system.flow(x, p)  # noqa: E731
+
+    def phase_value(x, phase):
+        return _select([jnp.asarray(c.surface(x, p), dt) for c in phases], phase)
+
+    def crossed(v0, v1, phase):
+        up = (v0 <= 0) & (v1 > 0)
+        down = (v0 >= 0) & (v1 < 0)
+        return _select([up if d == UP else down for d in dirs], phase)
+
+    def fall_value(x):
+        return jnp.asarray(fall(x, p), dt)
+
+    zero = jnp.zeros((), dt)
+    carry = dict(
+        t=zero,
+        x=x0,
+        h=_initial_step(f, x0, integ),
+        h_next=zero,
+        err_prev=jnp.asarray(1e-4, dt),
+        rejected=jnp.asarray(False),
+        phase=jnp.asarray(0, jnp.int32),
+        status=jnp.asarray(_RUNNING, jnp.int32),
+        steps=jnp.asarray(0, jnp.int32),
+        locate=jnp.asarray(False),
+        cross_p=jnp.asarray(False),
+        cross_f=jnp.asarray(False),
+        K=jnp.zeros((16, n), dt),
+        x1=x0,
+    )
+    if record:
+        S = integ.max_steps
+        carry.update(
+            rec_t0=jnp.full((S,), jnp.inf, dt),
+            rec_h=jnp.ones((S,), dt),
+            rec_x0=jnp.zeros((S, n), dt),
+            rec_F=jnp.zeros((S, 7, n), dt),
+            n_rec=jnp.asarray(0, jnp.int32),
+            phase_end=jnp.zeros((n_ph,), dt),
+        )
+
+    def stages(c):
+        """The 12 stage slots: the step's stages, or (locate) K13 = f(x1) and the dense stages K14-16."""
+        x, h, loc = c["x"], c["h"], c["locate"]
+        K = [c["K"][i] for i in range(16)]
+        for s in range(12):
+            inp = x if s == 0 else x + h * _comb(K, _A[s])
+            if s < 4:
+                inp = jnp.where(loc, c["x1"] if s == 0 else x + h * _comb(K, _A[12 + s]), inp)
+                k = f(inp)
+                K[12 + s] = jnp.where(loc, k, K[12 + s])
+            else:
+                k = f(inp)
+            K[s] = jnp.where(loc, K[s], k)
+        return K
+
+    def step_end(c, t_new, x_new, h_next):
+        """Advance to (t_new, x_new); the time limit clips the next step and ends the stride."""
+        at_end = t_new >= integ.t_max * (1.0 - 1e-15)
+        h = jnp.minimum(h_next, integ.t_max - _sg(t_new))
+        return t_new, x_new, h, at_end
+
+    def normal(c, K):
+        x, h, t, phase = c["x"], c["h"], c["t"], c["phase"]
+        y1 = x + h * _comb(K, _A[12])
+        Ks = [_sg(k) for k in K]
+        sc = integ.atol + integ.rtol * jnp.maximum(jnp.abs(_sg(x)), jnp.abs(_sg(y1)))
+        e5, e3 = _comb(Ks, _E5) / sc, _comb(Ks, _E3) / sc
+        n5, n3 = jnp.sum(e5 * e5), jnp.sum(e3 * e3)
+        den = jnp.sqrt((n5 + 0.01 * n3) * n)
+        err = jnp.abs(h) * n5 / jnp.where(den > 0, den, 1.0)
+        finite = jnp.all(jnp.isfinite(_sg(y1))) & jnp.isfinite(err)
+        accept = finite & (err <= 1.0)
+        e = jnp.where(finite, jnp.maximum(err, 1e-300), 1.0)
+        fac_acc = jnp.clip(_SAFETY * e ** (-_EXPO) * c["err_prev"] ** _BETA, _MIN_FACTOR, _MAX_FACTOR)
+        fac_acc = jnp.where(c["rejected"], jnp.minimum(fac_acc, 1.0), fac_acc)
+        fac_rej = jnp.where(finite, jnp.clip(_SAFETY * e ** (-1.0 / 8.0), _MIN_FACTOR, 1.0), _MIN_FACTOR)
+        h_prop = _sg(h * jnp.where(accept, fac_acc, fac_rej))
+        xs, y1s = _sg(x), _sg(y1)
+        cross_p = crossed(phase_value(xs, phase), phase_value(y1s, phase), phase)
+        cross_f = (fall_value(xs) <= 0) & (fall_value(y1s) > 0) if fall is not None else jnp.asarray(False)
+        go_locate = accept & (cross_p | cross_f | record)
+        advance = accept & ~go_locate
+        t_adv, x_adv, h_adv, at_end = step_end(c, t + h, y1, h_prop)
+        steps = c["steps"] + 1
+        tiny = h_prop <= 1e-14 * jnp.maximum(1.0, jnp.abs(_sg(t)))
+        status = jnp.where(
+            advance & at_end,
+            StrideStatus.NO_STRIKE,
+            jnp.where((steps >= integ.max_steps) | (~accept & tiny), StrideStatus.SOLVER_FAILED, _RUNNING),
+        )
+        status = jnp.where(go_locate, _RUNNING, status)
+        out = dict(c)
+        out.update(
+            t=jnp.where(advance, t_adv, t),
+            x=jnp.where(advance, x_adv, x),
+            h=jnp.where(advance, h_adv, jnp.where(go_locate, h, h_prop)),
+            h_next=h_prop,
+            err_prev=jnp.where(accept, jnp.maximum(err, 1e-4), c["err_prev"]),
+            rejected=~accept,
+            status=status.astype(jnp.int32),
+            steps=steps,
+            locate=go_locate,
+            cross_p=cross_p & go_locate,
+            cross_f=cross_f & go_locate,
+            K=jnp.stack(K),
+            x1=jnp.where(go_locate, y1, c["x1"]),
+        )
+        return out
+
+    def locate(c, K):
+        x, h, t, phase = c["x"], c["h"], c["t"], c["phase"]
+        F = _dense(x, c["x1"], K, h)
+        Fs, xs = [_sg(v) for v in F], _sg(x)
+        cp, cf = c["cross_p"], c["cross_f"]
+        sign_p = _select([1.0 if d == UP else -1.0 for d in dirs], phase)
+
+        def u_phase(th):
+            return sign_p * phase_value(_interp(xs, Fs, th), phase)
+
+        th_p = jnp.where(cp, _root(u_phase), 2.0)
+        if fall is not None:
+            th_f = jnp.where(cf, _root(lambda th: fall_value(_interp(xs, Fs, th))), 2.0)
+        else:
+            th_f = jnp.asarray(2.0, dt)
+        fell = cf & (th_f <= th_p)
+        event = cp | cf
+
+        def implicit(th, value):  # th carries -(ds)/(s_x . X'): the implicit-function tangent
+            th = _sg(th)
+            v, dv = jax.jvp(lambda a: value(_interp(x, F, a)), (th,), (jnp.ones_like(th),))
+            return th - (v - _sg(v)) / _sg(dv)
+
+        th = implicit(th_p, lambda y: phase_value(y, phase))
+        if fall is not None:
+            th = jnp.where(fell, implicit(th_f, fall_value), th)
+        t_ev, x_ev = t + th * h, _interp(x, F, th)
+        t_new = jnp.where(event, t_ev, t + h)
+        x_new = jnp.where(event, x_ev, c["x1"])
+        t_new, x_new, h_new, at_end = step_end(c, t_new, x_new, c["h_next"])
+        last = phase == n_ph - 1
+        status = jnp.where(
+            fell,
+            StrideStatus.FELL,
+            jnp.where(cp & last, StrideStatus.STRIKE, jnp.where(~event & at_end, StrideStatus.NO_STRIKE, _RUNNING)),
+        )
+        out = dict(c)
+        out.update(
+            t=t_new,
+            x=x_new,
+            h=h_new,
+            phase=jnp.where(cp & ~fell & ~last, phase + 1, phase).astype(jnp.int32),
+            status=status.astype(jnp.int32),
+            locate=jnp.asarray(False),
+            cross_p=jnp.asarray(False),
+            cross_f=jnp.asarray(False),
+            K=jnp.stack(K),
+        )
+        if record:
+            i = c["n_rec"]
+            out.update(
+                rec_t0=c["rec_t0"].at[i].set(_sg(t)),
+                rec_h=c["rec_h"].at[i].set(_sg(h)),
+                rec_x0=c["rec_x0"].at[i].set(xs),
+                rec_F=c["rec_F"].at[i].set(jnp.stack(Fs)),
+                n_rec=i + 1,
+                phase_end=c["phase_end"].at[phase].set(_sg(t_new)),
+            )
+        return out
+
+    def body(c):
+        K = stages(c)
+        return lax.cond(c["locate"], locate, normal, c, K)
+
+    c = lax.while_loop(lambda c: c["status"] == _RUNNING, body, carry)
+    t, x, status = c["t"], c["x"], c["status"]
+    samples = _samples(c, n_ph, dense) if record else None
+    return t, x, status, samples
+
+
+def _samples(c, n_ph, m):
+    """m equally spaced points of each phase, from the recorded dense outputs."""
+    phase, t_end = c["phase"], c["t"]
+    ends = jnp.where(jnp.arange(n_ph) < phase, c["phase_end"], _sg(t_end))
+    starts = jnp.concatenate([jnp.zeros((1,), ends.dtype), ends[:-1]])
+    ts = starts[:, None] + (ends - starts)[:, None] * jnp.linspace(0.0, 1.0, m)
+    idx = jnp.clip(jnp.searchsorted(c["rec_t0"], ts, side="right") - 1, 0, jnp.maximum(c["n_rec"] - 1, 0))
+    th = (ts - c["rec_t0"][idx]) / c["rec_h"][idx]
+    F = [c["rec_F"][idx][..., i, :] for i in range(7)]
+    xs = _interp(c["rec_x0"][idx], F, th[..., None])
+    return ts, xs, jnp.arange(n_ph) <= phase
+
+
+class LeanDOP853(eqx.Module):
+    """DOP853 with a PI controller and dense-output events, one ``lax.while_loop`` per stride.
+
+    A drop-in integrator: ``gc.stride(system, x, p, LeanDOP853())``, ``find_gait(...,
+    integrator=LeanDOP853())``; works under jit, vmap and jacfwd. ``solver`` is the diffrax
+    solver that the event-free helpers (``flow_map``, ``saltation_jacobian``) use.
+    """
+
+    rtol: float = eqx.field(static=True, default=1e-10)
+    atol: float = eqx.field(static=True, default=1e-12)
+    t_max: float = eqx.field(static=True, default=20.0)
+    max_steps: int = eqx.field(static=True, default=4096)
+
+    def __check_init__(self):
+        if not (isinstance(self.rtol, (int, float)) and 0 < self.rtol < 1):
+            raise ValueError(f"LeanDOP853: rtol must be in (0, 1), got {self.rtol!r}")
+        if not (isinstance(self.atol, (int, float)) and self.atol > 0):
+            raise ValueError(f"LeanDOP853: atol must be positive, got {self.atol!r}")
+        if not (isinstance(self.t_max, (int, float)) and self.t_max > 0):
+            raise ValueError(f"LeanDOP853: t_max must be positive, got {self.t_max!r}")
+        if not (isinstance(self.max_steps, int) and not isinstance(self.max_steps, bool) and self.max_steps > 0):
+            raise ValueError(f"LeanDOP853: max_steps must be a positive int, got {self.max_steps!r}")
+
+    @property
+    def solver(self):
+        import diffrax
+
+        return diffrax.Dopri8()
+
+    def flow_to_guard(self, system: HybridSystem, x0, p, dense: int = 0):
+        """Same contract as ``gaitcycle.hybrid.integrate.flow_to_guard``."""
+        if not (isinstance(dense, int) and dense >= 0):
+            raise ValueError(f"LeanDOP853: dense must be an int >= 0, got {dense!r}")
+        return _flow_to_guard(system, self, jnp.asarray(x0, dtype=jnp.result_type(float)), p, dense)
