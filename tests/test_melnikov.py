@@ -201,9 +201,9 @@ def test_walker_table(walker):
     np.testing.assert_allclose(b.point.z, PAPER["z"], atol=5e-6)
     np.testing.assert_allclose(b.point.y, PAPER["y"], atol=5e-4)
     assert r.stable and b.conditions == {"5.4": True, "5.6": True, "5.7": True, "5.8": True, "5.9": True}
-    # λ* = M'(θ0)/(z·ξ') since y ∥ ξ' and z is constant; the paper's −2.95323 is λ*·|y|
+    # λ* = M'(θ0)/(z·ξ') since y ∥ ξ' and z is constant; the paper's −2.95323 is λ*/|y|
     assert r.lambda_star == pytest.approx(b.point.dbifurcation / float(b.point.z @ b.point.dxi), rel=1e-9)
-    assert r.lambda_star * np.linalg.norm(b.point.y) == pytest.approx(-2.95323, abs=5e-5)
+    assert r.lambda_star / np.linalg.norm(b.point.y) == pytest.approx(-2.95323, abs=5e-6)
     assert r.Theta1 == pytest.approx(-0.186569, abs=1e-6)
     assert r.c1 == pytest.approx(1.062895, abs=1e-6) and r.tau1 == pytest.approx(1.579129, abs=1e-6)
     rows = {x["key"]: x for x in table_rows(r)}
@@ -237,12 +237,14 @@ def test_scaled_map_is_conjugate_to_exact():
     import gaitcycle as gc
     from gaitcycle.maps.stride import return_map
 
+    from gaitcycle.theory.simplest_melnikov import INTEGRATOR
+
     m = gc.models.simplest
     d = 0.04
     z = jnp.array([0.97, -1.01])
-    Ps = jax.jit(sw.scaled_map)(z, d)
-    Pe = return_map(m.system, m.section, z * math.sqrt(d), {"slope": jnp.asarray(d**1.5)})[0]
-    np.testing.assert_allclose(np.asarray(Ps) * math.sqrt(d), Pe, rtol=1e-9)
+    Ps = jax.jit(sw.scaled_map, static_argnums=2)(z, d, INTEGRATOR)
+    Pe = return_map(m.system, m.section, z * math.sqrt(d), {"slope": jnp.asarray(d**1.5)}, 1, INTEGRATOR)[0]
+    np.testing.assert_allclose(np.asarray(Ps) * math.sqrt(d), Pe, rtol=5e-11)  # integration error only
 
 
 @pytest.mark.slow

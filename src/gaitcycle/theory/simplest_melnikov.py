@@ -182,7 +182,7 @@ class WalkerMelnikov:
             "M": list(q["M"]),
             "theta0": self.theta0,
             "stability_coefficient": self.lambda_star,
-            "stability_coefficient_unit_y": self.lambda_star * float(np.linalg.norm(b.point.y)),
+            "stability_coefficient_unit_y": self.lambda_star / float(np.linalg.norm(b.point.y)),
             "conditions": b.conditions,
             "exists": b.exists,
             "stable": b.stable,
@@ -279,7 +279,7 @@ def analyse(gait: str = "long", s_grid=(0.5, 1.0, 1.5)) -> WalkerMelnikov:
     q["P_delta_z_family"] = np.moveaxis(Pdz, 0, -1).tolist()  # [i][j] -> (C, D)
     q["y"] = bif.point.y.tolist()
     q["stability_coefficient"] = bif.lambda_star
-    q["stability_coefficient_unit_y"] = bif.lambda_star * float(np.linalg.norm(bif.point.y))
+    q["stability_coefficient_unit_y"] = bif.lambda_star / float(np.linalg.norm(bif.point.y))
     q["T_integrated"] = T_int
     # (4.7): the crossings of Φ − 2Θ on (0, T) along the family (closed form), and (Θ, Φ) there
     ts = np.linspace(1e-6, T - 1e-6, 4001)
