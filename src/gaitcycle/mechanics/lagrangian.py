@@ -16,11 +16,12 @@ walker; ``point_masses`` writes T and V for a chain of point masses and rigid bo
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
 
-__all__ = ["Lagrangian", "point_masses", "spd_solve"]
+__all__ = ["Flow", "Lagrangian", "PointKinetic", "PointPotential", "point_masses", "spd_solve"]
 
 _UNROLL = 6  # up to this size the Cholesky solve is unrolled into scalar operations
 
@@ -49,23 +50,29 @@ def spd_solve(A, b):
     return jnp.stack(x)
 
 
+@dataclass(frozen=True)
 class Lagrangian:
     """The mechanics of ``kinetic(q, qdot, p)`` and ``potential(q, p)`` with n coordinates.
 
     ``input_matrix(q, p) -> (n, k)`` is B, the map from inputs u to generalized forces
-    (None for a passive system).
+    (None for a passive system). Frozen and made of functions only, so that compiled
+    kernels can be keyed on it (``gaitcycle._kernels``).
     """
 
-    def __init__(self, kinetic: Callable, potential: Callable, n: int, input_matrix: Callable | None = None):
-        if not callable(kinetic):
-            raise ValueError(f"kinetic must be a function T(q, qdot, p), got {kinetic!r}")
-        if not callable(potential):
-            raise ValueError(f"potential must be a function V(q, p), got {potential!r}")
-        if not (isinstance(n, int) and n >= 1):
-            raise ValueError(f"n (number of coordinates) must be an int >= 1, got {n!r}")
-        if input_matrix is not None and not callable(input_matrix):
-            raise ValueError(f"input_matrix must be a function B(q, p) or None, got {input_matrix!r}")
-        self.kinetic, self.potential, self.n, self.input_matrix = kinetic, potential, n, input_matrix
+    kinetic: Callable
+    potential: Callable
+    n: int
+    input_matrix: Callable | None = None
+
+    def __post_init__(self):
+        if not callable(self.kinetic):
+            raise ValueError(f"kinetic must be a function T(q, qdot, p), got {self.kinetic!r}")
+        if not callable(self.potential):
+            raise ValueError(f"potential must be a function V(q, p), got {self.potential!r}")
+        if not (isinstance(self.n, int) and self.n >= 1):
+            raise ValueError(f"n (number of coordinates) must be an int >= 1, got {self.n!r}")
+        if self.input_matrix is not None and not callable(self.input_matrix):
+            raise ValueError(f"input_matrix must be a function B(q, p) or None, got {self.input_matrix!r}")
 
     def mass_matrix(self, q, p):
         """M(q) = ∂²T/∂q̇² (exact for T quadratic in q̇, so evaluated at q̇ = 0)."""
@@ -99,14 +106,23 @@ class Lagrangian:
         """The first-order flow ẋ = f(x, p) for x = (q, q̇), with optional feedback u = control(x, p)."""
         if control is not None and self.input_matrix is None:
             raise ValueError("control was given but the Lagrangian has no input_matrix B(q, p)")
-        n = self.n
+        if control is not None and not callable(control):
+            raise ValueError(f"control must be a function u(x, p), got {control!r}")
+        return Flow(self, control)
 
-        def flow(x, p):
-            q, qdot = x[:n], x[n:]
-            u = None if control is None else control(x, p)
-            return jnp.concatenate([qdot, self.accelerations(q, qdot, p, u)])
 
-        return flow
+@dataclass(frozen=True)
+class Flow:
+    """ẋ = (q̇, q̈(q, q̇, u)) for x = (q, q̇); a callable ``flow(x, p)``."""
+
+    lagrangian: Lagrangian
+    control: Callable | None = None
+
+    def __call__(self, x, p):
+        n = self.lagrangian.n
+        q, qdot = x[:n], x[n:]
+        u = None if self.control is None else self.control(x, p)
+        return jnp.concatenate([qdot, self.lagrangian.accelerations(q, qdot, p, u)])
 
 
 def point_masses(positions: Callable, masses: Callable, gravity: Callable, *, angles=None, inertias=None):
@@ -124,16 +140,37 @@ def point_masses(positions: Callable, masses: Callable, gravity: Callable, *, an
     """
     if (angles is None) != (inertias is None):
         raise ValueError("point_masses: give both angles and inertias, or neither")
+    for name, fn in (("positions", positions), ("masses", masses), ("gravity", gravity)):
+        if not callable(fn):
+            raise ValueError(f"point_masses: {name} must be a function, got {fn!r}")
+    return PointKinetic(positions, masses, angles, inertias), PointPotential(positions, masses, gravity)
 
-    def kinetic(q, qdot, p):
-        _, v = jax.jvp(lambda q_: positions(q_, p), (q,), (qdot,))
-        T = 0.5 * jnp.sum(masses(p) * jnp.sum(v**2, axis=-1))
-        if angles is not None:
-            _, w = jax.jvp(lambda q_: angles(q_, p), (q,), (qdot,))
-            T = T + 0.5 * jnp.sum(inertias(p) * w**2)
+
+@dataclass(frozen=True)
+class PointKinetic:
+    """T = Σ ½ mᵢ |ṙᵢ|² + Σ ½ Iⱼ ωⱼ², velocities by forward-mode autodiff of the positions."""
+
+    positions: Callable
+    masses: Callable
+    angles: Callable | None = None
+    inertias: Callable | None = None
+
+    def __call__(self, q, qdot, p):
+        _, v = jax.jvp(lambda q_: self.positions(q_, p), (q,), (qdot,))
+        T = 0.5 * jnp.sum(self.masses(p) * jnp.sum(v**2, axis=-1))
+        if self.angles is not None:
+            _, w = jax.jvp(lambda q_: self.angles(q_, p), (q,), (qdot,))
+            T = T + 0.5 * jnp.sum(self.inertias(p) * w**2)
         return T
 
-    def potential(q, p):
-        return gravity(p) * jnp.sum(masses(p) * positions(q, p)[:, 1])
 
-    return kinetic, potential
+@dataclass(frozen=True)
+class PointPotential:
+    """V = g Σ mᵢ yᵢ (vertical axis up)."""
+
+    positions: Callable
+    masses: Callable
+    gravity: Callable
+
+    def __call__(self, q, p):
+        return self.gravity(p) * jnp.sum(self.masses(p) * self.positions(q, p)[:, 1])

@@ -27,6 +27,7 @@ State x = (q, q̇). Parameters are the pytree ``p`` throughout, never captured.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
@@ -36,54 +37,48 @@ from ..maps.section import FullState, Section
 from .impact import contact_jacobian, plastic_impact
 from .lagrangian import Lagrangian
 
-__all__ = ["Walker", "planar_walker"]
+__all__ = ["Reset", "Walker", "planar_walker"]
 
 
+@dataclass(frozen=True)
 class Walker:
     """Mechanics of a planar walker: ``kinetic``, ``potential`` and ``swing_foot`` in
     extended coordinates q_e = (q, x₀, y₀); ``relabel(q, p) -> q`` after a strike.
 
     ``coordinates`` names the n angles. ``input_matrix(q, p) -> (n, k)`` maps inputs
     (joint torques) to generalized forces; internal torques do not act on (x₀, y₀).
+    Frozen and made of functions, so compiled kernels can be keyed on it.
     """
 
-    def __init__(
-        self,
-        kinetic: Callable,
-        potential: Callable,
-        swing_foot: Callable,
-        relabel: Callable,
-        coordinates: Sequence[str],
-        *,
-        input_matrix: Callable | None = None,
-    ):
-        for name, fn in (("kinetic", kinetic), ("potential", potential), ("swing_foot", swing_foot), ("relabel", relabel)):
+    kinetic: Callable
+    potential: Callable
+    swing_foot: Callable
+    relabel: Callable
+    coordinates: tuple[str, ...]
+    input_matrix: Callable | None = None
+
+    def __post_init__(self):
+        for name in ("kinetic", "potential", "swing_foot", "relabel"):
+            fn = getattr(self, name)
             if not callable(fn):
                 raise ValueError(f"Walker: {name} must be a function, got {fn!r}")
-        coordinates = tuple(coordinates)
-        if not coordinates or not all(isinstance(c, str) and c.isidentifier() and c.isascii() for c in coordinates):
-            raise ValueError(f"Walker: coordinates must be ASCII identifiers, got {coordinates!r}")
+        coordinates = tuple(self.coordinates) if isinstance(self.coordinates, (tuple, list)) else self.coordinates
+        if not (isinstance(coordinates, tuple) and coordinates
+                and all(isinstance(c, str) and c.isidentifier() and c.isascii() for c in coordinates)):
+            raise ValueError(f"Walker: coordinates must be a sequence of ASCII identifiers, got {self.coordinates!r}")
+        object.__setattr__(self, "coordinates", coordinates)
+        if self.input_matrix is not None and not callable(self.input_matrix):
+            raise ValueError(f"Walker: input_matrix must be a function B(q, p), got {self.input_matrix!r}")
         n = len(coordinates)
-        self.n, self.coordinates = n, coordinates
-        self.swing_foot, self.relabel = swing_foot, relabel
-        B_e = None
-        if input_matrix is not None:
-            if not callable(input_matrix):
-                raise ValueError(f"Walker: input_matrix must be a function B(q, p), got {input_matrix!r}")
+        B_e = None if self.input_matrix is None else _ExtendedInput(self.input_matrix, n)
+        # derived, not fields: they follow from the fields above
+        object.__setattr__(self, "free", Lagrangian(self.kinetic, self.potential, n + 2, B_e))
+        object.__setattr__(self, "stance", Lagrangian(_PinnedKinetic(self.kinetic), _PinnedPotential(self.potential),
+                                                      n, self.input_matrix))
 
-            def B_e(qe, p):
-                B = input_matrix(qe[:n], p)
-                return jnp.concatenate([B, jnp.zeros((2, B.shape[1]), B.dtype)])
-
-        self.free = Lagrangian(kinetic, potential, n + 2, B_e)
-
-        def T(q, qdot, p):
-            return kinetic(self.extend(q), self.extend(qdot), p)
-
-        def V(q, p):
-            return potential(self.extend(q), p)
-
-        self.stance = Lagrangian(T, V, n, input_matrix)
+    @property
+    def n(self) -> int:
+        return len(self.coordinates)
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -92,7 +87,7 @@ class Walker:
     @staticmethod
     def extend(q):
         """q_e = (q, 0, 0): the stance foot at the origin, or at rest for velocities."""
-        return jnp.concatenate([q, jnp.zeros(2, dtype=jnp.result_type(q, float))])
+        return _extend(q)
 
     # -- swing phase -------------------------------------------------------------
     def mass_matrix(self, q, p):
@@ -131,15 +126,9 @@ class Walker:
 
     def reset(self, impulse: Callable | None = None) -> Callable:
         """Δ(x⁻, p): plastic impact, then relabelling; optional torque impulse w = impulse(x⁻, p)."""
-        n = self.n
-
-        def reset(x, p):
-            w = None if impulse is None else impulse(x, p)
-            qdot_e, _ = self.impact(x, p, w)
-            q_new, qdot_new = jax.jvp(lambda q: self.relabel(q, p), (x[:n],), (qdot_e[:n],))
-            return jnp.concatenate([q_new, qdot_new])
-
-        return reset
+        if impulse is not None and not callable(impulse):
+            raise ValueError(f"impulse must be a function w(x, p), got {impulse!r}")
+        return Reset(self, impulse)
 
     # -- as a hybrid system and a model ------------------------------------------------
     def system(self, guard: Guard, *, fall: Callable | None = None, control=None, impulse=None) -> HybridSystem:
@@ -202,5 +191,49 @@ def planar_walker(
     ``model_options`` are those of ``Walker.model`` (section, fall, gaits, check, title,
     citation, fall_text, control, impulse).
     """
-    walker = Walker(kinetic, potential, swing_foot, relabel, coordinates, input_matrix=input_matrix)
+    walker = Walker(kinetic, potential, swing_foot, relabel, tuple(coordinates), input_matrix=input_matrix)
     return walker, walker.model(name, guard=guard, params=params, **model_options)
+
+
+@dataclass(frozen=True)
+class Reset:
+    """Δ(x⁻, p) of a ``Walker``: impact (Fridman (5)–(6)) and relabelling; a callable ``reset(x, p)``."""
+
+    walker: Walker
+    impulse: Callable | None = None
+
+    def __call__(self, x, p):
+        w, n = self.walker, self.walker.n
+        qdot_e, _ = w.impact(x, p, None if self.impulse is None else self.impulse(x, p))
+        q_new, qdot_new = jax.jvp(lambda q: w.relabel(q, p), (x[:n],), (qdot_e[:n],))
+        return jnp.concatenate([q_new, qdot_new])
+
+
+def _extend(q):
+    return jnp.concatenate([q, jnp.zeros(2, dtype=jnp.result_type(q, float))])
+
+
+@dataclass(frozen=True)
+class _PinnedKinetic:
+    kinetic: Callable
+
+    def __call__(self, q, qdot, p):
+        return self.kinetic(_extend(q), _extend(qdot), p)
+
+
+@dataclass(frozen=True)
+class _PinnedPotential:
+    potential: Callable
+
+    def __call__(self, q, p):
+        return self.potential(_extend(q), p)
+
+
+@dataclass(frozen=True)
+class _ExtendedInput:
+    input_matrix: Callable
+    n: int
+
+    def __call__(self, qe, p):
+        B = self.input_matrix(qe[: self.n], p)
+        return jnp.concatenate([B, jnp.zeros((2, B.shape[1]), B.dtype)])

@@ -84,7 +84,11 @@ def relabel(q, p):
     return jnp.stack([q[1], q[0]])  # the renaming matrix P of (3)
 
 
-kinetic, potential = point_masses(positions, masses, lambda p: p["gravity"])
+def gravity(p):
+    return p["gravity"]
+
+
+kinetic, potential = point_masses(positions, masses, gravity)
 walker = Walker(kinetic, potential, swing_foot, relabel, NAMES)
 
 
