@@ -98,6 +98,18 @@ def test_checker_bad_grid():
         melnikov(P_line, xi_line, [1.0])
 
 
+def xi_off(s, args):
+    return jnp.stack([s, 0.1 + 0.0 * s])  # not fixed: P_line moves z2 = 0.1 to 0.05
+
+
+def test_checker_rejects_non_family():
+    res = melnikov(P_line, xi_off, [0.4, 2.0])
+    (b,) = res.zeros
+    assert not b.conditions["family"] and not b.exists and "not a family" in b.verdict
+    with pytest.raises(ValueError, match="no fixed point bifurcates"):
+        first_order(b)
+
+
 # ---- δ = 0 closed forms (4.2)-(4.6), (6.3): no integration ---------------------------------------
 
 
@@ -200,7 +212,7 @@ def test_walker_table(walker):
     assert r.rho == pytest.approx(PAPER["rho"], abs=5e-6)
     np.testing.assert_allclose(b.point.z, PAPER["z"], atol=5e-6)
     np.testing.assert_allclose(b.point.y, PAPER["y"], atol=5e-4)
-    assert r.stable and b.conditions == {"5.4": True, "5.6": True, "5.7": True, "5.8": True, "5.9": True}
+    assert r.stable and b.conditions == {"family": True, "5.4": True, "5.6": True, "5.7": True, "5.8": True, "5.9": True}
     # λ* = M'(θ0)/(z·ξ') since y ∥ ξ' and z is constant; the paper's −2.95323 is λ*/|y|
     assert r.lambda_star == pytest.approx(b.point.dbifurcation / float(b.point.z @ b.point.dxi), rel=1e-9)
     assert r.lambda_star / np.linalg.norm(b.point.y) == pytest.approx(-2.95323, abs=5e-6)

@@ -13,8 +13,8 @@ scaled map is analytic in δ (:mod:`.scaled_walker`).
 
     >>> from gaitcycle.theory.asymptotics import continue_to_zero, fit_asymptotics
     >>> b = continue_to_zero("long", [1e-4, 1e-5, 1e-6])
-    >>> round(float(b.ratio[-1]), 4)
-    0.9708
+    >>> round(float(b.ratio[-1]), 6)
+    0.970937
 """
 
 from __future__ import annotations

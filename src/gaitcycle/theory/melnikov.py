@@ -91,8 +91,8 @@ class FamilyPoint:
 class Bifurcation:
     """A zero s0 of M (5.6) and Theorem 5.1's verdict there.
 
-    ``conditions`` holds (5.6), (5.7), (5.8), (5.9) and (5.4) (z independent of s) as
-    booleans; ``lambda_star`` = zᵀ(P_ε)_z y, so the multiplier near 1 is 1 + ε λ*.
+    ``conditions`` holds "family" (ξ(s0) is a fixed point with eigenvalue 1), (5.4) (z
+    independent of s), (5.6), (5.7), (5.8) and (5.9) as booleans; ``lambda_star`` = zᵀ(P_ε)_z y, so the multiplier near 1 is 1 + ε λ*.
     ``exists``: a fixed point bifurcates for small |ε| ((5.4) and (5.7)); ``stable``: it is
     asymptotically stable for small ε > 0 ((5.8) and (5.9) as well).
     """
@@ -215,15 +215,18 @@ def _verdict(pt: FamilyPoint, z_constant: bool, rel_tol: float) -> Bifurcation:
     lam = pt.coefficient
     rho_max = float(np.max(np.abs(pt.rho))) if pt.rho.size else 0.0
     cond = {
+        "family": bool(abs(pt.one - 1.0) <= 1e3 * rel_tol and pt.residual <= 1e3 * rel_tol * max(1.0, np.linalg.norm(pt.xi))),
         "5.4": bool(z_constant),
         "5.6": bool(abs(pt.bifurcation) <= 1e3 * rel_tol * max(1.0, np.linalg.norm(pt.P_eps))),
         "5.7": bool(abs(lam) > rel_tol * scale),
         "5.8": bool(rho_max < 1.0),
         "5.9": bool(lam < 0 and abs(lam) > rel_tol * scale),
     }
-    exists = cond["5.4"] and cond["5.6"] and cond["5.7"]
+    exists = cond["family"] and cond["5.4"] and cond["5.6"] and cond["5.7"]
     stable = exists and cond["5.8"] and cond["5.9"]
-    if not cond["5.4"]:
+    if not cond["family"]:
+        text = f"xi(s0) is not a fixed point of P(., 0) with multiplier 1 (residual {pt.residual:.2g}, eigenvalue {pt.one:.8g}): not a family"
+    elif not cond["5.4"]:
         text = "z depends on s, (5.4) fails: Theorem 5.1 does not apply"
     elif not cond["5.7"]:
         text = "z^T (P_eps)_z y = 0, (5.7) fails: degenerate, Theorem 5.1 decides nothing"
@@ -297,6 +300,8 @@ def first_order(bif: Bifurcation, args: Any = None, observable: Callable | None 
     c² and c·h vanish). With ``observable(z, eps, args) -> scalar`` also returns its
     first-order change d/dε observable(z_ε, ε) at ε = 0. Returns ``(w, d_observable)``.
     """
+    if not bif.exists:
+        raise ValueError(f"first_order: no fixed point bifurcates at s0 = {bif.s0:g} ({bif.verdict})")
     pt = bif.point
     m = pt.xi.shape[0]
     A = pt.jacobian - np.eye(m)
