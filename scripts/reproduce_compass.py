@@ -38,8 +38,9 @@ def both_ways(prob, lo, hi, ds, ds_max):
 
 
 def energies(model, br):
-    from gaitcycle.models import compass
+    import importlib
 
+    compass = importlib.import_module("gaitcycle.models.compass")  # the module: its Walker has the energy
     p = model.make_params(br.params)
     f = jax.jit(jax.vmap(lambda x, s: compass.walker.energy(x, {**p, "slope": s})))
     return np.asarray(f(jnp.asarray(br.state), jnp.asarray(br.param)))
@@ -87,6 +88,8 @@ def main():
             "special": [{**s.to_dict(), "param_deg": s.param / DEG} for s in asym.special_points],
         }
     report["timings"] = timings
+    (out / "compass_cycles.json").write_text(json.dumps(report, indent=1, default=float))
+    print(json.dumps({k: report.get(k) for k in ("period_doubling_deg", "asymmetric", "timings")}, indent=1, default=float))
 
     scale = 1.0 / DEG
     branches = [*halves["stable"], *halves["unstable"]]
@@ -112,23 +115,22 @@ def main():
     axs[0, 0].set_xlabel("ψ (deg)")
     axs[0, 0].set_ylabel("half-period T = T_p/2 (s)")
     axs[0, 1].set_xlabel("ψ (deg)")
-    axs[0, 1].set_ylabel("total energy at the post-impact state (J, stance foot at the origin)")
+    axs[0, 1].set_ylabel("total energy E(0+) (J; V = 0 at the stance foot)")
     axs[0, 0].set_title("half-period (solid stable, dashed unstable)", fontsize=9)
     axs[0, 1].set_title("total energy", fontsize=9)
     save(fig, out / "compass_period_energy.png")
 
     if asym is not None:
         fig, axs = figure(ncols=2)
-        plot_branch([up, asym], coord="q1", ax=axs[0, 0], scale=scale)
+        plot_branch(up, coord="q1", ax=axs[0, 0], scale=scale, color="tab:blue", label="period 1 (symmetric)")
+        plot_branch(asym, coord="q1", ax=axs[0, 0], scale=scale, color="tab:green", label="period 2 (asymmetric)")
         axs[0, 0].set_xlim(3.5, args.high + 1.0)
         axs[0, 0].set_xlabel("ψ (deg)")
-        axs[0, 0].legend(["period 1 (symmetric)", "", "period 2 (asymmetric)"], fontsize=8)
+        axs[0, 0].legend(fontsize=8)
         axs[0, 0].set_title(f"period doubling at ψ = {report['period_doubling_deg']['param']:.6f} deg", fontsize=9)
         plot_multipliers(up, ax=axs[0, 1])
         axs[0, 1].set_title("multipliers, stable cycle, ψ up to 5 deg", fontsize=9)
         save(fig, out / "compass_pd.png")
-    (out / "compass_cycles.json").write_text(json.dumps(report, indent=1, default=float))
-    print(json.dumps({k: report.get(k) for k in ("period_doubling_deg", "asymmetric", "timings")}, indent=1, default=float))
 
 
 if __name__ == "__main__":

@@ -255,3 +255,39 @@ def test_cli_continue_and_orbit_diagram(tmp_path, walker_cascade):
     assert res.exit_code == 2 and "error:" in res.output and "Traceback" not in res.output
     res = runner.invoke(app, ["orbit-diagram", "simplest", "--param", "slope", "--range", "0.02", "0.01"])
     assert res.exit_code == 2 and "LO < HI" in res.output
+
+
+@pytest.mark.slow
+def test_walker_cascade_approaches_feigenbaum(walker_cascade):
+    """Doublings 1→2→4→8→16 on the walker; the gap ratios head for δ = 4.669 (Garcia et al. 1998 report
+    5.9, 5.2, 4.6 from coarser computations)."""
+    opts = ContinuationOptions(p_max=0.01835, ds=2e-3, ds_max=2e-3, stop_at=("period-doubling",))
+    brs = cascade(GaitProblem(WALKER, "slope", params={"slope": 0.009}), PseudoArclength(), opts, depth=3)
+    gam = np.array([b.special("period-doubling")[0].param for b in brs])
+    assert len(gam) == 4 and np.all(np.diff(gam) > 0)
+    assert abs(gam[0] - walker_cascade[0].special("period-doubling")[0].param) < 1e-8
+    gaps = np.diff(gam)
+    ratios = gaps[:-1] / gaps[1:]
+    assert np.all((ratios > 4.0) & (ratios < 6.0))
+    assert abs(ratios[-1] - 4.669) < 0.1
+
+
+@pytest.mark.slow
+def test_rimless_wheel_in_alpha_matches_the_closed_form():
+    """Any parameter leaf, any model: the rimless wheel continued in the spoke angle α; multiplier cos² 2α."""
+    model = gc.models.rimless
+    prob = GaitProblem(model, "alpha", params={"alpha": 0.4, "slope": 0.08})
+    br = continuation(prob, PseudoArclength(), ContinuationOptions(p_min=0.2, p_max=0.6, ds=0.02, ds_max=0.05))
+    assert br.param[-1] == pytest.approx(0.6)
+    for alpha, z, mu in zip(br.param, br.section_state[:, 0], br.multipliers[:, 0]):
+        w, m = _rimless(model.make_params({"alpha": float(alpha), "slope": 0.08}))
+        assert z == pytest.approx(w, rel=1e-8)
+        assert mu.real == pytest.approx(m, abs=1e-8)
+    assert not br.special_points
+
+
+def _rimless(p):
+    import importlib
+
+    w, m = importlib.import_module("gaitcycle.models.rimless").fixed_point(p)
+    return float(w), float(m)
