@@ -37,7 +37,9 @@ factors vanish together: the legs are side by side and the foot grazes the groun
 once φ has crossed UP (the swing leg has passed the stance leg); the strike is s
 crossing DOWN.
 
-**Fall.** The biped falls back: q1 returns to q1_0 (q1 − q1_0 crossing up). The
+**Fall.** The biped falls back: q̇1 crosses zero upward (σ = f_σ q̇1 reaches zero and
+the stance leg turns back; waiting for q1 to return to q1_0 would first meet the
+mid-stance zero of s going backwards, which the guard would take for a strike). The
 other failure, the vertical ground reaction R_N = M (g + ÿ_G) on the stance foot
 reaching zero (``lifts_off``), is computed and reported but does not stop the
 integration: the identified reference gait itself has R_N < 0 mid-step, so the
@@ -184,7 +186,7 @@ def ground_reaction(x, p):
 
 
 def falls_back(x, p):
-    return x[0] - p["q1_0"]  # q1 back at its initial value: the biped returns
+    return x[3]  # q̇1 crosses zero upward: σ = f_σ q̇1 has reached zero and the stance leg turns back
 
 
 def lifts_off(x, p):
@@ -270,6 +272,6 @@ model = walker.model(
     control=control,
     title="Three-link biped with a heavy torso (Fridman, Aoustin, Plestan)",
     citation="Fridman, Aoustin, Plestan, model (2), impact (5)-(6), reference (29)-(30), zero dynamics (31)-(39)",
-    fall_text="the biped fell back (q1 returned to q1_0)",
+    fall_text="the biped fell back (the stance leg turned back, qdot1 = 0)",
 )
 system = model.system
