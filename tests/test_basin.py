@@ -1,0 +1,173 @@
+"""Basins of attraction: label rules on closed-form cases, the Zarr store, kill-and-resume, Dask = one process."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import gaitcycle as gc
+from gaitcycle.cli.main import app
+from gaitcycle.families.basin import FELL, UNDECIDED, BasinGrid, compute_basin
+from gaitcycle.hybrid import StrideStatus
+from gaitcycle.io.basin_store import BasinStoreMismatch, load_basin, open_basin
+
+SLOPE = 0.009
+Z_LONG = (0.2003108998, -0.1998324723)  # the long gait at slope 0.009 (test_simplest)
+
+
+def test_rimless_basin_is_the_closed_form_energy_threshold():
+    # From θ = γ − α the wheel passes the vertical iff ½ ω² > (g/l)(1 − cos(α − γ)); past it,
+    # every start converges to steady rolling (ω₁ = cos 2α √(ω² + 4 (g/l) sin α sin γ) > threshold).
+    m = gc.models.rimless
+    params = {"alpha": 0.4, "slope": 0.08, "gravity": 9.81, "leg_length": 1.0}
+    grid = BasinGrid(("theta_dot",), (0.05,), (2.5,), (50,))
+    b = compute_basin(m, grid, params=params, steps=60, workers=0, chunk=25)
+    w = grid.coords()[0]
+    passes = 0.5 * w**2 > 9.81 * (1.0 - np.cos(0.4 - 0.08))
+    assert 0 < passes.sum() < len(w)
+    assert [g.name for g in b.gaits] == ["steady"]
+    np.testing.assert_array_equal(b.labels, np.where(passes, 0, FELL))
+    np.testing.assert_array_equal(b.fall_step, np.where(passes, -1, 1))
+    np.testing.assert_array_equal(b.fall_status[~passes], StrideStatus.FELL)
+    np.testing.assert_array_equal(b.steps[~passes], 0)
+    assert np.all(b.steps[passes] >= 1) and np.all(b.steps[passes] <= 60)
+    assert b.fraction_converged == pytest.approx(passes.mean())
+
+
+def _simplest(grid, **kw):
+    return compute_basin(gc.models.simplest, grid, params={"slope": SLOPE}, steps=40, workers=0, chunk=16, **kw)
+
+
+def test_simplest_walker_on_the_gait_converges_at_once_and_too_little_energy_falls():
+    th, om = Z_LONG
+    on = _simplest(BasinGrid(("theta", "theta_dot"), (th - 0.004, om - 0.004), (th + 0.004, om + 0.004), (3, 3)))
+    long_ = [g.name for g in on.gaits].index("long")
+    assert on.gaits[long_].stable and on.gaits[long_].k == 1
+    assert on.labels[1, 1] == long_ and on.steps[1, 1] == 0 and on.fall_step[1, 1] == -1
+    np.testing.assert_allclose(on.end_state[1, 1], Z_LONG, atol=1e-9)
+    short = [g.name for g in on.gaits].index("short")
+    assert not on.gaits[short].stable and not np.any(on.labels == short)  # unstable gaits are no targets
+    # standing almost still: the walker falls back in its first stride
+    low = _simplest(BasinGrid(("theta", "theta_dot"), (0.15, -0.03), (0.25, 0.0), (4, 4)))
+    assert np.all(low.labels == FELL)
+    assert np.all(low.fall_step == 1) and np.all(low.steps == 0)
+    assert low.counts() == {"fell": 16}
+
+
+def _cli(store, *extra):
+    return [
+        sys.executable, "-m", "gaitcycle", "basin", "simplest", "--set", f"slope={SLOPE}",
+        "--axes", "theta,theta_dot", "--range", "0.16,0.26,-0.26,-0.16", "--shape", "24,24",
+        "--steps", "40", "--chunk", "16", "--workers", "0", "--store", str(store), "--json", *extra,
+    ]
+
+
+def _done_chunks(store: Path) -> int:
+    d = store / "chunk_done" / "c"
+    return sum(1 for p in d.rglob("*") if p.is_file() and not p.name.endswith(".partial")) if d.exists() else 0
+
+
+def _store_files(store: Path) -> dict:
+    return {str(p.relative_to(store)): p.read_bytes() for p in sorted(store.rglob("*")) if p.is_file()}
+
+
+def test_killed_run_resumes_missing_chunks_and_gives_the_same_store(tmp_path):
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    ref, killed = tmp_path / "ref.zarr", tmp_path / "killed.zarr"
+    r = subprocess.run(_cli(ref), capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr
+    full = json.loads(r.stdout)
+    total = 24 * 2  # 16-point chunks of 1 x 16 on the 24 x 24 grid
+    proc = subprocess.Popen(_cli(killed), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    t0 = time.time()
+    while _done_chunks(killed) < 3 and proc.poll() is None and time.time() - t0 < 600:
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    n_before = _done_chunks(killed)
+    assert 3 <= n_before < total, "the run was not killed partway"
+    r = subprocess.run(_cli(killed), capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr
+    resumed = json.loads(r.stdout)
+    assert resumed["chunks_computed"] == total - n_before  # only the missing chunks
+    assert resumed["counts"] == full["counts"] and resumed["gaits"] == full["gaits"]
+    assert _store_files(killed) == _store_files(ref)  # byte for byte
+    a, b = open_basin(ref).load(), open_basin(killed).load()
+    assert a.identical(b)
+    # a rerun of a finished store computes nothing and changes nothing
+    r = subprocess.run(_cli(killed), capture_output=True, text=True, env=env, timeout=600)
+    assert json.loads(r.stdout)["chunks_computed"] == 0
+    assert _store_files(killed) == _store_files(ref)
+
+
+def test_store_opens_as_xarray_and_refuses_other_parameters(tmp_path):
+    store = tmp_path / "b.zarr"
+    grid = BasinGrid(("theta", "theta_dot"), (0.18, -0.22), (0.22, -0.18), (4, 4))
+    b = _simplest(grid, store=store)
+    import xarray as xr
+
+    ds = xr.open_zarr(store)
+    assert ds.label.dims == ("theta", "theta_dot") and ds.label.dtype == np.int16
+    np.testing.assert_allclose(ds.theta.values, grid.coords()[0])
+    np.testing.assert_array_equal(ds.label.values, b.labels)
+    np.testing.assert_array_equal(ds.steps.values, b.steps)
+    meta = json.loads(ds.attrs["gaitcycle_basin"])
+    assert meta["model"] == "simplest" and meta["params"] == {"slope": SLOPE}
+    assert meta["tol"] == 1e-4 and meta["integrator"]["rtol"] == 1e-8 and meta["label_codes"]["-1"] == "fell"
+    assert [g["name"] for g in meta["gaits"]] == ["long", "short"]
+    back = load_basin(store)
+    np.testing.assert_array_equal(back.labels, b.labels)
+    assert back.counts() == b.counts()
+    with pytest.raises(BasinStoreMismatch, match="slope = 0.009 in the store, 0.01 now"):
+        compute_basin(gc.models.simplest, grid, params={"slope": 0.01}, steps=40, workers=0, chunk=16, store=store)
+    r = CliRunner().invoke(app, ["basin", "simplest", "--set", "slope=0.009", "--axes", "theta,theta_dot",
+                                 "--range", "0.18,0.22,-0.22,-0.18", "--shape", "4,4", "--steps", "50",
+                                 "--chunk", "16", "--workers", "0", "--store", str(store)])
+    assert r.exit_code == 2
+    assert "error: the basin store" in r.output and "steps = 40 in the store, 50 now" in r.output
+    assert "hint:" in r.output and "Traceback" not in r.output
+
+
+def test_cli_rejects_bad_grids_without_traceback(tmp_path):
+    base = ["basin", "simplest", "--store", str(tmp_path / "x.zarr"), "--workers", "0"]
+    for args, text in [
+        (["--axes", "theta,phi", "--range", "0,1,0,1", "--shape", "4,4"], "not a section coordinate"),
+        (["--axes", "theta,theta_dot", "--range", "0,1,0", "--shape", "4,4"], "--range needs 4 numbers"),
+        (["--axes", "theta,theta_dot", "--range", "0,1,1,0", "--shape", "4,4"], "lo < hi"),
+        (["--axes", "theta,theta_dot", "--range", "0,1,0,1", "--shape", "4,x"], "--shape"),
+    ]:
+        r = CliRunner().invoke(app, base + args)
+        assert r.exit_code == 2, r.output
+        assert "error:" in r.output and text in r.output and "Traceback" not in r.output
+
+
+def test_two_dask_workers_give_the_single_process_result():
+    grid = BasinGrid(("theta", "theta_dot"), (0.17, -0.24), (0.24, -0.17), (8, 8))
+    one = _simplest(grid)
+    two = compute_basin(gc.models.simplest, grid, params={"slope": SLOPE}, steps=40, workers=2, chunk=16)
+    assert one.chunks_computed == two.chunks_computed == 4
+    for name in ("labels", "steps", "fall_step", "fall_status", "cycle", "end_state"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name), err_msg=name)
+    assert one.summary()["gaits"] == two.summary()["gaits"]
+    assert np.any(one.labels == 0) and np.any(one.labels == FELL)
+
+
+@pytest.mark.slow
+def test_new_period_two_attractor_is_found_confirmed_and_labelled():
+    # past the period doubling (slope ~0.0151) the long gait is unstable; its basin belongs to a period-2 gait
+    grid = BasinGrid(("theta", "theta_dot"), (0.225, -0.235), (0.245, -0.215), (6, 6))
+    b = compute_basin(gc.models.simplest, grid, params={"slope": 0.0165}, steps=150, workers=0, chunk=36)
+    found = [g for g in b.gaits if g.source == "discovered"]
+    assert found and found[0].k == 2 and found[0].stable
+    i = list(b.gaits).index(found[0])
+    assert np.any(b.labels == i)
+    assert not b.gaits[[g.name for g in b.gaits].index("long")].stable
+    assert "undecided" not in b.counts() or b.counts()["undecided"] < (b.labels == i).sum()
+    assert UNDECIDED == -2
