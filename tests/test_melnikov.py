@@ -306,3 +306,17 @@ def test_cli_json_keys(walker):
     assert out["theta0"] == pytest.approx(0.970956, abs=5e-7)
     assert out["paper"]["stability_coefficient"] == -2.95323
     assert "asymptotically stable" in out["verdict"]
+
+
+@pytest.mark.slow
+def test_paper_recipe_explains_printed_P_delta_z(walker):
+    from gaitcycle.theory.simplest_melnikov import PAPER, paper_recipe_P_delta_z
+
+    th = walker.theta0
+    full, fixed = paper_recipe_P_delta_z(th)
+    np.testing.assert_allclose(full, walker.bifurcation.point.P_eps_z, rtol=1e-6)  # term by term = the map's autodiff
+    Cp = np.array(PAPER["P_delta_z_family"])
+    printed = (Cp[..., 0] + Cp[..., 1] * th**3) / th
+    np.testing.assert_allclose(fixed[0], printed[0], rtol=5e-6)  # row 1: T_δ differentiated at fixed T2
+    xi_dot = np.array([1.0, walker.alpha])
+    np.testing.assert_allclose(printed @ xi_dot, full @ xi_dot, rtol=5e-4)  # agree along the family tangent

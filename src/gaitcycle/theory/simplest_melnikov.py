@@ -29,7 +29,7 @@ from ..hybrid.integrate import Integrator
 from . import scaled_walker as sw
 from .melnikov import Bifurcation, MelnikovAnalysis, first_order, melnikov, observable_gradient
 
-__all__ = ["GARCIA", "INTEGRATOR", "PAPER", "WalkerMelnikov", "analyse", "table_rows"]
+__all__ = ["GARCIA", "INTEGRATOR", "NOTES", "PAPER", "WalkerMelnikov", "analyse", "paper_recipe_P_delta_z", "table_rows"]
 
 #: Tolerances for the scaled map: its fixed points and Jacobian agree with the closed
 #: form (4.2) to about 1e-10 (the δ = 0 flow grows like e^t, e^{T2} ≈ 45).
@@ -303,6 +303,44 @@ def analyse(gait: str = "long", s_grid=(0.5, 1.0, 1.5)) -> WalkerMelnikov:
         c1=c1,
         tau1=float(tau1),
     )
+
+
+def paper_recipe_P_delta_z(theta: float, T: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Section 7.3's formula for (P_δ)_(θ,ω)(θ, αθ, 0), assembled term by term, two ways.
+
+        P_δz = Δ0[(X_tt T_z + X_tz) T_δ + X_t T_δz + X_δt T_z + X_δz] + Δ_δz [X_t T_z + X_z]
+
+    with X = (Θ, Θ̇) at t = T2, all from autodiff. Returns ``(full, fixed_T2)``: in ``full``
+    T_δz is the derivative of the true T_δ(θ, ω, 0) = −F_δ/F_t at t = T(θ, ω, 0); in
+    ``fixed_T2`` it is, as the paper says, the derivative of the formula (7.2) at the fixed time
+    T2, which drops d/dt(−F_δ/F_t)·T_z. ``full`` equals the autodiff (P_δ)_z of the map;
+    ``fixed_T2`` reproduces the first row of the printed matrix.
+    """
+    T = sw.period_roots()[1] if T is None else T
+    a = float(sw.alpha(T))
+    z = np.array([theta, a * theta])
+    val, J, H = (np.asarray(x) for x in _fixed_time_jet(jnp.asarray(z), T))
+    g = np.asarray(observable_gradient(walker_strike_time, jnp.asarray(z), None))
+    T_z, T_d = g[:2], g[2]
+    X_t = val[4:6]  # (Θ̇, Θ̈)
+    X_tt = np.array([val[5], val[1]])  # (Θ̈, Θ⃛), Θ⃛ = Θ̇ at δ = 0
+    X_tz, X_dt, X_z = J[4:6, :2], J[4:6, 2], J[0:2, :2]
+    X_dz = H[0:2, 2, :2]
+    pre = val[:2]  # (Θ, Θ̇)(τ) = (−θ, αθ): the pre-impact state
+    D0 = np.diag([-1.0, 1.0])
+    Dd_z = np.array([[0.0, 0.0], [-4.0 * pre[0] * pre[1], -2.0 * pre[0] ** 2]])
+    F_t, F_tz = val[6] - 2 * val[4], J[6, :2] - 2 * J[4, :2]
+    F_d, F_dz, F_dt = J[2, 2] - 2 * J[0, 2], H[2, 2, :2] - 2 * H[0, 2, :2], J[6, 2] - 2 * J[4, 2]
+    F_tt = val[7] - 2 * val[5]  # Φ̈ − 2Θ̈
+    Tdz_fixed = -(F_dz * F_t - F_d * F_tz) / F_t**2
+    Tdz_full = Tdz_fixed - (F_dt * F_t - F_d * F_tt) / F_t**2 * T_z
+
+    def assemble(Tdz):
+        return D0 @ ((np.outer(X_tt, T_z) + X_tz) * T_d + np.outer(X_t, Tdz) + np.outer(X_dt, T_z) + X_dz) + Dd_z @ (
+            np.outer(X_t, T_z) + X_z
+        )
+
+    return assemble(Tdz_full), assemble(Tdz_fixed)
 
 
 # Rows of the paper-vs-computed table: (key, where, label, note). The note documents a
