@@ -208,6 +208,7 @@ class Basin:
     integrator: dict
     wall_time: float = float("nan")
     chunks_computed: int = 0
+    timings: dict = field(default_factory=dict)  #: seconds spent on gaits, scout, chunks, discovery
 
     def legend(self) -> dict[int, str]:
         """Label value → text, for every code and gait (also those with no point)."""
@@ -248,6 +249,7 @@ class Basin:
             "strides": self.strides,
             "chunks_computed": int(self.chunks_computed),
             "wall_time_s": float(self.wall_time),
+            "timings_s": {k: float(v) for k, v in self.timings.items()},
         }
 
     def to_dataset(self):
@@ -685,6 +687,7 @@ def compute_basin(
     else:
         gaits = catalogue_gaits(model, pf)
         base_state = _base_state(grid, names, gaits, model)
+    timings = {"gaits": time.perf_counter() - t0}
     axis_index = tuple(names.index(a) for a in grid.axes)
     ref = next((g for g in gaits if g.stable), gaits[0] if gaits else None)
     x_idle = np.asarray(model.section.lift(jnp.asarray(ref.orbit[0] if ref is not None else base_state), p))
@@ -698,7 +701,9 @@ def compute_basin(
     try:
         if sink is None:
             if discover_new:
+                t1 = time.perf_counter()
                 gaits = gaits + _scout(model, pf, job_for(gaits), gaits, tol)
+                timings["scout"] = time.perf_counter() - t1
             meta = _metadata(model.name, pf, grid, names, base_state, gaits, steps, tol, _integrator_dict(integ))
             meta["n_before_final_discovery"] = len(gaits)
             if store is not None:
@@ -714,6 +719,7 @@ def compute_basin(
         if progress is not None:
             progress(done, total)
         computed = 0
+        t1 = time.perf_counter()
         if todo:
             executor = _Executor(workers, scheduler)
             for res in executor.map(job, todo):
@@ -722,15 +728,18 @@ def compute_basin(
                 computed += 1
                 if progress is not None:
                     progress(done, total)
+        timings["chunks"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
         if discover_new:
             _final_discovery(model, pf, sink, gaits, tol, names, base_state, grid, steps, integ)
+        timings["discovery"] = time.perf_counter() - t1
         if hasattr(sink, "finalize"):
             sink.finalize()
     finally:
         if executor is not None:
             executor.close()
     wall = time.perf_counter() - t0
-    return _basin_from_sink(sink, wall, computed)
+    return _basin_from_sink(sink, wall, computed, timings)
 
 
 def _model_ref(model: Model):
@@ -801,7 +810,7 @@ def _final_discovery(model, pf, sink, gaits, tol, names, base_state, grid, steps
     sink.relabel(new_labels.astype(np.int16), new_steps.astype(np.int32))
 
 
-def _basin_from_sink(sink, wall, computed) -> Basin:
+def _basin_from_sink(sink, wall, computed, timings) -> Basin:
     meta = json.loads(sink.meta["gaitcycle_basin"])
     g = meta["grid"]
     a = sink.read()
@@ -812,5 +821,5 @@ def _basin_from_sink(sink, wall, computed) -> Basin:
         labels=a["label"], steps=a["steps"], fall_step=a["fall_step"], fall_status=a["fall_status"],
         end_state=a["end_state"], cycle=a["cycle"], gaits=tuple(BasinGait.from_dict(d) for d in meta["gaits"]),
         n_steps=int(meta["steps"]), tol=float(meta["tol"]), integrator=dict(meta["integrator"]),
-        wall_time=wall, chunks_computed=computed,
+        wall_time=wall, chunks_computed=computed, timings=timings,
     )

@@ -70,12 +70,12 @@ def plot_basin(b, *, show_steps: bool = True):
             col = _GAIT_COLORS[c % len(_GAIT_COLORS)]
             gx = g.orbit[:, ix]
             gy = g.orbit[:, iy] if iy is not None else np.full(len(gx), 0.5)
-            if g.stable:
-                ax.plot(gx, gy, "*", ms=15, mfc=col, mec="k", mew=1.0, ls="none")
+            if g.stable:  # white face: the star sits on its own basin's colour
+                ax.plot(gx, gy, "*", ms=16, mfc="white", mec="k", mew=1.2, ls="none")
             else:
                 ax.plot(gx, gy, "o", ms=9, mfc="none", mec=col, mew=2.0, ls="none")
             handles.append(plt.Line2D([], [], marker="*" if g.stable else "o", ls="none", ms=10 if g.stable else 7,
-                                      mfc=col if g.stable else "none", mec="k" if g.stable else col,
+                                      mfc="white" if g.stable else "none", mec="k" if g.stable else col,
                                       label=f"gait {c} ({'stable' if g.stable else 'unstable'}, period {g.k})"))
     ax.set_xlim(_edges(x)[0], _edges(x)[-1])
     ax.set_ylim(_edges(y)[0], _edges(y)[-1])
@@ -83,8 +83,8 @@ def plot_basin(b, *, show_steps: bool = True):
     ax.set_ylabel(ny)
     fixed = [f"{n} = {v:.4g}" for n, v in zip(names, b.base_state) if n not in b.grid.axes]
     params = ", ".join(f"{k} = {v:.4g}" for k, v in b.params.items())
-    ax.set_title(f"{b.model} basin: {params}" + (f"\n{', '.join(fixed)}" if fixed else "") +
-                 f"  ({b.labels.size} points, {b.n_steps} strides, tol {b.tol:g})", fontsize=9)
+    ax.set_title(f"{b.model} basin, {b.labels.size} points, {b.n_steps} strides, tol {b.tol:g}\n{params}"
+                 + (f"\nfixed: {', '.join(fixed)}" if fixed else ""), fontsize=8)
     ax.legend(handles=handles, fontsize=7, loc="best", framealpha=0.85)
     if show_steps:
         ax2 = axs[0, 1]
