@@ -313,10 +313,11 @@ def test_paper_recipe_explains_printed_P_delta_z(walker):
     from gaitcycle.theory.simplest_melnikov import PAPER, paper_recipe_P_delta_z
 
     th = walker.theta0
-    full, fixed = paper_recipe_P_delta_z(th)
+    full, fixed, as_printed = paper_recipe_P_delta_z(th)
     np.testing.assert_allclose(full, walker.bifurcation.point.P_eps_z, rtol=1e-6)  # term by term = the map's autodiff
     Cp = np.array(PAPER["P_delta_z_family"])
     printed = (Cp[..., 0] + Cp[..., 1] * th**3) / th
     np.testing.assert_allclose(fixed[0], printed[0], rtol=5e-6)  # row 1: T_δ differentiated at fixed T2
+    np.testing.assert_allclose(as_printed, printed, rtol=5e-6)  # and f̈(T2) for ḧ(T2) in row 2
     xi_dot = np.array([1.0, walker.alpha])
     np.testing.assert_allclose(printed @ xi_dot, full @ xi_dot, rtol=5e-4)  # agree along the family tangent

@@ -310,11 +310,12 @@ def paper_recipe_P_delta_z(theta: float, T: float | None = None) -> tuple[np.nda
 
         P_δz = Δ0[(X_tt T_z + X_tz) T_δ + X_t T_δz + X_δt T_z + X_δz] + Δ_δz [X_t T_z + X_z]
 
-    with X = (Θ, Θ̇) at t = T2, all from autodiff. Returns ``(full, fixed_T2)``: in ``full``
-    T_δz is the derivative of the true T_δ(θ, ω, 0) = −F_δ/F_t at t = T(θ, ω, 0); in
+    with X = (Θ, Θ̇) at t = T2, all from autodiff. Returns ``(full, fixed_T2, as_printed)``: in
+    ``full`` T_δz is the derivative of the true T_δ(θ, ω, 0) = −F_δ/F_t at t = T(θ, ω, 0); in
     ``fixed_T2`` it is, as the paper says, the derivative of the formula (7.2) at the fixed time
-    T2, which drops d/dt(−F_δ/F_t)·T_z. ``full`` equals the autodiff (P_δ)_z of the map;
-    ``fixed_T2`` reproduces the first row of the printed matrix.
+    T2, which drops d/dt(−F_δ/F_t)·T_z; ``as_printed`` also takes f̈(T2) = Φ_δtt for ḧ(T2) = Θ_δtt
+    in the second row of X_δt. ``full`` equals the autodiff (P_δ)_z of the map; ``fixed_T2``
+    reproduces the first row of the printed matrix, ``as_printed`` all of it.
     """
     T = sw.period_roots()[1] if T is None else T
     a = float(sw.alpha(T))
@@ -335,12 +336,13 @@ def paper_recipe_P_delta_z(theta: float, T: float | None = None) -> tuple[np.nda
     Tdz_fixed = -(F_dz * F_t - F_d * F_tz) / F_t**2
     Tdz_full = Tdz_fixed - (F_dt * F_t - F_d * F_tt) / F_t**2 * T_z
 
-    def assemble(Tdz):
+    def assemble(Tdz, X_dt=X_dt):
         return D0 @ ((np.outer(X_tt, T_z) + X_tz) * T_d + np.outer(X_t, Tdz) + np.outer(X_dt, T_z) + X_dz) + Dd_z @ (
             np.outer(X_t, T_z) + X_z
         )
 
-    return assemble(Tdz_full), assemble(Tdz_fixed)
+    f_dd = J[7, 2]  # f̈(T2) = Φ_δtt
+    return assemble(Tdz_full), assemble(Tdz_fixed), assemble(Tdz_fixed, np.array([X_dt[0], f_dd]))
 
 
 # Rows of the paper-vs-computed table: (key, where, label, note). The note documents a
@@ -358,8 +360,10 @@ NOTES = {
     "P_delta_z_family": "the printed matrix agrees with ours along the family tangent xi' = (1, alpha) ((P_δ)_z xi' = 3θ²B with "
     "P_δ = A + Bθ³, the only direction that enters (5.7), (5.9)), but not transversally. Its first row is reproduced (to 2e-6) by "
     "assembling Section 7.3's formula with T_δ,(θ,ω) taken, as the paper says, by differentiating the fixed-T2 formula (7.2): that "
-    "omits the term d/dt(−F_δ/F_t)·T_(θ,ω), non-zero off the family where T(θ, ω, 0) ≠ T2. The second row carries a further "
-    "transverse error e2 ⊗ k(θ)T_(θ,ω), k ≈ 11.71 − 3.82θ³, not traced. The autodiff matrix agrees with central differences of P_δ to 3e-6",
+    "omits the term d/dt(−F_δ/F_t)·T_(θ,ω), non-zero off the family where T(θ, ω, 0) ≠ T2. If in addition the second "
+    "component of (Θ, Θ̇)_δt(T2) is taken as f̈(T2) = Φ_δtt instead of ḧ(T2) = Θ_δtt (the printed ḧ polynomial is right), the "
+    "whole printed matrix is reproduced to 2e-6 at every θ (paper_recipe_P_delta_z). The autodiff matrix agrees with central "
+    "differences of P_δ to 3e-6",
     "T_integrated": "",
     "X_half": "",
     "eq_4_1": "misprint in (4.1): 'Φ̈ − Φ − Φ̇ = 0' should be 'Θ̈ − Φ − Φ̈ = 0', i.e. Φ̈ + Φ = Θ; (4.2) solves the correct one",
