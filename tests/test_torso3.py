@@ -166,9 +166,9 @@ def test_table_one_smooth_in_mu(p):
 
 
 def test_decomposition_period_error_is_order_mu(p):
-    d = th.decomposition({**p, "I3": p["I3"]}, mus=(4e-3, 2e-3, 1e-3))
+    d = th.decomposition(p, mus=(4e-3, 2e-3, 1e-3))
     ratios = [r["T_err_over_mu"] for r in d["rows"]]
-    assert d["A3"]
+    assert d["A3"] and all(r["regular"] and r["A2"] for r in d["rows"])
     assert all(np.isfinite(ratios))
     assert abs(ratios[-1] - ratios[-2]) < abs(ratios[-2] - ratios[-3]) + 1e-9  # converging, bounded
 

@@ -150,7 +150,8 @@ def table_one(p: Mapping | None = None, mus: Sequence[float] = tuple(r[0] for r 
             q["I3"] = p["I3"] * (1.0 / mu) / p["m3"]
         a = predict(q)
         rows.append({"mu": float(mu), "m3": 1.0 / mu, "step_time": a["step_time"], "Q_star": a["Q_star"],
-                     "slope": a["slope"], "delta": a["delta"]})
+                     "slope": a["slope"], "delta": a["delta"], "f_sigma_min": a["f_sigma_min"],
+                     "regular": a["f_sigma_min"] > 0})
     base = rows[0]
     for r in rows:
         r["dT"] = r["step_time"] - base["step_time"]
@@ -159,7 +160,7 @@ def table_one(p: Mapping | None = None, mus: Sequence[float] = tuple(r[0] for r 
 
 
 def decomposition(p: Mapping | None = None, mus: Sequence[float] = (1e-1, 5e-2, 2e-2, 1e-2, 5e-3, 1e-3, 1e-4),
-                  ) -> dict:
+                  *, scale_torso_inertia: bool = True) -> dict:
     """The numerical reading of Theorem 1 for the biped, μ = 1/m3.
 
     The paper's Section IV.B assigns A1–A2 to the "fast" hybrid zero dynamics (the
@@ -170,13 +171,15 @@ def decomposition(p: Mapping | None = None, mus: Sequence[float] = (1e-1, 5e-2, 
     eigenvalues of [[0, 1], [−k_p, −k_d]] (negative real parts, A3); and as μ → 0 the
     period and fixed point tend to the limit (m3 = ∞) with errors O(μ): the ratios
     (T^μ − T⁰)/μ and (Q*^μ − Q*⁰)/μ stay bounded and converge. T⁰, Q*⁰ come from
-    Richardson extrapolation of μ = 1e-6 and 2e-6 (error O(μ²) ~ 1e-12).
+    Richardson extrapolation of μ = 1e-6 and 2e-6 (error O(μ²) ~ 1e-12). The family
+    keeps I3/m3 (``scale_torso_inertia``): with I3 fixed, f_σ changes sign for m3 ≳ 60 kg
+    and (31) is singular (rows carry ``regular``).
     """
     p = params() if p is None else dict(p)
-    ext = table_one(p, (2e-6, 1e-6))
+    ext = table_one(p, (2e-6, 1e-6), scale_torso_inertia=scale_torso_inertia)
     T0 = 2 * ext[1]["step_time"] - ext[0]["step_time"]
     Q0 = 2 * ext[1]["Q_star"] - ext[0]["Q_star"]
-    rows = table_one(p, mus)
+    rows = table_one(p, mus, scale_torso_inertia=scale_torso_inertia)
     for r in rows:
         r["T_err_over_mu"] = (r["step_time"] - T0) / r["mu"]
         r["Q_err_over_mu"] = (r["Q_star"] - Q0) / r["mu"]
