@@ -29,22 +29,11 @@ GARCIA = {"first_pd": 0.0151, "ratios": [5.9, 5.2, 4.6], "cannot_walk": 0.019}
 
 
 def start_states(branches, values):
-    """For each γ, the post-impact state of the stable continued gait there (interpolated in γ),
-    or, where none is stable (chaos), the deepest branch's nearest state."""
-    out = []
-    for v in values:
-        pick = None
-        for br in branches:
-            st = br.stable
-            if st.any() and br.param[st].min() <= v <= br.param[st].max():
-                order = np.argsort(br.param[st])
-                lam, x = br.param[st][order], br.orbit[st][order, 0]
-                pick = np.array([np.interp(v, lam, x[:, i]) for i in range(x.shape[1])])
-        if pick is None:
-            br = branches[-1]
-            pick = br.orbit[int(np.argmin(np.abs(br.param - v))), 0]
-        out.append(pick)
-    return np.asarray(out)
+    """For each γ, the post-impact state of the nearest stable continued gait (over all branches);
+    past the cascade's end (chaos) that is the deepest branch's last stable gait, on the attractor."""
+    lam = np.concatenate([br.param[br.stable] for br in branches])
+    xs = np.concatenate([br.orbit[br.stable, 0] for br in branches])
+    return xs[np.argmin(np.abs(lam[None, :] - np.asarray(values)[:, None]), axis=1)]
 
 
 def main():

@@ -77,11 +77,15 @@ class OrbitDiagram:
         return out
 
     def first_change(self, before: int, after: int, tol: float = 1e-6) -> tuple[float, float] | None:
-        """Bracket (λᵢ, λᵢ₊₁) of the first grid step where the period goes from ``before`` to ``after``."""
+        """Bracket (λᵢ, λⱼ): λⱼ the first grid value of period ``after`` preceded by one of period
+        ``before``, λᵢ the last such; values in between are undecided (period 0, slow transients)."""
         per = self.periods(tol)
-        for i in range(len(per) - 1):
-            if per[i] == before and per[i + 1] == after:
-                return float(self.values[i]), float(self.values[i + 1])
+        seen = None
+        for j, q in enumerate(per):
+            if q == before:
+                seen = j
+            elif q == after and seen is not None:
+                return float(self.values[seen]), float(self.values[j])
         return None
 
     def loss_of_gait(self) -> tuple[float, float] | None:
