@@ -162,8 +162,8 @@ def test_two_dask_workers_give_the_single_process_result():
 @pytest.mark.slow
 def test_new_period_two_attractor_is_found_confirmed_and_labelled():
     # past the period doubling (slope ~0.0151) the long gait is unstable; its basin belongs to a period-2 gait
-    grid = BasinGrid(("theta", "theta_dot"), (0.225, -0.235), (0.245, -0.215), (6, 6))
-    b = compute_basin(gc.models.simplest, grid, params={"slope": 0.0165}, steps=150, workers=0, chunk=36)
+    grid = BasinGrid(("theta", "theta_dot"), (0.22, -0.26), (0.27, -0.21), (12, 12))
+    b = compute_basin(gc.models.simplest, grid, params={"slope": 0.0165}, steps=150, workers=0, chunk=144)
     found = [g for g in b.gaits if g.source == "discovered"]
     assert found and found[0].k == 2 and found[0].stable
     i = list(b.gaits).index(found[0])

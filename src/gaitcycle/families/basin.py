@@ -486,19 +486,22 @@ def catalogue_gaits(model: Model, params: Mapping[str, float]) -> list[BasinGait
 def discover(model: Model, params, z_end, cycle, gaits, tol, *, max_newton: int = MAX_NEWTON) -> list[BasinGait]:
     """New stable gaits seeded by points that ended on cycles (``cycle > 0``), confirmed by Newton on Pᵍ.
 
-    Candidates are taken in the given order; a candidate within 100 tol of a known gait
-    or of an earlier Newton start is skipped, so one attractor costs one Newton solve.
+    Candidates are taken in the given order; a candidate within 10 tol (the cycle
+    test's tolerance) of a stable gait's state or of an earlier Newton start is skipped,
+    so one attractor costs one Newton solve. Unstable gaits do not mask candidates: a
+    period-2 attractor is born right beside the period-1 gait it doubled from.
     """
     from ..cycles.gait import find_gait
 
     found: list[BasinGait] = []
     tried: list[np.ndarray] = []
-    radius = 100.0 * tol
+    radius = 10.0 * tol
+    stable = [g for g in gaits if g.stable]
     n_known = sum(1 for g in gaits if g.source == "discovered")
     for z, q in zip(np.asarray(z_end), np.asarray(cycle)):
         if q <= 0 or not np.all(np.isfinite(z)):
             continue
-        if _near(z, [*gaits, *found], radius) or any(np.max(np.abs(t - z)) < radius for t in tried):
+        if _near(z, [*stable, *found], radius) or any(np.max(np.abs(t - z)) < radius for t in tried):
             continue
         if len(tried) >= max_newton:
             break
