@@ -172,7 +172,7 @@ def decomposition(p: Mapping | None = None, mus: Sequence[float] = (1e-1, 5e-2, 
     period and fixed point tend to the limit (m3 = ∞) with errors O(μ): the ratios
     (T^μ − T⁰)/μ and (Q*^μ − Q*⁰)/μ stay bounded and converge. T⁰, Q*⁰ come from
     Richardson extrapolation of μ = 1e-6 and 2e-6 (error O(μ²) ~ 1e-12). The family
-    keeps I3/m3 (``scale_torso_inertia``): with I3 fixed, f_σ changes sign for m3 ≳ 60 kg
+    keeps I3/m3 (``scale_torso_inertia``): with I3 fixed, f_σ changes sign once m3 passes 50–100 kg
     and (31) is singular (rows carry ``regular``).
     """
     p = params() if p is None else dict(p)
