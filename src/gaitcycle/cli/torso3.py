@@ -117,10 +117,11 @@ def torso3_sweep_cmd(
                    "scale_torso_inertia": scale_torso_inertia})
         return
     print("Table I (Fridman et al.): mu = 1/m3; I3 " + ("scaled with m3" if scale_torso_inertia else "fixed"))
-    print(f"  {'mu':>8} {'T^mu (s)':>12} {'printed':>12} {'Q*':>10} {'printed':>10} {'dQ*':>10} {'dT':>12}")
+    print(f"  {'mu':>8} {'T^mu (s)':>12} {'printed':>12} {'Q*':>10} {'printed':>10} {'dQ*':>10} {'dT':>12}  regular")
     for r in rows:
         print(f"  {r['mu']:>8.0e} {r['step_time']:>12.8f} {r['printed_step_time']:>12.8f} {r['Q_star']:>10.6f} "
-              f"{r['printed_Q_star']:>10.6f} {r['dQ']:>10.5f} {r['dT']:>12.9f}")
+              f"{r['printed_Q_star']:>10.6f} {r['dQ']:>10.5f} {r['dT']:>12.9f}  "
+              + ("yes" if r["regular"] else f"no (f_sigma min {r['f_sigma_min']:.3g}: (31) singular)"))
 
 
 def register(app: typer.Typer) -> None:
