@@ -1,0 +1,270 @@
+"""The benchmark suite: one command, one table.
+
+    .venv/bin/python benchmarks/run.py [--quick] [--repeats 5] [--cli]
+
+For the simplest walker (slope 0.009, long gait) and the compass gait (slope 2.87 deg,
+stable gait), at rtol 1e-10, atol 1e-12, it times one stride (single, batched over 1e4
+and 1e5 states 2% around the gait), the exact Jacobian, ``find_gait`` from a 10%
+perturbed guess, a 200-point continuation (simplest walker) and compile times, for
+
+- scipy ``solve_ivp(method="DOP853")`` with events (what users run without gaitcycle);
+- the compiled floor: a hand-written numba DOP853 with dense-output events
+  (benchmarks/numba_dop853.py; the batch is spread over all cores with ``prange``);
+- gaitcycle's diffrax path (``Integrator()``, diffrax Dopri8), also at rtol 1e-11,
+  where it reaches the accuracy the DOP853 codes reach at 1e-10;
+- gaitcycle's lean path (``LeanDOP853()``, hybrid/lean.py).
+
+Beside every timing is the accuracy reached: max |x+ - x+_ref| over the stride's end
+state (for batches, over sampled strike lanes), the reference being scipy at rtol 1e-13.
+The implementations are timed round-robin in one process (medians of the repeats), so
+that the load of a shared machine falls on all of them alike; compare the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import gaitcycle as gc
+from gaitcycle.hybrid.lean import LeanDOP853
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests"))
+sys.path.insert(0, str(HERE))
+import compass_oracle  # noqa: E402
+import numba_dop853 as floor  # noqa: E402
+from oracles import simplest_stride  # noqa: E402
+
+RTOL, ATOL = 1e-10, 1e-12
+ROWS: list[tuple[str, str, str, str, str, str]] = []
+
+
+def row(walker, what, impl, t, err="", note=""):
+    if isinstance(t, float):
+        t = _fmt_time(t)
+    if isinstance(err, float):
+        err = f"{err:.1e}"
+    ROWS.append((walker, what, impl, t, err, note))
+
+
+def _fmt_time(s):
+    if not math.isfinite(s):
+        return "-"
+    if s < 1e-3:
+        return f"{s * 1e6:.2f} µs"
+    if s < 1:
+        return f"{s * 1e3:.2f} ms"
+    return f"{s:.2f} s"
+
+
+def round_robin(fns: dict, repeats: int, number: dict | int = 1) -> dict:
+    """Median seconds per call of each function, timed in turn so that load hits all alike."""
+    ts = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            n = number[k] if isinstance(number, dict) else number
+            t = time.perf_counter()
+            for _ in range(n):
+                fn()
+            ts[k].append((time.perf_counter() - t) / n)
+    return {k: statistics.median(v) for k, v in ts.items()}
+
+
+def timed(fn):
+    t = time.perf_counter()
+    out = fn()
+    jax.block_until_ready(out)
+    return out, time.perf_counter() - t
+
+
+class Walker:
+    """One benchmark case: model, parameters, gait state, references, floor."""
+
+    def __init__(self, name):
+        self.name = name
+        if name == "simplest":
+            self.model = gc.models.simplest
+            self.p = self.model.make_params({"slope": 0.009})
+            self.z = np.asarray(gc.find_gait(self.model, gait="long", params={"slope": 0.009}).section_state)
+            self.ref = lambda x, rtol=1e-13, atol=1e-15: simplest_stride(np.asarray(x), 0.009, rtol, atol)[0]
+            self.fparams = floor.simplest_params(0.009)
+            self.fstride, self.fbatch = floor.simplest_stride, floor.simplest_batch
+        else:
+            C = importlib.import_module("gaitcycle.models.compass")
+            self.model = C.model
+            self.p = self.model.make_params()
+            psi = float(self.p["slope"])
+            self.z = np.asarray(gc.find_gait(self.model, gait="stable").section_state)
+            c = compass_oracle.coefficients(**compass_oracle.DEFAULTS)
+            self.ref = lambda x, rtol=1e-13, atol=1e-14: compass_oracle.stride(np.asarray(x), psi, c, rtol, atol)[0]
+            self.fparams = floor.compass_params(psi)
+            self.fstride, self.fbatch = floor.compass_stride, floor.compass_batch
+        self.lift = jax.jit(jax.vmap(lambda z, p: self.model.section.lift(z, p), in_axes=(0, None)))
+        self.x0 = np.asarray(self.model.section.lift(jnp.asarray(self.z), self.p))
+
+    def states(self, n, spread=0.02, seed=0):
+        rng = np.random.default_rng(seed)
+        return self.lift(jnp.asarray(self.z * (1 + spread * rng.standard_normal((n, self.z.size)))), self.p)
+
+    def reset_floor(self, out):
+        """x+ from the floor's pre-impact state (the model's own reset, outside the timing)."""
+        return np.asarray(self.model.system.reset(jnp.asarray(out[1:]), self.p))
+
+
+def bench_walker(W: Walker, args):
+    name, sys_, p, x0 = W.name, W.model.system, W.p, W.x0
+    ref = W.ref(x0)
+    reps = args.repeats
+
+    # -- single stride ------------------------------------------------------------
+    out = np.empty(1 + x0.size)
+    W.fstride(x0, W.fparams, RTOL, ATOL, 20.0, out)  # numba compile
+    err_floor = float(np.max(np.abs(W.reset_floor(out) - ref)))
+    err_scipy = float(np.max(np.abs(W.ref(x0, RTOL, ATOL) - ref)))
+    integs = {"diffrax": gc.Integrator(), "diffrax rtol 1e-11": gc.Integrator(rtol=1e-11, atol=1e-13), "lean": LeanDOP853()}
+    singles, compiles, errs = {}, {}, {}
+    for k, integ in integs.items():
+        f = jax.jit(lambda x, p, integ=integ: gc.stride(sys_, x, p, integ).x_plus)
+        res, compiles[k] = timed(lambda f=f: f(x0, p))
+        errs[k] = float(np.max(np.abs(np.asarray(res) - ref)))
+        singles[k] = lambda f=f: f(x0, p).block_until_ready()
+    fns = {"scipy": lambda: W.ref(x0, RTOL, ATOL), "floor": lambda: W.fstride(x0, W.fparams, RTOL, ATOL, 20.0, out), **singles}
+    t = round_robin(fns, reps, {"scipy": 5, "floor": 200, **{k: 30 for k in singles}})
+    row(name, "single stride", "scipy solve_ivp DOP853", t["scipy"], err_scipy, "1.0x (baseline)")
+    row(name, "single stride", "numba DOP853 (floor)", t["floor"], err_floor, f"{t['scipy'] / t['floor']:.0f}x scipy")
+    for k in integs:
+        row(name, "single stride", f"gaitcycle {k}", t[k], errs[k], f"{t['scipy'] / t[k]:.0f}x scipy")
+
+    # -- batched ----------------------------------------------------------------------
+    sizes = (10_000,) if args.quick else (10_000, 100_000)
+    for n in sizes:
+        xs = W.states(n)
+        xs_np = np.asarray(xs)
+        fout, fst = np.empty((n, 1 + x0.size)), np.empty(n, np.int64)
+        W.fbatch(xs_np[:8], W.fparams, RTOL, ATOL, 20.0, fout[:8], fst[:8])  # compile
+        fns = {"floor": lambda: W.fbatch(xs_np, W.fparams, RTOL, ATOL, 20.0, fout, fst)}
+        errs_b, comp_b, strikes = {}, {}, {}
+        which = ("diffrax", "lean") if n <= 10_000 or args.full else ("lean",)
+        for k in which:
+            integ = integs[k]
+            f = jax.jit(jax.vmap(lambda x, p, integ=integ: gc.stride(sys_, x, p, integ), in_axes=(0, None)))
+            res, comp_b[k] = timed(lambda f=f: f(xs, p))
+            st = np.asarray(res.status)
+            strikes[k] = float(np.mean(st == 0))
+            sample = np.flatnonzero(st == 0)[:: max(1, int(np.sum(st == 0)) // 6)][:6]
+            errs_b[k] = max(float(np.max(np.abs(np.asarray(res.x_plus[i]) - W.ref(xs_np[i])))) for i in sample)
+            fns[k] = lambda f=f: jax.block_until_ready(f(xs, p).x_plus)
+        fns["floor"]()
+        sample = np.flatnonzero(fst == 0)[:6]
+        err_fb = max(float(np.max(np.abs(W.reset_floor(fout[i]) - W.ref(xs_np[i])))) for i in sample)
+        t = round_robin(fns, max(2, reps // 2))
+        label = f"batched 1e{int(round(math.log10(n)))}"
+        row(name, label, f"numba DOP853 (floor, {os.cpu_count()} cores)", t["floor"] / n, err_fb,
+            f"{float(np.mean(fst == 0)) * 100:.0f}% strikes")
+        for k in which:
+            row(name, label, f"gaitcycle {k} (vmap)", t[k] / n, errs_b[k],
+                f"{t[k] / t['floor']:.1f}x floor; compile {comp_b[k]:.1f} s")
+
+    # -- Jacobian ------------------------------------------------------------------------
+    jt = {}
+    for k in ("diffrax", "lean"):
+        integ = integs[k]
+        f = jax.jit(lambda x, p, integ=integ: gc.stride_jacobian(sys_, x, p, integ)[1])
+        _, c = timed(lambda f=f: f(x0, p))
+        jt[k] = (lambda f=f: f(x0, p).block_until_ready(), c)
+    t = round_robin({**{k: v[0] for k, v in jt.items()}, **{"s_" + k: singles[k] for k in jt}}, reps, 20)
+    for k in jt:
+        row(name, "Jacobian (jacfwd)", f"gaitcycle {k}", t[k], "", f"{t[k] / t['s_' + k]:.2f} strides; compile {jt[k][1]:.1f} s")
+
+    # -- find_gait from a 10% perturbed guess --------------------------------------------
+    guess = np.asarray(W.model.section.lift(jnp.asarray(W.z * 1.1), p))
+    params = {k: float(v) for k, v in p.items()}
+    g_ref = None
+    fg = {}
+    for k in ("diffrax", "lean"):
+        integ = integs[k]
+        call = lambda integ=integ: gc.find_gait(W.model, guess, params=params, integrator=integ)  # noqa: E731
+        g, c = timed(call)
+        g_ref = g_ref if g_ref is not None else g
+        fg[k] = (call, c, g)
+    t = round_robin({k: v[0] for k, v in fg.items()}, reps, 3)
+    for k, (_, c, g) in fg.items():
+        row(name, "find_gait, 10% guess", f"gaitcycle {k}", t[k], f"{np.max(np.abs(g.state - g_ref.state)):.1e}",
+            f"{g.iterations} Newton steps; first call {c:.1f} s")
+    for k in integs:
+        row(name, "compile, single stride", f"gaitcycle {k}", compiles[k], "", "")
+
+
+def bench_continuation(args):
+    from gaitcycle.families import ContinuationOptions, GaitProblem, PseudoArclength, continuation
+
+    opts = ContinuationOptions(p_min=1e-4, p_max=0.0185, ds=2e-4, ds_max=2e-4, max_points=200)
+    for k, integ in (("diffrax", gc.Integrator()), ("lean", LeanDOP853())):
+        prob = GaitProblem(gc.models.simplest, "slope", params={"slope": 0.009}, integrator=integ)
+        br, c = timed(lambda prob=prob: continuation(prob, PseudoArclength(), opts))
+        ts = []
+        for _ in range(max(1, args.repeats // 2)):
+            t = time.perf_counter()
+            br = continuation(prob, PseudoArclength(), opts)
+            ts.append(time.perf_counter() - t)
+        npts = len(np.asarray(br.param)) if hasattr(br, "param") else opts.max_points
+        row("simplest", f"continuation, {npts} points", f"gaitcycle {k}", statistics.median(ts), "",
+            f"first call {c:.1f} s")
+
+
+def bench_cli():
+    exe = [sys.executable, "-m", "gaitcycle", "cycle", "simplest", "--set", "slope=0.009", "--json"]
+    env = dict(os.environ, GAITCYCLE_CACHE=str(Path(os.environ.get("TMPDIR", "/tmp")) / f"gc-bench-{os.getpid()}"))
+    ts = []
+    for _ in range(2):
+        t = time.perf_counter()
+        subprocess.run(exe, check=True, capture_output=True, env=env)
+        ts.append(time.perf_counter() - t)
+    row("simplest", "CLI `gaitcycle cycle`", "cold cache / warm", f"{ts[0]:.1f} s / {ts[1]:.1f} s", "", "")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="batch 1e4 only, no continuation")
+    ap.add_argument("--full", action="store_true", help="also the diffrax path on 1e5 states (slow)")
+    ap.add_argument("--cli", action="store_true", help="also a cold and a warm CLI call")
+    ap.add_argument("--walkers", default="simplest,compass")
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    for name in args.walkers.split(","):
+        bench_walker(Walker(name), args)
+    if not args.quick:
+        bench_continuation(args)
+    if args.cli:
+        bench_cli()
+    load = os.getloadavg()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; "
+          f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; Python {platform.python_version()}, "
+          f"jax {jax.__version__} ({jax.default_backend()}), numba {floor.nb.__version__}")
+    print(f"rtol {RTOL:g}, atol {ATOL:g}; error = max |x+ - x+_ref|, ref: scipy DOP853 at rtol 1e-13; "
+          f"medians of {args.repeats} round-robin repeats; suite {time.perf_counter() - t0:.0f} s")
+    widths = [max(len(r[i]) for r in ROWS + [("walker", "measure", "implementation", "time", "error", "note")])
+              for i in range(6)]
+    head = ("walker", "measure", "implementation", "time", "error", "note")
+    line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"  # noqa: E731
+    print(line(head))
+    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    for r in ROWS:
+        print(line(r))
+
+
+if __name__ == "__main__":
+    main()
