@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..hybrid.integrate import Integrator, StrideStatus
+from ..hybrid.integrate import Integrator
 from ..maps.simulate import simulate
 
 model_mod = importlib.import_module("gaitcycle.models.torso3")  # the package binds ``torso3`` to the Model
