@@ -1,0 +1,550 @@
+"""Gait search by a virtual holonomic constraint: Proposition 1 of Freidovich, Mettin, Shiriaev & Spong.
+
+For a 2-DOF walker built with ``gaitcycle.mechanics`` (M, C, G by autodiff from its
+energies, the impact map from extended coordinates), the continuous arc of a period-1
+gait is written as q1 = θ, q2 = φ(θ) (11)–(12), and the search for the gait is reduced
+from (a, b, d, T) and a 4th-order ODE (problem (10)) to (a, b) and a 2nd-order ODE in θ.
+
+(a) **Reset relations (9).** The post-impact configuration (a, e) lies on the model's
+    post-impact set (its section lift), the pre-impact one is (c, g) = R⁻¹(a, e) (the
+    relabelling R, linear), and the velocity reset is linear, (b, f) = A(c, g)(d, h) with
+    A = ∂Δ/∂q̇ from the derived impact map. Its first row fixes h, its second f, both
+    affine in d (``reset_relations``).
+(b) **Coefficients (13)–(14).** Substituting q = (θ, φ), q̇ = ν θ̇, ν = (1, φ'),
+    q̈ = ν θ̈ + (0, φ'') θ̇² into M q̈ + C(q, q̇) q̇ + G = 0 gives the two rows of
+    α θ̈ + β θ̇² + γ = 0 with α = M ν, β = M (0, φ'') + C(q, ν) ν, γ = G: one
+    evaluation of the model's M, C, G (``coefficients``).
+(c) **Energy relation (22).** E(c, g, d, h(d)) = E(a, e, b, f(d)) is quadratic in d: up
+    to two real roots, each a family of gaits (``energy_roots``; root 0 has the larger
+    |d|, the compass gait's stable family).
+(d) **ODE (26).** Eliminating θ̈ from (13)–(14) gives K·D + (α₂γ₁ − α₁γ₂) = 0, where
+    D = β₁α₂ − β₂α₁ and θ̇² = K(θ, φ, φ') = (E₀(a, b) − V(θ, φ)) / (½ νᵀMν) from the
+    conserved energy (20), (25). This is (23) = (25) multiplied out. It is affine in φ''
+    (∂/∂φ'' of the left side is −K det M, never zero while θ̇ ≠ 0), so φ'' = f₁ follows
+    from one forward-mode derivative, with no symbolic computation and no division by D.
+    (26) is integrated from θ = a (φ = e, φ' = f/b) to θ = c and the residuals of (28),
+    φ(c) − g and φ'(c) − h/d, are driven to zero by Newton's method in (a, b) (the
+    minimum of (28) is zero at a gait, so this minimises (28)).
+(e) **Period.** T = ∫ₐᶜ dθ/θ̇ rides along as a quadrature, θ̇ = sign(b)·√K.
+
+**Case 2 (27).** D ≡ 0 on a sub-arc means (θ̇² = K > 0) that α₂γ₁ − α₁γ₂ ≡ 0 there: an
+algebraic relation, affine in φ', that is (27), φ' = f₂(θ, φ) (``case2_slope``). Because
+(26) is used multiplied out, a zero of D does not stop the integration; D is sampled
+along each found cycle and the case is reported (``Cycle.case``).
+
+    >>> import gaitcycle as gc                                   # doctest: +SKIP
+    >>> from gaitcycle.theory.vhc_search import search
+    >>> [c.d_root for c in search(gc.get_model("compass"), {"slope": 0.0500909})]
+    [0, 1]
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._kernels import disk_jit
+from ..hybrid.integrate import Integrator
+from ..mechanics.walker import Reset, Walker
+from ..models.base import Model
+
+__all__ = [
+    "Cycle",
+    "VHCProblem",
+    "case2_slope",
+    "coefficients",
+    "confirm",
+    "constraint_ode",
+    "energy_roots",
+    "newton",
+    "profile",
+    "reproduction_rows",
+    "reset_relations",
+    "scan",
+    "search",
+]
+
+REDUCED = Integrator(rtol=1e-12, atol=1e-13, max_steps=2048)  # (26) has no events: a fixed θ interval
+SCAN = Integrator(solver=diffrax.Tsit5(), rtol=1e-6, atol=1e-8, max_steps=256)  # rough values to seed Newton
+CONFIRM = Integrator(rtol=1e-12, atol=1e-13, max_steps=8192)  # the full stride map, to check a cycle
+
+
+@dataclass(frozen=True)
+class VHCProblem:
+    """A 2-DOF walker prepared for the reduced search: its hybrid system and post-impact section.
+
+    Build it with ``VHCProblem.of(model)``: the model must come from ``Walker.model`` (its
+    reset is a mechanics ``Reset``), have two coordinates and a post-impact section with
+    coordinates (q1, q1_dot, q2_dot). Made of functions only, so kernels can be keyed on it.
+    """
+
+    system: Any
+    section: Any
+
+    @classmethod
+    def of(cls, model: Model) -> "VHCProblem":
+        if not isinstance(model, Model):
+            raise ValueError(f"the reduced search needs a gaitcycle Model, got {type(model).__name__}")
+        reset = model.system.reset
+        if not isinstance(reset, Reset):
+            raise ValueError(
+                f"model {model.name!r} is not built through gaitcycle.mechanics (its reset is not a Walker's); "
+                "the reduced search needs M, C, G and the impact map from a Walker"
+            )
+        w = reset.walker
+        if w.n != 2:
+            raise ValueError(f"the reduced search of Proposition 1 is for 2-DOF walkers; model {model.name!r} has {w.n}")
+        c = w.coordinates
+        want = (c[0], f"{c[0]}_dot", f"{c[1]}_dot")
+        if tuple(model.section.names) != want:
+            raise ValueError(
+                f"model {model.name!r}: the reduced search needs a post-impact section with coordinates {want}, "
+                f"got {tuple(model.section.names)}"
+            )
+        return cls(model.system, model.section)
+
+    @property
+    def walker(self) -> Walker:
+        return self.system.reset.walker
+
+
+# -- (9): reset relations ---------------------------------------------------------------------
+
+
+def _configurations(prob: VHCProblem, a, p):
+    """Post-impact q⁺ = (a, e) on the section, pre-impact q⁻ = (c, g) = R⁻¹(q⁺) (R linear)."""
+    q_plus = prob.section.lift(jnp.stack([a, 0.0 * a, 0.0 * a]), p)[:2]
+    relabel = lambda q: prob.walker.relabel(q, p)  # noqa: E731
+    Rmat = jax.jacfwd(relabel)(q_plus)
+    q_minus = jnp.linalg.solve(Rmat, q_plus - relabel(jnp.zeros(2)))
+    return q_plus, q_minus
+
+
+def reset_relations(prob: VHCProblem, a, b, d, p):
+    """(9): given (a, b, d), the cycle's (c, e, f, g, h) from the derived reset; also A.
+
+    Returns ``(q_plus, q_minus, f, h, A)`` with q⁺ = (a, e), q⁻ = (c, g) and
+    (b, f) = A (d, h). Velocities enter the reset linearly, so A = ∂Δ_q̇/∂q̇⁻.
+    """
+    q_plus, q_minus = _configurations(prob, a, p)
+    reset = prob.system.reset
+    A = jax.jacfwd(lambda v: reset(jnp.concatenate([q_minus, v]), p)[2:])(jnp.zeros(2))
+    h = (b - A[0, 0] * d) / A[0, 1]
+    f = A[1, 0] * d + A[1, 1] * h
+    return q_plus, q_minus, f, h, A
+
+
+def energy_roots(prob: VHCProblem, a, b, p):
+    """(22): the roots d of E(q⁻, d, h(d)) = E(q⁺, b, f(d)), larger |d| first; NaN if complex.
+
+    The difference of energies is exactly quadratic in d, so three evaluations fix it.
+    """
+    w = prob.walker
+
+    def F(d):
+        q_plus, q_minus, f, h, _ = reset_relations(prob, a, b, d, p)
+        return w.energy(jnp.concatenate([q_minus, jnp.stack([d, h])]), p) - w.energy(
+            jnp.concatenate([q_plus, jnp.stack([b, f])]), p
+        )
+
+    F0, F1, Fm = F(0.0), F(1.0), F(-1.0)
+    A2, A1 = 0.5 * (F1 + Fm) - F0, 0.5 * (F1 - Fm)
+    disc = A1**2 - 4.0 * A2 * F0
+    sq = jnp.sqrt(jnp.where(disc >= 0, disc, jnp.nan))
+    r = jnp.stack([(-A1 - sq) / (2 * A2), (-A1 + sq) / (2 * A2)])
+    return jnp.where(jnp.abs(r[0]) >= jnp.abs(r[1]), r, r[::-1])
+
+
+# -- (13)-(14), (20), (23)-(27) ---------------------------------------------------------------
+
+
+def coefficients(prob: VHCProblem, theta, phi, dphi, ddphi, p):
+    """(13)–(14): α = M ν, β = M (0, φ'') + C(q, ν) ν, γ = G at q = (θ, φ), ν = (1, φ')."""
+    w = prob.walker
+    q = jnp.stack([theta, phi])
+    nu = jnp.stack([jnp.ones_like(dphi), dphi])
+    M = w.mass_matrix(q, p)
+    alpha = M @ nu
+    beta = M @ jnp.stack([jnp.zeros_like(ddphi), ddphi]) + w.coriolis(q, nu, p)
+    gamma = w.gravity(q, p)
+    return alpha, beta, gamma
+
+
+def _theta_dot_sq(prob: VHCProblem, theta, phi, dphi, E0, p):
+    """(25): θ̇² = (E₀ − V(θ, φ)) / (½ νᵀ M ν), from the energy (20) along the constraint."""
+    w = prob.walker
+    q = jnp.stack([theta, phi])
+    nu = jnp.stack([jnp.ones_like(dphi), dphi])
+    return (E0 - w.stance.potential(q, p)) / (0.5 * nu @ w.mass_matrix(q, p) @ nu)
+
+
+def constraint_ode(prob: VHCProblem, theta, phi, dphi, E0, p):
+    """(26): φ'' = f₁(θ, φ, φ'; E₀), plus θ̇² (25) and D = β₁α₂ − β₂α₁ at that φ''.
+
+    From K·D + (α₂γ₁ − α₁γ₂) = 0, affine in φ'': φ'' = −N(0)/N'(0) with N' by jvp.
+    """
+    K = _theta_dot_sq(prob, theta, phi, dphi, E0, p)
+
+    def N(dd):
+        al, be, ga = coefficients(prob, theta, phi, dphi, dd, p)
+        D = be[0] * al[1] - be[1] * al[0]
+        return K * D + (al[1] * ga[0] - al[0] * ga[1])
+
+    N0, dN = jax.jvp(N, (jnp.zeros_like(dphi),), (jnp.ones_like(dphi),))
+    dd = -N0 / dN
+    al, be, _ = coefficients(prob, theta, phi, dphi, dd, p)
+    return dd, K, be[0] * al[1] - be[1] * al[0]
+
+
+def case2_slope(prob: VHCProblem, theta, phi, p):
+    """(27): on a sub-arc with D ≡ 0, α₂γ₁ = α₁γ₂, affine in φ': φ' = f₂(θ, φ)."""
+
+    def S(dphi):
+        al, _, ga = coefficients(prob, theta, phi, dphi, 0.0 * dphi, p)  # α, γ do not involve φ''
+        return al[1] * ga[0] - al[0] * ga[1]
+
+    S0, dS = jax.jvp(S, (jnp.zeros_like(theta),), (jnp.ones_like(theta),))
+    return -S0 / dS
+
+
+# -- integration of (26) over θ ∈ [a, c] ------------------------------------------------------
+
+
+def _boundary(prob: VHCProblem, a, b, r, p):
+    """Everything fixed by (a, b) and the chosen root of (22): start values and targets of (28)."""
+    d = energy_roots(prob, a, b, p)[r]
+    q_plus, q_minus, f, h, _ = reset_relations(prob, a, b, d, p)
+    E0 = prob.walker.energy(jnp.concatenate([q_plus, jnp.stack([b, f])]), p)
+    return d, q_plus, q_minus, f, h, E0
+
+
+def _integrate(prob: VHCProblem, a, b, r, p, integ: Integrator, dense: int = 0):
+    d, q_plus, q_minus, f, h, E0 = _boundary(prob, a, b, r, p)
+    th0, th1 = q_plus[0], q_minus[0]
+    L = th1 - th0
+    sgn = jnp.sign(b)
+
+    def rhs(s, y, args):
+        th = th0 + s * L
+        dd, K, _ = constraint_ode(prob, th, y[0], y[1], E0, p)
+        ok = K > 0  # θ̇² > 0: the walker has not stopped on the way (else no cycle here)
+        v = jnp.stack([y[1] * L, dd * L, L / (sgn * jnp.sqrt(jnp.where(ok, K, 1.0))), 0.0 * L])
+        # (φ, φ', t, stalls) in s = (θ − a)/(c − a); a stall freezes the state so the solver never sees NaN
+        return jnp.where(ok, v, jnp.array([0.0, 0.0, 0.0, 1.0]))
+
+    y0 = jnp.stack([q_plus[1], f / b, 0.0 * b, 0.0 * b])
+    y0 = jnp.where(jnp.isfinite(y0), y0, 0.0)  # complex roots of (22): R is NaN below, the solve is trivial
+    saveat = diffrax.SaveAt(t1=True, ts=jnp.linspace(0.0, 1.0, dense)) if dense else diffrax.SaveAt(t1=True)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(rhs), integ.solver, 0.0, 1.0, None, y0, args=None, saveat=saveat,
+        stepsize_controller=diffrax.PIDController(rtol=integ.rtol, atol=integ.atol),
+        max_steps=integ.max_steps, adjoint=diffrax.ForwardMode(), throw=False,
+    )
+    ok = (sol.result == diffrax.RESULTS.successful) & jnp.isfinite(d) & (sol.ys[-1][3] == 0)
+    yT = jnp.where(ok, sol.ys[-1], jnp.nan)
+    R = jnp.stack([yT[0] - q_minus[1], yT[1] - h / d])  # the two terms of (28)
+    return R, yT, (d, q_plus, q_minus, f, h, E0), sol
+
+
+def _evaluate(prob, integ, u, r, p):
+    def fn(u):
+        R, yT, bd, _ = _integrate(prob, u[0], u[1], r, p, integ)
+        return R, (R, yT[2], bd[0], bd[3])
+
+    J, (R, T, d, f) = jax.jacfwd(fn, has_aux=True)(u)
+    return R, J, T, d, f
+
+
+def _newton_kernel(prob, integ, tol, max_iter, u0, r, p):
+    """Damped Newton on the residuals of (28), one evaluation per iteration (a trial point
+    is accepted when |R| falls by the Armijo factor 1 − λ/4); the first trial is u0 itself.
+    Returns (u, |R|, iterations, converged, T, d, f) at the last accepted point."""
+    nan = jnp.full((), jnp.nan)
+    init = (u0, jnp.zeros(2), jnp.asarray(0.0), jnp.asarray(jnp.inf), jnp.asarray(0, dtype=jnp.int32), jnp.asarray(False), jnp.asarray(False), nan, nan, nan)
+
+    def cond(c):
+        return ~c[5] & ~c[6] & (c[4] < max_iter)
+
+    def body(c):
+        u, du, lam, rn, it, _, _, T, d, f = c
+        ut = u + lam * du
+        Rt, Jt, Tt, dt, ft = _evaluate(prob, integ, ut, r, p)
+        rnt = jnp.linalg.norm(Rt)
+        good = jnp.isfinite(rnt) & ((rnt <= (1.0 - 0.25 * lam) * rn) | ~jnp.isfinite(rn))
+        step = jnp.linalg.solve(Jt, -Rt)
+        step = jnp.where(jnp.all(jnp.isfinite(step)), step, 0.0)
+        u_n = jnp.where(good, ut, u)
+        du_n = jnp.where(good, step, du)
+        lam_n = jnp.where(good, 1.0, 0.5 * lam)
+        done = good & (rnt <= tol)
+        failed = ~jnp.isfinite(rn) & ~good | (lam_n < 1.0 / 1024)  # start point without a solution, or no descent
+        keep = lambda new, old: jnp.where(good, new, old)  # noqa: E731
+        return (u_n, du_n, lam_n, keep(rnt, rn), it + 1, done, failed, keep(Tt, T), keep(dt, d), keep(ft, f))
+
+    u, _, _, rn, it, done, _, T, d, f = jax.lax.while_loop(cond, body, init)
+    return u, rn, it, done, T, d, f
+
+
+def _scan_kernel(prob, integ, A, B, p):
+    g = lambda a, b, r: jnp.linalg.norm(_integrate(prob, a, b, r, p, integ)[0])  # noqa: E731
+    return (jax.vmap(lambda a, b: jnp.stack([g(a, b, 0), g(a, b, 1)]))(A, B),)
+
+
+def _profile_kernel(prob, integ, n, u, r, p):
+    R, yT, bd, sol = _integrate(prob, u[0], u[1], r, p, integ, dense=n)
+    d, q_plus, q_minus, f, h, E0 = bd
+    s = sol.ts[:-1]
+    th = q_plus[0] + s * (q_minus[0] - q_plus[0])
+    ys = sol.ys[:-1]
+    dd, K, D = jax.vmap(lambda t, y: constraint_ode(prob, t, y[0], y[1], E0, p))(th, ys)
+    al, be, _ = jax.vmap(lambda t, y, z: coefficients(prob, t, y[0], y[1], z, p))(th, ys, dd)
+    scale = jnp.linalg.norm(al, axis=1) * jnp.linalg.norm(be, axis=1)
+    f2 = jax.vmap(lambda t, y: case2_slope(prob, t, y[0], p))(th, ys)
+    return th, ys, dd, K, D, D / scale, f2
+
+
+# -- results ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Cycle:
+    """A period-1 gait found by the reduced search (Proposition 1).
+
+    ``state``: post-impact (q1, q2, q1_dot, q2_dot) = (a, e, b, f); ``period``: the step
+    time T (e); ``d_root``: which root of (22) (0: larger |d|), ``d``: its value;
+    ``residual_28``: |R| of (28); ``case``: 1, or 2 if D ≡ 0 on a sub-arc (27) was met,
+    with ``min_abs_D`` (relative to |α||β|) and ``D_sign_changes`` along the arc.
+    ``multipliers``, ``stride_residual``, ``stable``: from the full stride map at ``state``
+    (``confirm``), NaN until confirmed.
+    """
+
+    params: dict
+    state: np.ndarray
+    period: float
+    d_root: int
+    d: float
+    residual_28: float
+    iterations: int
+    case: int = 1
+    min_abs_D: float = math.nan
+    D_sign_changes: int = 0
+    multipliers: np.ndarray = field(default_factory=lambda: np.full(3, np.nan + 0j))
+    trivial_multipliers: np.ndarray = field(default_factory=lambda: np.full(1, np.nan + 0j))
+    stride_residual: float = math.nan
+    stride_period: float = math.nan
+
+    @property
+    def stable(self) -> bool:
+        return bool(np.all(np.isfinite(self.multipliers)) and np.max(np.abs(self.multipliers)) < 1.0)
+
+    @property
+    def u(self) -> np.ndarray:
+        return np.array([self.state[0], self.state[2]])
+
+    def to_dict(self) -> dict[str, Any]:
+        pairs = lambda a: [[float(np.real(v)), float(np.imag(v))] for v in a]  # noqa: E731
+        return {
+            "state": [float(v) for v in self.state],
+            "period": float(self.period),
+            "stable": self.stable,
+            "multipliers": pairs(self.multipliers),
+            "trivial_multipliers": pairs(self.trivial_multipliers),
+            "d_root": int(self.d_root),
+            "d": float(self.d),
+            "residual_28": float(self.residual_28),
+            "stride_residual": float(self.stride_residual),
+            "stride_period": float(self.stride_period),
+            "case": int(self.case),
+            "min_abs_D": float(self.min_abs_D),
+            "D_sign_changes": int(self.D_sign_changes),
+            "iterations": int(self.iterations),
+        }
+
+
+def _params(model: Model, params) -> dict:
+    if isinstance(params, dict) and all(isinstance(v, jax.Array) for v in params.values()) and set(params) == {
+        q.name for q in model.params
+    }:
+        return params
+    return model.make_params(params)
+
+
+def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, integrator: Integrator = REDUCED,
+           tol: float = 1e-12, max_iter: int = 40) -> Cycle | None:
+    """Solve (28) = 0 for (a, b) on root ``d_root`` of (22) from ``guess`` = (a, b); None if it fails."""
+    prob = VHCProblem.of(model)
+    if d_root not in (0, 1):
+        raise ValueError(f"d_root must be 0 (larger |d|) or 1, got {d_root!r}")
+    g = np.asarray(guess, dtype=float)
+    if g.shape != (2,) or not np.all(np.isfinite(g)):
+        raise ValueError(f"guess must be two finite numbers (a, b) = (q1(0+), q1_dot(0+)), got {guess!r}")
+    p = _params(model, params)
+    u, rn, it, done, T, d, f = disk_jit(_newton_kernel, (prob, integrator, float(tol), int(max_iter)),
+                                        (jnp.asarray(g), jnp.asarray(d_root, dtype=jnp.int32), p))
+    if not bool(done):
+        return None
+    u = np.asarray(u)
+    q_plus, _ = _configurations(prob, jnp.asarray(u[0]), p)
+    state = np.array([u[0], float(q_plus[1]), u[1], float(f)])
+    th, ys, dd, K, D, rel, f2 = _profile(prob, integrator, u, int(d_root), p)
+    small = np.abs(rel) < 1e-9
+    case = 2 if np.any(small[:-1] & small[1:]) else 1  # D ≡ 0 on a sub-arc: two neighbouring samples
+    return Cycle(
+        params={k: float(v) for k, v in p.items()}, state=state, period=float(T), d_root=int(d_root), d=float(d),
+        residual_28=float(rn), iterations=int(it), case=case, min_abs_D=float(np.min(np.abs(rel))),
+        D_sign_changes=int(np.sum(np.sign(D[1:]) != np.sign(D[:-1]))),
+    )
+
+
+def _profile(prob, integ, u, r, p, n=201):
+    return [np.asarray(v) for v in disk_jit(_profile_kernel, (prob, integ, int(n)),
+                                            (jnp.asarray(u), jnp.asarray(r, dtype=jnp.int32), p))]
+
+
+def profile(model: Model, cycle: Cycle, n: int = 201) -> dict:
+    """The constraint φ_*(θ) of a cycle on n points of [a, c]: θ, φ, φ', φ'', θ̇², D, f₂ (27)."""
+    prob = VHCProblem.of(model)
+    p = _params(model, cycle.params)
+    th, ys, dd, K, D, rel, f2 = _profile(prob, REDUCED, cycle.u, cycle.d_root, p, n)
+    return {"theta": np.asarray(th), "phi": np.asarray(ys[:, 0]), "dphi": np.asarray(ys[:, 1]),
+            "time": np.asarray(ys[:, 2]), "ddphi": np.asarray(dd), "theta_dot_sq": np.asarray(K),
+            "D": np.asarray(D), "D_relative": rel, "case2_slope": np.asarray(f2)}
+
+
+def scan(model: Model, params=None, *, a_range=(0.02, 0.6), b_range=(-3.0, -0.2), n=(32, 32),
+         integrator: Integrator = SCAN):
+    """|R| of (28) on an (a, b) grid for both roots of (22): ``(a, b, values[na, nb, 2])``."""
+    prob = VHCProblem.of(model)
+    p = _params(model, params)
+    a = np.linspace(*a_range, n[0])
+    b = np.linspace(*b_range, n[1])
+    A, B = np.meshgrid(a, b, indexing="ij")
+    (v,) = disk_jit(_scan_kernel, (prob, integrator), (jnp.asarray(A.ravel()), jnp.asarray(B.ravel()), p))
+    return a, b, np.asarray(v).reshape(n[0], n[1], 2)
+
+
+def _local_minima(v):
+    """Grid indices of strict local minima (8 neighbours) of a 2-D array with NaN as +inf."""
+    w = np.where(np.isfinite(v), v, np.inf)
+    pad = np.pad(w, 1, constant_values=np.inf)
+    core = pad[1:-1, 1:-1]
+    is_min = np.isfinite(core)
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            if di or dj:
+                is_min &= core <= pad[1 + di: pad.shape[0] - 1 + di, 1 + dj: pad.shape[1] - 1 + dj]
+    return np.argwhere(is_min)
+
+
+def search(model: Model, params=None, *, a_range=(0.02, 0.6), b_range=(-3.0, -0.2), n=(32, 32),
+           integrator: Integrator = REDUCED, confirm_cycles: bool = True, max_seeds: int = 6) -> list[Cycle]:
+    """Every period-1 cycle the reduced search finds: scan (a, b) for each root of (22), then Newton.
+
+    The grid's local minima of |R| (28) seed Newton; distinct converged (a, b) are kept,
+    checked with the full stride map (``confirm``) unless ``confirm_cycles=False``.
+    Sorted by root, then a.
+    """
+    prob = VHCProblem.of(model)
+    p = _params(model, params)
+    a, b, v = scan(model, p, a_range=a_range, b_range=b_range, n=n)
+    found: list[Cycle] = []
+    for r in (0, 1):
+        idx = _local_minima(v[:, :, r])
+        idx = idx[np.argsort(v[idx[:, 0], idx[:, 1], r])][:max_seeds]
+        for i, j in idx:
+            c = newton(model, (a[i], b[j]), r, params=p, integrator=integrator)
+            if c is None or not np.all(np.isfinite(c.state)):
+                continue
+            if any(o.d_root == r and np.max(np.abs(o.u - c.u)) < 1e-7 for o in found):
+                continue
+            found.append(c)
+    del prob
+    found.sort(key=lambda c: (c.d_root, c.state[0]))
+    return [confirm(model, c) for c in found] if confirm_cycles else found
+
+
+# -- the full stride map at a reduced cycle ------------------------------------------------------
+
+
+def _stride_kernel(system, section, integ, x, p):
+    from ..maps.stride import stride
+
+    def one(x):
+        s = stride(system, x, p, integ)
+        return s.x_plus, (s.x_plus, s.time, s.status)
+
+    J, (x_next, t, status) = jax.jacfwd(one, has_aux=True)(x)
+    Dl = jax.jacfwd(lambda w: section.lift(w, p))(section.chart(x, p))
+    Dc = jax.jacfwd(lambda y: section.chart(y, p))(x_next)
+    return x_next, J, Dc @ J @ Dl, t, status
+
+
+def confirm(model: Model, cycle: Cycle, integrator: Integrator | None = None) -> Cycle:
+    """The cycle with the full stride map's residual |P(x) − x|, step time and multipliers at its state."""
+    from dataclasses import replace
+
+    from ..cycles.gait import multipliers
+
+    p = _params(model, cycle.params)
+    x_next, J, Jz, t, status = disk_jit(_stride_kernel, (model.system, model.section, integrator or CONFIRM),
+                                        (jnp.asarray(cycle.state), p))
+    nontrivial, trivial = multipliers(np.asarray(Jz), np.asarray(J))
+    res = float(np.linalg.norm(np.asarray(x_next) - cycle.state)) if int(status) == 0 else math.inf
+    return replace(cycle, multipliers=nontrivial, trivial_multipliers=trivial, stride_residual=res,
+                   stride_period=float(t))
+
+
+def follow(model: Model, cycle: Cycle, slopes, *, param: str = "slope", integrator: Integrator = REDUCED):
+    """The reduced family of ``cycle`` over ``slopes`` (natural continuation, secant predictor, Newton in (a, b)).
+
+    Returns ``(cycles, seconds)``: one Cycle (or None) per value and the wall time of each solve.
+    """
+    out, secs = [], []
+    hist = [(float(cycle.params[param]), cycle.u)]
+    base = dict(cycle.params)
+    for s in slopes:
+        if len(hist) >= 2:
+            (s1, u1), (s2, u2) = hist[-2], hist[-1]
+            guess = u2 + (u2 - u1) * (s - s2) / (s2 - s1)
+        else:
+            guess = hist[-1][1]
+        p = model.make_params({**base, param: float(s)})
+        t0 = time.perf_counter()
+        c = newton(model, guess, cycle.d_root, params=p, integrator=integrator)
+        secs.append(time.perf_counter() - t0)
+        out.append(c)
+        if c is not None:
+            hist.append((float(s), c.u))
+    return out, secs
+
+
+def reproduction_rows() -> list[dict]:
+    """The Freidovich et al. numbers this module reproduces: printed against ours (see docs/vhc.md)."""
+    import gaitcycle as gc
+
+    model = gc.get_model("compass")
+    p = model.make_params({"slope": math.radians(2.87)})
+    cycles = search(model, p)
+    stable = next(c for c in cycles if c.d_root == 0)
+    rows = [
+        {"quantity": "stable cycle q(0+), qdot(0+) by the reduced search (Prop. 1)", "location": "(29)",
+         "printed": ["0.21689", "-0.31708", "-1.08428", "-0.39728"], "ours": [float(v) for v in stable.state],
+         "explanation": ""},
+        {"quantity": "a = theta(0) of the constraint", "location": "Sec. V, after (30)", "printed": "0.21689",
+         "ours": float(stable.state[0]), "explanation": ""},
+        {"quantity": "b = theta_dot(0)", "location": "Sec. V, after (30)", "printed": "-1.08428",
+         "ours": float(stable.state[2]), "explanation": ""},
+        {"quantity": "phi(theta(0))", "location": "Sec. V, after (30)", "printed": "-0.31708",
+         "ours": float(stable.state[1]), "explanation": ""},
+        {"quantity": "phi'(theta(0)) = f/b", "location": "Sec. V, after (30)", "printed": "0.36640",
+         "ours": float(stable.state[3] / stable.state[2]), "explanation": ""},
+    ]
+    return rows
