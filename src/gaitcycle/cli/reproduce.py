@@ -21,6 +21,7 @@ def reproduce_cmd(
     """Run the papers' reproductions; print printed vs ours with a verdict. Exits 1 on an unexplained difference."""
     from rich.console import Console
     from rich.progress import Progress
+    from rich.markup import escape
     from rich.table import Table
 
     from ..report.reproduce import PAPERS, UNEXPLAINED
@@ -50,11 +51,19 @@ def reproduce_cmd(
             tab = Table(title=t.title, show_lines=False, title_justify="left")
             for col in ("quantity", "where", "printed", "ours", "difference", "verdict"):
                 tab.add_column(col, overflow="fold")
+            notes = []
             for r in t.rows:
                 style = "red" if r.verdict == UNEXPLAINED else ("yellow" if r.verdict.startswith("differs") else "green")
-                tab.add_row(r.quantity, r.location, r.printed, r.ours, r.diff, f"[{style}]{r.verdict}[/]")
+                mark = ""
+                if r.note:
+                    notes.append(r.note)
+                    mark = f" [{len(notes)}]"
+                cells = [escape(c) for c in (r.quantity, r.location, r.printed, r.ours, r.diff)]
+                tab.add_row(*cells, f"[{style}]{escape(r.verdict + mark)}[/]")
             con.print(tab)
-            con.print(f"  explanations: {t.doc}; figures: {', '.join(t.figures) or 'none'}\n")
+            for i, n in enumerate(notes, 1):
+                con.print(escape(f"  [{i}] {n}"))
+            con.print(escape(f"  details: {t.doc}; figures: {', '.join(t.figures) or 'none'}") + "\n")
     if any(t.unexplained for t in tables):
         raise typer.Exit(1)
 

@@ -79,7 +79,14 @@ def _fmt(v) -> str:
 
 
 def make_row(quantity, location, printed, ours, explanation="") -> Row:
-    """``printed``: decimal string or list of strings, as printed in the paper."""
+    """``printed``: decimal string or list of strings, as printed in the paper.
+
+    ``ours = None`` means we find no such quantity (e.g. an empty basin): it can only be
+    explained or unexplained.
+    """
+    if ours is None:
+        ptxt = printed if isinstance(printed, str) else "[" + ", ".join(printed) + "]"
+        return Row(quantity, location, ptxt, "none", "—", EXPLAINED if explanation else UNEXPLAINED, explanation)
     v, units = verdict(printed, ours, explanation)
     ptxt = printed if isinstance(printed, str) else "[" + ", ".join(printed) + "]"
     p_arr = np.atleast_1d(np.asarray([float(str(x).replace("−", "-")) for x in (printed if isinstance(printed, (list, tuple)) else [printed])]))
@@ -138,7 +145,49 @@ def _printed_text(p: float) -> str:
     return f"{p:.{dec}f}"
 
 
-PAPERS: dict[str, Callable[..., PaperTable]] = {"makarenkov": _makarenkov}
+def _fridman(quick: bool, outdir=None) -> PaperTable:
+    from ..theory import torso3 as t3
+
+    r = t3.predict()
+    doc = "docs/torso3.md"
+    fitted = f"fitted: the unprinted I3, r3 are identified from T and Q* ({doc})"
+    rows = [
+        make_row("step time T [s]", "Sec. IV.C", "0.2310", r["step_time"], fitted),
+        make_row("fixed point Q* = q̇1(0)² [1/s²]", "(37)", "2.4408", r["Q_star"], fitted),
+        make_row("q̇1(0) [rad/s]", "Sec. IV.C", "-1.5623", r["qdot1_0"]),
+        make_row("q̇1(T) [rad/s]", "Sec. IV.C", "-1.8599", r["qdot1_T"],
+                 f"2.5% off: the paper leaves parameters unprinted beyond I3, r3 ({doc})"),
+        make_row("q̇3(0) [rad/s]", "Sec. IV.C", "-0.8015", r["qdot_0"][2],
+                 f"20% off, same cause; the reference slopes at q1(0) come from the impact map ({doc})"),
+        make_row("contraction δ", "(39)", "0.8377", r["delta"],
+                 f"(38) and (39) agree only if slope = δ²; ours: slope {r['slope']:.5f} = δ² ({doc})"),
+    ]
+    fm = t3.failure_modes(r)
+    rows.append(make_row("basin of q̇1(0) [rad/s]", "Sec. IV.C", ["-2.5534", "-1.5492"],
+                         fm["basin"] if fm["basin"] else None,
+                         f"falling back (q̇1(0) > {fm['failure_modes'][0]['qdot1_0_above']:.4f}) and loss of contact "
+                         f"(q̇1(0) < {fm['failure_modes'][1]['qdot1_0_below']:.4f}) overlap: no physical start; "
+                         f"the paper's text swaps the two failure modes ({doc})"))
+    mus = [row[0] for row in t3.TABLE_I][: 2 if quick else None]
+    for row, ours in zip(t3.TABLE_I, t3.table_one(mus=mus, scale_torso_inertia=True)):
+        why = f"Table I is smooth and near-linear in μ as printed, but its values differ at the identified parameters ({doc})"
+        rows.append(make_row(f"T^μ [s], μ = {row[0]:g}", "Table I", f"{row[1]:.8f}", ours["step_time"], why))
+        rows.append(make_row(f"Q*, μ = {row[0]:g}", "Table I", f"{row[2]:.6f}", ours["Q_star"], why))
+    figures = []
+    if outdir is not None:
+        from pathlib import Path
+
+        from ..plot import gait as gplot
+
+        walk = t3.closed_loop(r["qdot1_0"], steps=4)["walk"]
+        stem = str(Path(outdir) / "fridman_")
+        figures += gplot.save(gplot.time_series(t3.model, walk, title="Three-link biped: joint angles (cf. Figs. 2-3)"),
+                              stem + "time_series")
+        figures += gplot.save(gplot.phase_portrait(t3.model, walk), stem + "phase_portrait")
+    return PaperTable("fridman", "Fridman, Aoustin, Plestan: three-link biped with a heavy torso", rows, doc, figures)
+
+
+PAPERS: dict[str, Callable[..., PaperTable]] = {"makarenkov": _makarenkov, "fridman": _fridman}
 
 
 def reproduce(which: str = "all", quick: bool = True, outdir=None) -> list[PaperTable]:
