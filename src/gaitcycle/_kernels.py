@@ -44,7 +44,7 @@ def _module_hash(mod_name: str) -> str:
 def _engine_hash() -> str:
     import gaitcycle
 
-    names = sorted(n for n in sys.modules if n == "gaitcycle" or n.startswith("gaitcycle."))
+    names = sorted(n for n in list(sys.modules) if n == "gaitcycle" or n.startswith("gaitcycle."))
     del gaitcycle
     return hashlib.sha256("".join(_module_hash(n) for n in names).encode()).hexdigest()
 
