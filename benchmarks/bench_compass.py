@@ -1,6 +1,6 @@
 """One stride of the compass gait (and, beside it, the simplest walker): gaitcycle against scipy DOP853.
 
-Run:  .venv/bin/python benchmarks/bench_compass.py [--batch 10000] [--repeats 5]
+Run:  .venv/bin/python benchmarks/bench_compass.py [--batch 10000] [--rounds 7]
 
 For each model, in one process: one stride from its stable gait's post-impact state
 (perturbed for the batch), by gaitcycle jit (single), gaitcycle jit+vmap (batch) and
@@ -8,7 +8,10 @@ scipy ``solve_ivp(method="DOP853")`` with the same two-phase event rule, all at
 rtol 1e-10, atol 1e-12. Accuracy is max |x⁺ − x⁺_ref| against scipy at rtol 1e-13.
 The scipy right-hand sides are scalar closed forms (math, no numpy arrays inside),
 the fastest honest baseline; the compass one is the paper's (5), not the derived one.
-Medians of repeats; the ratio is scipy time / gaitcycle time (> 1: gaitcycle faster).
+The candidates are timed interleaved, round by round, and the best round is kept
+(``--median`` for medians); the ratio is scipy time / gaitcycle time (> 1: gaitcycle faster).
+At the same nominal tolerance scipy's DOP853 lands closer to the reference, so a
+gaitcycle row at 100x tighter tolerance is printed too, for an accuracy-matched ratio.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import compass_oracle  # noqa: E402
 from oracles import simplest_lift, simplest_stride  # noqa: E402
 
 RTOL, ATOL = 1e-10, 1e-12
+MEDIAN = False
 PSI = math.radians(2.87)
 CO = compass_oracle.coefficients(**compass_oracle.DEFAULTS)
 
@@ -69,50 +73,73 @@ def compass_scipy(x0, rtol=RTOL, atol=ATOL):
     return compass_oracle.reset(s2.y_events[0][0], CO)
 
 
-def median_time(fn, repeats, number=1):
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(number):
-            fn()
-        ts.append((time.perf_counter() - t) / number)
-    return statistics.median(ts)
+def race(candidates, rounds):
+    """Time each ``name: (fn, number)`` once per round, interleaved, so load bursts on a
+    shared machine hit all alike; returns the best (or, with --median, the median) mean
+    time per call for each name."""
+    ts = {name: [] for name in candidates}
+    for _ in range(rounds):
+        for name, (fn, number) in candidates.items():
+            t = time.perf_counter()
+            for _ in range(number):
+                fn()
+            ts[name].append((time.perf_counter() - t) / number)
+    pick = statistics.median if MEDIAN else min
+    return {name: pick(v) for name, v in ts.items()}
 
 
-def measure(name, model, p, x0, perturb, scipy_stride, scipy_ref, batch, repeats):
-    integ = gc.Integrator(rtol=RTOL, atol=ATOL)
+def measure(name, model, p, x0, perturb, scipy_stride, scipy_ref, batch, rounds):
     x0 = np.asarray(x0, float)
+    xj = jnp.asarray(x0)
     ref = scipy_ref(x0)
+    integ = gc.Integrator(rtol=RTOL, atol=ATOL)
+    # the same nominal tolerance is not the same accuracy: gaitcycle is also timed 100x tighter
+    tight = gc.Integrator(rtol=RTOL / 100, atol=ATOL / 100, max_steps=16384)
     single = jax.jit(lambda x, p: gc.stride(model.system, x, p, integ))
-    t = time.perf_counter()
-    out = jax.block_until_ready(single(jnp.asarray(x0), p))
-    compile_single = time.perf_counter() - t
-    t_ours = median_time(lambda: jax.block_until_ready(single(jnp.asarray(x0), p)), repeats, 50)
-    err_ours = float(np.max(np.abs(np.asarray(out.x_plus) - ref)))
-
-    t_scipy = median_time(lambda: scipy_stride(x0), repeats, 10)
-    err_scipy = float(np.max(np.abs(scipy_stride(x0) - ref)))
-
+    single_t = jax.jit(lambda x, p: gc.stride(model.system, x, p, tight))
+    batched = jax.jit(jax.vmap(lambda x, p: gc.stride(model.system, x, p, integ), in_axes=(0, None)))
     rng = np.random.default_rng(0)
     xs = jnp.asarray(np.stack([perturb(rng) for _ in range(batch)]))
-    batched = jax.jit(jax.vmap(lambda x, p: gc.stride(model.system, x, p, integ), in_axes=(0, None)))
+
+    t = time.perf_counter()
+    out = jax.block_until_ready(single(xj, p))
+    compile_single = time.perf_counter() - t
+    out_t = jax.block_until_ready(single_t(xj, p))
     t = time.perf_counter()
     res = jax.block_until_ready(batched(xs, p))
     compile_batched = time.perf_counter() - t
-    t_batch = median_time(lambda: jax.block_until_ready(batched(xs, p)), max(2, repeats // 2)) / batch
+
+    times = race(
+        {
+            "scipy": (lambda: scipy_stride(x0), 10),
+            "single": (lambda: jax.block_until_ready(single(xj, p)), 50),
+            "tight": (lambda: jax.block_until_ready(single_t(xj, p)), 50),
+            "batch": (lambda: jax.block_until_ready(batched(xs, p)), 1),
+        },
+        rounds,
+    )
     ok = np.asarray(res.status) == 0
     sample = np.flatnonzero(ok)[:5]
     err_batch = max(float(np.max(np.abs(np.asarray(res.x_plus[i]) - scipy_ref(np.asarray(xs[i]))))) for i in sample)
-    return dict(name=name, t_scipy=t_scipy, err_scipy=err_scipy, t_ours=t_ours, err_ours=err_ours, t_batch=t_batch,
-                err_batch=err_batch, compile=(compile_single, compile_batched), strikes=ok.mean())
+    return dict(
+        name=name,
+        t_scipy=times["scipy"], err_scipy=float(np.max(np.abs(scipy_stride(x0) - ref))),
+        t_ours=times["single"], err_ours=float(np.max(np.abs(np.asarray(out.x_plus) - ref))),
+        t_tight=times["tight"], err_tight=float(np.max(np.abs(np.asarray(out_t.x_plus) - ref))),
+        t_batch=times["batch"] / batch, err_batch=err_batch,
+        compile=(compile_single, compile_batched), strikes=ok.mean(),
+    )
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=10_000)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=7, help="interleaved timing rounds")
     ap.add_argument("--no-simplest", action="store_true", help="skip the simplest walker's rows")
+    ap.add_argument("--median", action="store_true", help="report medians of the rounds instead of the best")
     args = ap.parse_args()
+    global MEDIAN
+    MEDIAN = args.median
 
     rows = []
     compass = gc.get_model("compass")
@@ -121,7 +148,7 @@ def main():
     rows.append(measure(
         "compass", compass, pc, compass_oracle.lift(zc, PSI),
         lambda rng: compass_oracle.lift(zc * (1 + 0.01 * rng.standard_normal(3)), PSI),
-        compass_scipy, lambda x: compass_scipy(x, 1e-13, 1e-15), args.batch, args.repeats,
+        compass_scipy, lambda x: compass_scipy(x, 1e-13, 1e-15), args.batch, args.rounds,
     ))
     if not args.no_simplest:
         g = 0.009
@@ -130,7 +157,7 @@ def main():
             "simplest", gc.get_model("simplest"), gc.get_model("simplest").make_params({"slope": g}), simplest_lift(zs),
             lambda rng: simplest_lift(zs * (1 + 0.02 * rng.standard_normal(2))),
             lambda x: simplest_stride(x, g, rtol=RTOL, atol=ATOL)[0],
-            lambda x: simplest_stride(x, g, rtol=1e-13, atol=1e-15)[0], args.batch, args.repeats,
+            lambda x: simplest_stride(x, g, rtol=1e-13, atol=1e-15)[0], args.batch, args.rounds,
         ))
 
     print(f"machine: {platform.machine()} {os.cpu_count()} cores, {platform.python_implementation()} "
@@ -142,6 +169,8 @@ def main():
         print(f"{r['name']:<10}{'scipy solve_ivp DOP853':<30}{r['t_scipy'] * 1e6:>11.1f} µs{r['err_scipy']:>11.1e}{1.0:>9.2f}x")
         print(f"{'':<10}{'gaitcycle single (jit)':<30}{r['t_ours'] * 1e6:>11.1f} µs{r['err_ours']:>11.1e}"
               f"{r['t_scipy'] / r['t_ours']:>9.2f}x")
+        print(f"{'':<10}{f'gaitcycle single, rtol {RTOL / 100:g}':<30}{r['t_tight'] * 1e6:>11.1f} µs{r['err_tight']:>11.1e}"
+              f"{r['t_scipy'] / r['t_tight']:>9.2f}x")
         label = f"gaitcycle batch (vmap {args.batch})"
         print(f"{'':<10}{label:<30}{r['t_batch'] * 1e6:>11.1f} µs{r['err_batch']:>11.1e}"
               f"{r['t_scipy'] / r['t_batch']:>9.2f}x")
