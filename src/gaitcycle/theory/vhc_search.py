@@ -63,7 +63,10 @@ __all__ = [
     "coefficients",
     "confirm",
     "constraint_ode",
+    "cross_validate",
+    "energy_root_index",
     "energy_roots",
+    "follow",
     "newton",
     "profile",
     "reproduction_rows",
@@ -526,13 +529,27 @@ def follow(model: Model, cycle: Cycle, slopes, *, param: str = "slope", integrat
     return out, secs
 
 
-def reproduction_rows() -> list[dict]:
-    """The Freidovich et al. numbers this module reproduces: printed against ours (see docs/vhc.md)."""
+def energy_root_index(model: Model, state, params=None) -> int:
+    """Which root of (22) (0: larger |d|, 1) a period-1 gait's post-impact state lies on; −1 if neither."""
+    prob = VHCProblem.of(model)
+    p = _params(model, params)
+    x = np.asarray(state, dtype=float)
+    roots = energy_roots(prob, jnp.asarray(x[0]), jnp.asarray(x[2]), p)
+    fs = [float(reset_relations(prob, jnp.asarray(x[0]), jnp.asarray(x[2]), d, p)[2]) for d in roots]
+    err = np.abs(np.asarray(fs) - x[3])
+    return int(np.argmin(err)) if np.min(err) < 1e-6 * (1.0 + abs(x[3])) else -1
+
+
+def reproduction_rows(cycles: list[Cycle] | None = None) -> list[dict]:
+    """The Freidovich et al. numbers this module reproduces: printed against ours (see docs/vhc.md).
+
+    ``cycles``: the reduced search at 2.87 deg, if already computed.
+    """
     import gaitcycle as gc
 
     model = gc.get_model("compass")
-    p = model.make_params({"slope": math.radians(2.87)})
-    cycles = search(model, p)
+    if cycles is None:
+        cycles = search(model, model.make_params({"slope": math.radians(2.87)}))
     stable = next(c for c in cycles if c.d_root == 0)
     rows = [
         {"quantity": "stable cycle q(0+), qdot(0+) by the reduced search (Prop. 1)", "location": "(29)",
@@ -548,3 +565,79 @@ def reproduction_rows() -> list[dict]:
          "ours": float(stable.state[3] / stable.state[2]), "explanation": ""},
     ]
     return rows
+
+
+def _outward(values, start):
+    """Indices of ``values`` ordered outward from ``start``: below it descending, then above ascending."""
+    v = np.asarray(values, dtype=float)
+    below = [i for i in np.argsort(-v) if v[i] <= start]
+    above = [i for i in np.argsort(v) if v[i] > start]
+    return [below, above]
+
+
+def cross_validate(model: Model, slopes, *, start_slope: float = math.radians(2.87), families=(0, 1)) -> dict:
+    """Both reduced families against full shooting (``find_gait``) on the same slopes, timed side by side.
+
+    From the reduced cycles at ``start_slope`` (found by ``search``), each family is
+    followed over ``slopes`` by Newton in (a, b) (reduced) and by Newton on the stride map
+    (full), both with the same secant predictor in the slope, outward from the start.
+    Returns ``{"rows": [...], "cost": {...}}``; a row holds the slope, family, both states
+    and periods and their differences; times exclude compilation (warm-up solves first).
+    """
+    from ..cycles.gait import find_gait
+
+    slopes = np.asarray(slopes, dtype=float)
+    base = {k: float(v) for k, v in model.make_params().items()}
+    p0 = model.make_params({**base, "slope": start_slope})
+    t0 = time.perf_counter()
+    cycles = {c.d_root: c for c in search(model, p0, confirm_cycles=False)}
+    t_search = time.perf_counter() - t0
+    rows, t_red, t_full, n_full_fail = [], [], [], 0
+    for r in families:
+        if r not in cycles:
+            raise RuntimeError(f"the reduced search found no cycle on root {r} of (22) at slope {start_slope:g}")
+        start = cycles[r]
+        # warm-up: compile the full-shooting kernel at the start point
+        full0 = find_gait(model, start.state, params={**base, "slope": start_slope})
+        for idx in _outward(slopes, start_slope):
+            hist_r = [(start_slope, start.u)]
+            hist_f = [(start_slope, full0.state)]
+            for i in idx:
+                s = float(slopes[i])
+
+                def predict(hist):
+                    if len(hist) >= 2:
+                        (s1, u1), (s2, u2) = hist[-2], hist[-1]
+                        return u2 + (u2 - u1) * (s - s2) / (s2 - s1)
+                    return hist[-1][1]
+
+                p = model.make_params({**base, "slope": s})
+                t = time.perf_counter()
+                c = newton(model, predict(hist_r), r, params=p)
+                t_red.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                g = find_gait(model, predict(hist_f), params={**base, "slope": s}, throw=False)
+                t_full.append(time.perf_counter() - t)
+                if c is None or not g.converged:
+                    n_full_fail += int(not g.converged)
+                    rows.append({"slope": s, "d_root": r, "reduced": None if c is None else c.state.tolist(),
+                                 "full": g.state.tolist() if g.converged else None, "ok": False})
+                    continue
+                hist_r.append((s, c.u))
+                hist_f.append((s, g.state))
+                rows.append({
+                    "slope": s, "d_root": r, "reduced": c.state.tolist(), "full": g.state.tolist(),
+                    "period_reduced": c.period, "period_full": g.period,
+                    "state_diff": float(np.max(np.abs(c.state - g.state))), "period_diff": abs(c.period - g.period),
+                    "stable": g.stable, "max_abs_multiplier": float(np.max(np.abs(g.multipliers))), "ok": True,
+                })
+    rows.sort(key=lambda x: (x["d_root"], x["slope"]))
+    cost = {
+        "reduced": {"unknowns": 2, "ode_order": 2, "quadrature": "step time T (e), 1 more component",
+                    "events": "none (fixed interval theta in [a, c])", "median_s": float(np.median(t_red)),
+                    "total_s": float(np.sum(t_red)), "search_at_start_s": t_search},
+        "full": {"unknowns": model.section.dim, "ode_order": len(model.state_names),
+                 "events": f"{len(model.system.guard.phases)} directed events (arming + strike)",
+                 "median_s": float(np.median(t_full)), "total_s": float(np.sum(t_full)), "failures": n_full_fail},
+    }
+    return {"rows": rows, "cost": cost}
