@@ -47,6 +47,7 @@ the root of smaller |d| (``energy_relation_roots``). Above ψ ≈ 4.4° the stab
 period-doubles into an asymmetric gait (a fixed point of P², ``gait="asymmetric"``).
 """
 
+import dataclasses
 import math
 
 import jax
@@ -228,3 +229,16 @@ model = walker.model(
     fall_text="the hip reached the ground (|q1 + slope| = pi/2)",
 )
 system = model.system
+
+
+def geometry(x, p):
+    """Legs as drawn by the animation and the report (stance foot at the origin)."""
+    qe = jnp.concatenate([x[:2], jnp.zeros(2)])
+    stance_mass, hip, swing_mass = positions(qe, p)
+    foot = swing_foot(qe, p)
+    return {"stance_leg": jnp.stack([jnp.zeros(2), hip]), "swing_leg": jnp.stack([hip, foot]),
+            "hip": hip[None], "stance_mass": stance_mass[None], "swing_mass": swing_mass[None],
+            "swing_foot": foot[None]}
+
+
+model = dataclasses.replace(model, geometry=geometry)

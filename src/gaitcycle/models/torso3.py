@@ -57,6 +57,7 @@ docs/torso3.md); only the printed I = 0.406 gives a solution on which the reduce
 model (31) is regular (f_σ > 0), so it is the default.
 """
 
+import dataclasses
 import math
 
 import jax
@@ -275,3 +276,16 @@ model = walker.model(
     fall_text="the biped fell back (the stance leg turned back, qdot1 = 0)",
 )
 system = model.system
+
+
+def geometry(x, p):
+    """Legs and torso as drawn by the animation and the report (stance foot at the origin)."""
+    qe = jnp.concatenate([x[:3], jnp.zeros(2)])
+    hip = p["L"] * _up(qe[0])
+    foot = swing_foot(qe, p)
+    top = hip + 2.0 * p["r3"] * _up(qe[2])
+    return {"stance_leg": jnp.stack([jnp.zeros(2), hip]), "swing_leg": jnp.stack([hip, foot]),
+            "stance_torso": jnp.stack([hip, top]), "hip": hip[None], "swing_foot": foot[None]}
+
+
+model = dataclasses.replace(model, geometry=geometry)

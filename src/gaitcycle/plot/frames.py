@@ -56,5 +56,5 @@ def walk_frames(model, walk, params, fps: float = 25.0, speed: float = 1.0) -> F
     x0, x1 = pts[:, 0].min() - 0.3, pts[:, 0].max() + 0.3
     ground = ground_line({k: float(v) for k, v in params.items()}, x0, x1)
     y0 = min(pts[:, 1].min(), ground[:, 1].min()) - 0.1
-    y1 = max(pts[:, 1].max(), ground[:, 1].max()) + 0.1
+    y1 = max(pts[:, 1].max(), ground[:, 1].max()) + 0.25
     return Frames(times, lines, stride, ground, (x0, x1, y0, y1), walk.fell_at)
