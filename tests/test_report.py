@@ -93,3 +93,19 @@ def test_report_renders_and_animates_in_chromium(report, tmp_path):
     subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'u3'}", "--virtual-time-budget=1500",
                     "--window-size=1100,1400", f"--screenshot={shot}", url], capture_output=True, timeout=120)
     assert shot.exists() and shot.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "model,x0",
+    [("compass", "0.2168948,-0.3170767,-1.0842765,-0.3972773"),
+     ("torso3", "0.2269,-0.2269,-0.1396,-1.5623,-1.8371,-0.6371")],
+)
+def test_animation_and_report_for_the_other_walkers(model, x0, tmp_path):
+    gif, page = tmp_path / "w.gif", tmp_path / "r.html"
+    r = runner.invoke(app, ["animate", model, "--x0", x0, "--steps", "2", "--fps", "10", "--out", str(gif), "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["steps_completed"] == 2 and gif.exists()
+    r = runner.invoke(app, ["report", model, "--x0", x0, "--steps", "2", "--out", str(page), "--json"])
+    assert r.exit_code == 0, r.output
+    assert "<svg id='walker'" in page.read_text()
