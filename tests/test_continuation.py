@@ -273,17 +273,30 @@ def test_walker_cascade_approaches_feigenbaum(walker_cascade):
 
 
 @pytest.mark.slow
-def test_rimless_wheel_in_alpha_matches_the_closed_form():
-    """Any parameter leaf, any model: the rimless wheel continued in the spoke angle α; multiplier cos² 2α."""
+def test_rimless_wheel_in_alpha_matches_the_closed_form_and_loses_its_gait():
+    """Any model, any parameter leaf: the rimless wheel continued in the spoke half-angle α at slope γ.
+
+    Along the branch ω* = cot 2α √(4 (g/l) sin α sin γ) with multiplier cos² 2α. The gait exists while
+    the wheel gets over the top: ω*² > 2 (g/l)(1 − cos(α − γ)); at equality the step time diverges
+    (it creeps past the upright equilibrium), the loss of gait by a blown-up step period.
+    """
+    from scipy.optimize import brentq
+
     model = gc.models.rimless
-    prob = GaitProblem(model, "alpha", params={"alpha": 0.4, "slope": 0.08})
-    br = continuation(prob, PseudoArclength(), ContinuationOptions(p_min=0.2, p_max=0.6, ds=0.02, ds_max=0.05))
-    assert br.param[-1] == pytest.approx(0.6)
-    for alpha, z, mu in zip(br.param, br.section_state[:, 0], br.multipliers[:, 0]):
-        w, m = _rimless(model.make_params({"alpha": float(alpha), "slope": 0.08}))
-        assert z == pytest.approx(w, rel=1e-8)
-        assert mu.real == pytest.approx(m, abs=1e-8)
-    assert not br.special_points
+    g_l, gamma = 9.81, 0.08
+    crit = lambda a: (4 * g_l * math.sin(a) * math.sin(gamma)) / math.tan(2 * a) ** 2 - 2 * g_l * (1 - math.cos(a - gamma))  # noqa: E731
+    alpha_c = brentq(crit, 0.3, 0.6)
+    prob = GaitProblem(model, "alpha", params={"alpha": 0.3, "slope": gamma})
+    opts = ContinuationOptions(p_max=0.6, ds=0.02, ds_max=0.05, max_step_time=3.0)
+    br = continuation(prob, PseudoArclength(), opts)
+    (fall,) = br.special("fall")
+    assert "max_step_time" in fall.note
+    assert alpha_c - 1e-3 < fall.bracket[0] <= fall.bracket[1] < alpha_c + 1e-9
+    for alpha, z, mu, T in zip(br.param, br.section_state[:, 0], br.multipliers[:, 0], br.period):
+        w, m = _rimless(model.make_params({"alpha": float(alpha), "slope": gamma}))
+        tol = 1e-8 if T < 1.0 else 1e-5  # near the separatrix the map's sensitivity grows like e^{T √(g/l)}
+        assert z == pytest.approx(w, rel=tol)
+        assert mu.real == pytest.approx(m, abs=10 * tol)  # forward sensitivities are not error-controlled
 
 
 def _rimless(p):
