@@ -7,7 +7,8 @@ For each worker count a local cluster of single-threaded worker processes is sta
 and warmed up (each worker compiles the chunk kernel once, on a throw-away grid of
 the same chunk shape); then the grid is computed into a fresh Zarr store through
 ``--scheduler``-style use of that cluster. Rates use the chunk phase only (Dask
-scheduling, the compiled chunks and the Zarr writes); finding the gaits and the scout
+scheduling, the compiled chunks and the Zarr writes), fastest of ``--repeats`` runs
+(the machine is shared); finding the gaits and the scout
 batch run once per basin on the client and are reported apart. ``strides`` counts the
 strides actually walked by the grid's points (a point stops when it converges or
 falls), not the idle lanes of finished points.
@@ -34,7 +35,7 @@ DEFAULTS = {
 }
 
 
-def run(model, shape, steps, chunk, workers, tmp):
+def run(model, shape, steps, chunk, workers, tmp, repeats):
     from dask.distributed import LocalCluster
 
     axes, lo, hi = DEFAULTS[model.name]
@@ -49,11 +50,15 @@ def run(model, shape, steps, chunk, workers, tmp):
         warm_s = time.perf_counter() - t
         grid = BasinGrid(axes, lo, hi, shape)
         store = os.path.join(tmp, f"{model.name}-{workers}.zarr")
-        shutil.rmtree(store, ignore_errors=True)
-        b = compute_basin(model, grid, steps=steps, chunk=chunk, scheduler=addr, store=store)
+        times, loads = [], []
+        for _ in range(repeats):  # the machine is shared: keep the fastest of a few runs
+            shutil.rmtree(store, ignore_errors=True)
+            loads.append(os.getloadavg()[0])
+            b = compute_basin(model, grid, steps=steps, chunk=chunk, scheduler=addr, store=store)
+            times.append(b.timings["chunks"])
     finally:
         cluster.close()
-    t_chunks = b.timings["chunks"]
+    t_chunks = min(times)
     return {
         "workers": workers,
         "points": int(b.labels.size),
@@ -64,6 +69,8 @@ def run(model, shape, steps, chunk, workers, tmp):
         "wall_s": b.wall_time,
         "timings_s": b.timings,
         "warmup_s": warm_s,
+        "chunk_phase_all_s": times,
+        "load_avg_1min": loads,
         "counts": b.counts(),
         "mean_strides_per_point": b.strides / b.labels.size,
     }
@@ -76,6 +83,7 @@ def main():
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--chunk", type=int, default=256)
     ap.add_argument("--workers", default="1,2")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per worker count (the fastest is reported)")
     ap.add_argument("--out", default=None, help="write the results as JSON")
     ap.add_argument("--keep", default=None, help="keep the Zarr stores in this directory")
     args = ap.parse_args()
@@ -87,11 +95,12 @@ def main():
             os.makedirs(args.keep, exist_ok=True)
             tmp = args.keep
         for w in (int(s) for s in args.workers.split(",")):
-            r = run(model, shape, args.steps, args.chunk, w, tmp)
+            r = run(model, shape, args.steps, args.chunk, w, tmp, args.repeats)
             rows.append(r)
             print(f"{args.model}: {w} worker(s): {r['points']} points in {r['chunk_phase_s']:.1f} s "
                   f"-> {r['points_per_s']:.1f} points/s, {r['strides_per_s']:.1f} strides/s "
-                  f"({r['mean_strides_per_point']:.2f} strides/point); warm-up {r['warmup_s']:.1f} s; "
+                  f"({r['mean_strides_per_point']:.2f} strides/point; runs {', '.join(f'{t:.1f}' for t in r['chunk_phase_all_s'])} s "
+                  f"at load {', '.join(f'{v:.1f}' for v in r['load_avg_1min'])}); warm-up {r['warmup_s']:.1f} s; "
                   f"gaits {r['timings_s'].get('gaits', 0):.1f} s, scout {r['timings_s'].get('scout', 0):.1f} s", flush=True)
     best = max(rows, key=lambda r: r["points_per_s"])
     proj = 1e6 / best["points_per_s"]
