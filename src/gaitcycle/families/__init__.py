@@ -2,6 +2,7 @@
 
 from .branch import Branch, SpecialPoint
 from .continuation import continuation, multipliers_of
+from .discrete import discrete_map_model
 from .kernel import Lens
 from .orbit import OrbitDiagram, orbit_diagram
 from .problem import ContinuationOptions, GaitProblem, Natural, PseudoArclength
@@ -18,6 +19,7 @@ __all__ = [
     "SpecialPoint",
     "cascade",
     "continuation",
+    "discrete_map_model",
     "multipliers_of",
     "orbit_diagram",
     "switch_branch",
