@@ -76,7 +76,16 @@ _SAFETY, _MIN_FACTOR, _MAX_FACTOR, _BETA = 0.9, 0.2, 10.0, 0.04
 _EXPO = 1.0 / 8.0 - 0.2 * _BETA  # PI exponents of Hairer's dop853 (beta = 0.04)
 _ROOT_ITERS = 8  # safeguarded Newton on the interpolant: quadratic from a secant start
 _RUNNING = -1
+_UNROLL_EQNS = 60  # vector fields up to this many jaxpr equations get their 12 stages unrolled
 _sg = lax.stop_gradient
+
+
+def _dense_tableau():
+    A = [[0.0] * 16 for _ in range(16)]
+    for i, row in _A.items():
+        for j, a in row:
+            A[i][j] = a
+    return A
 
 
 def _comb(K, coeffs):
@@ -195,7 +204,7 @@ def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
             phase_end=jnp.zeros((n_ph,), dt),
         )
 
-    def stages(c):
+    def stages_unrolled(c):
         """The 12 stage slots: the step's stages, or (locate) K13 = f(x1) and the dense stages K14-16."""
         x, h, loc = c["x"], c["h"], c["locate"]
         K = [c["K"][i] for i in range(16)]
@@ -209,6 +218,31 @@ def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
                 k = f(inp)
             K[s] = jnp.where(loc, K[s], k)
         return K
+
+    def stages_looped(c):
+        """The same 12 slots as a fori_loop, so that a large vector field is traced once."""
+        x, h, loc = c["x"], c["h"], c["locate"]
+        rows = jnp.arange(16)[:, None]
+        A16 = jnp.asarray(_dense_tableau(), dt)
+
+        def slot(s, K):
+            r = jnp.minimum(12 + s, 15)
+            use_l = loc & (s < 4)
+            Kn = jnp.where(rows < s, K, 0.0)  # rows not yet written may hold a failed step's NaN
+            Kl = jnp.where(rows < r, K, 0.0)
+            inp_n = x + h * (A16[s] @ Kn)
+            inp_l = jnp.where(s == 0, c["x1"], x + h * (A16[r] @ Kl))
+            k = f(jnp.where(use_l, inp_l, inp_n))
+            K = K.at[s].set(jnp.where(loc, K[s], k))
+            return K.at[r].set(jnp.where(use_l, k, K[r]))
+
+        K = lax.fori_loop(0, 12, slot, c["K"])
+        return [K[i] for i in range(16)]
+
+    unroll = integ.unroll
+    if unroll is None:  # unroll small vector fields (fast loop bodies), loop over large ones (compile time)
+        unroll = len(jax.make_jaxpr(f)(x0).jaxpr.eqns) <= _UNROLL_EQNS
+    stages = stages_unrolled if unroll else stages_looped
 
     def step_end(c, t_new, x_new, h_next):
         """Advance to (t_new, x_new); the time limit clips the next step and ends the stride."""
@@ -270,42 +304,50 @@ def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
         Fs, xs = [_sg(v) for v in F], _sg(x)
         cp, cf = c["cross_p"], c["cross_f"]
         sign_p = _select([1.0 if d == UP else -1.0 for d in dirs], phase)
+        # One root find per lane (under vmap every branch runs): the fall if it crossed,
+        # else the phase's surface. Both in one step is rare; if the phase's crossing came
+        # first, the step is retried, halved up to the fall, so that the two separate.
+        use_fall = cf if fall is not None else jnp.asarray(False)
 
-        def u_phase(th):
-            return sign_p * phase_value(_interp(xs, Fs, th), phase)
+        def value(y):
+            v = phase_value(y, phase)
+            return jnp.where(use_fall, fall_value(y), v) if fall is not None else v
 
-        th_p = jnp.where(cp, _root(u_phase), 2.0)
-        if fall is not None:
-            th_f = jnp.where(cf, _root(lambda th: fall_value(_interp(xs, Fs, th))), 2.0)
-        else:
-            th_f = jnp.asarray(2.0, dt)
-        fell = cf & (th_f <= th_p)
-        event = cp | cf
+        def u(th):
+            v = value(_interp(xs, Fs, th))
+            return jnp.where(use_fall, v, sign_p * v)
 
-        def implicit(th, value):  # th carries -(ds)/(s_x . X'): the implicit-function tangent
-            th = _sg(th)
-            v, dv = jax.jvp(lambda a: value(_interp(x, F, a)), (th,), (jnp.ones_like(th),))
-            return th - (v - _sg(v)) / _sg(dv)
-
-        th = implicit(th_p, lambda y: phase_value(y, phase))
-        if fall is not None:
-            th = jnp.where(fell, implicit(th_f, fall_value), th)
+        th_r = _root(u)
+        retry = cf & cp & crossed(phase_value(xs, phase), phase_value(_interp(xs, Fs, th_r), phase), phase)
+        fell = cf & ~retry
+        event = (cp | cf) & ~retry
+        # th carries the implicit-function tangent -(s_x . dX + s_p . dp) / (s_x . X')
+        th_sg = _sg(th_r)
+        v, dv = jax.jvp(lambda a: value(_interp(x, F, a)), (th_sg,), (jnp.ones_like(th_sg),))
+        th = th_sg - (v - _sg(v)) / _sg(dv)
         t_ev, x_ev = t + th * h, _interp(x, F, th)
         t_new = jnp.where(event, t_ev, t + h)
         x_new = jnp.where(event, x_ev, c["x1"])
         t_new, x_new, h_new, at_end = step_end(c, t_new, x_new, c["h_next"])
+        t_new = jnp.where(retry, t, t_new)
+        x_new = jnp.where(retry, x, x_new)
+        h_new = jnp.where(retry, _sg(0.5 * th_r * h), h_new)
         last = phase == n_ph - 1
         status = jnp.where(
             fell,
             StrideStatus.FELL,
-            jnp.where(cp & last, StrideStatus.STRIKE, jnp.where(~event & at_end, StrideStatus.NO_STRIKE, _RUNNING)),
+            jnp.where(
+                cp & ~retry & last,
+                StrideStatus.STRIKE,
+                jnp.where(~event & ~retry & at_end, StrideStatus.NO_STRIKE, _RUNNING),
+            ),
         )
         out = dict(c)
         out.update(
             t=t_new,
             x=x_new,
             h=h_new,
-            phase=jnp.where(cp & ~fell & ~last, phase + 1, phase).astype(jnp.int32),
+            phase=jnp.where(event & ~fell & ~last, phase + 1, phase).astype(jnp.int32),
             status=status.astype(jnp.int32),
             locate=jnp.asarray(False),
             cross_p=jnp.asarray(False),
@@ -314,13 +356,14 @@ def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
         )
         if record:
             i = c["n_rec"]
+            keep = lambda new, old: jnp.where(retry, old, new)  # noqa: E731
             out.update(
-                rec_t0=c["rec_t0"].at[i].set(_sg(t)),
-                rec_h=c["rec_h"].at[i].set(_sg(h)),
-                rec_x0=c["rec_x0"].at[i].set(xs),
-                rec_F=c["rec_F"].at[i].set(jnp.stack(Fs)),
-                n_rec=i + 1,
-                phase_end=c["phase_end"].at[phase].set(_sg(t_new)),
+                rec_t0=keep(c["rec_t0"].at[i].set(_sg(t)), c["rec_t0"]),
+                rec_h=keep(c["rec_h"].at[i].set(_sg(h)), c["rec_h"]),
+                rec_x0=keep(c["rec_x0"].at[i].set(xs), c["rec_x0"]),
+                rec_F=keep(c["rec_F"].at[i].set(jnp.stack(Fs)), c["rec_F"]),
+                n_rec=jnp.where(retry, i, i + 1),
+                phase_end=keep(c["phase_end"].at[phase].set(_sg(t_new)), c["phase_end"]),
             )
         return out
 
@@ -353,14 +396,19 @@ class LeanDOP853(eqx.Module):
     A drop-in integrator: ``gc.stride(system, x, p, LeanDOP853())``, ``find_gait(...,
     integrator=LeanDOP853())``; works under jit, vmap and jacfwd. ``solver`` is the diffrax
     solver that the event-free helpers (``flow_map``, ``saltation_jacobian``) use.
+    ``unroll``: write the 12 stages out (fast for small vector fields) or loop over them
+    (one trace of a large vector field: shorter compiles); None chooses by the size of f.
     """
 
     rtol: float = eqx.field(static=True, default=1e-10)
     atol: float = eqx.field(static=True, default=1e-12)
     t_max: float = eqx.field(static=True, default=20.0)
     max_steps: int = eqx.field(static=True, default=4096)
+    unroll: bool | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
+        if self.unroll not in (None, True, False):
+            raise ValueError(f"LeanDOP853: unroll must be None (automatic), True or False, got {self.unroll!r}")
         if not (isinstance(self.rtol, (int, float)) and 0 < self.rtol < 1):
             raise ValueError(f"LeanDOP853: rtol must be in (0, 1), got {self.rtol!r}")
         if not (isinstance(self.atol, (int, float)) and self.atol > 0):

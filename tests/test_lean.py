@@ -1,0 +1,261 @@
+"""The lean DOP853 stepper (hybrid/lean.py) against diffrax, scipy and closed forms.
+
+Accuracy on the simplest walker, the rimless wheel and the compass gait; jacfwd through
+the event time against central differences and the saltation formula; jit/vmap
+agreement; the guard traps; falls and the other statuses; find_gait and simulate with
+``integrator=LeanDOP853()``. Nothing here depends on timing.
+"""
+
+import functools
+import importlib
+
+import compass_oracle as oracle
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from oracles import simplest_rhs, simplest_stride
+from scipy.integrate import solve_ivp
+
+import gaitcycle as gc
+from gaitcycle.hybrid.integrate import flow_to_guard
+from gaitcycle.hybrid.lean import LeanDOP853
+from gaitcycle.models.rimless import fixed_point
+from gaitcycle.models.simplest import heel_strike
+
+LEAN = LeanDOP853()
+M = gc.models.simplest
+P = M.make_params({"slope": 0.009})
+Z = {"long": np.array([0.2003109005, -0.1998324730]), "short": np.array([0.1939373698, -0.2038669274])}
+X = {k: M.section.lift(jnp.asarray(z), P) for k, z in Z.items()}
+T = {"long": 3.882464, "short": 3.096106}
+COMPASS = importlib.import_module("gaitcycle.models.compass")
+PSI = float(COMPASS.model.make_params()["slope"])
+Z_COMPASS = np.array([0.21689, -1.08428, -0.39728])  # Freidovich et al. (29), rounded
+
+
+@functools.lru_cache(maxsize=None)
+def jstride(system, integ=LEAN):
+    return jax.jit(lambda x, p: gc.stride(system, x, p, integ))
+
+
+@functools.lru_cache(maxsize=None)
+def jjac(system, integ=LEAN):
+    return jax.jit(lambda x, p: gc.stride_jacobian(system, x, p, integ)[1])
+
+
+def with_guard(guard):
+    s = M.system
+    return gc.HybridSystem(s.flow, guard, s.reset, s.fall, s.state_names)
+
+
+def central_jacobian(fn, x, h):
+    return np.column_stack([(np.asarray(fn(x + h * e)) - np.asarray(fn(x - h * e))) / (2 * h) for e in np.eye(len(x))])
+
+
+# -- accuracy ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["long", "short"])
+def test_simplest_stride_matches_scipy_and_diffrax(name):
+    s = jstride(M.system)(X[name], P)
+    ref, T_ref, xm_ref = simplest_stride(np.asarray(X[name]), 0.009, rtol=1e-13, atol=1e-15)
+    assert int(s.status) == gc.StrideStatus.STRIKE
+    # rtol 1e-10: DOP853 reaches a few 1e-11 here, as scipy's DOP853 does at the same tolerance
+    np.testing.assert_allclose(s.x_plus, ref, rtol=0, atol=5e-10)
+    np.testing.assert_allclose(s.x_minus, xm_ref, rtol=0, atol=5e-10)
+    assert float(s.time) == pytest.approx(T_ref, abs=5e-10)
+
+
+def test_arming_crossing_located_as_scipy_does():
+    """The scuff (phase 0's end) on the dense output, against scipy's event at rtol 1e-13."""
+    def scuff(t, x, g):
+        return x[2] - 2 * x[0]
+
+    scuff.terminal, scuff.direction = True, -1
+    sol = solve_ivp(simplest_rhs, (0, 20), np.asarray(X["long"]), args=(0.009,), method="DOP853",
+                    rtol=1e-13, atol=1e-15, events=scuff)
+    _, _, status, (ts, xs, valid) = jax.jit(lambda x, p: flow_to_guard(M.system, x, p, LEAN, dense=5))(X["long"], P)
+    assert int(status) == 0 and bool(np.all(valid))
+    assert float(ts[0, -1]) == pytest.approx(sol.t_events[0][0], abs=1e-8)
+    np.testing.assert_allclose(xs[0, -1], sol.y_events[0][0], atol=1e-9)
+    assert float(ts[1, 0]) == float(ts[0, -1])
+
+
+def test_batch_matches_scipy_lane_by_lane():
+    """A vmapped batch of perturbed starts: every strike lane against scipy, every fall on the fall surface."""
+    rng = np.random.default_rng(1)
+    zs = Z["long"] * (1 + 0.05 * rng.standard_normal((48, 2)))
+    xs = jax.vmap(lambda z: M.section.lift(z, P))(jnp.asarray(zs))
+    batch = jax.jit(jax.vmap(lambda x, p: gc.stride(M.system, x, p, LEAN), in_axes=(0, None)))(xs, P)
+    strikes = np.flatnonzero(np.asarray(batch.status) == gc.StrideStatus.STRIKE)
+    assert 10 < len(strikes) < 48  # both outcomes are in the batch
+    for i in strikes:
+        x_ref, T_ref, _ = simplest_stride(np.asarray(xs[i]), 0.009, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(batch.x_plus[i], x_ref, rtol=0, atol=5e-9)
+        assert float(batch.time[i]) == pytest.approx(T_ref, abs=5e-9)
+    fell = np.flatnonzero(np.asarray(batch.status) == gc.StrideStatus.FELL)
+    assert set(np.unique(np.asarray(batch.status))) <= {gc.StrideStatus.STRIKE, gc.StrideStatus.FELL}
+    theta = np.asarray(batch.x_minus)[fell, 0]
+    np.testing.assert_allclose(np.abs(theta - 0.009), np.pi / 2, atol=1e-12)  # on the fall surface
+
+
+@pytest.mark.parametrize("alpha,slope,g,l", [(0.4, 0.08, 9.81, 1.0), (0.6, 0.3, 1.0, 1.0)])
+def test_rimless_closed_form(alpha, slope, g, l):
+    m = gc.models.rimless
+    params = {"alpha": alpha, "slope": slope, "gravity": g, "leg_length": l}
+    p = m.make_params(params)
+    w, mu = fixed_point(p)
+    s = jstride(m.system)(m.section.lift(jnp.array([w]), p), p)  # one stride from ω* returns to ω*
+    assert int(s.status) == 0 and float(s.x_plus[1]) == pytest.approx(float(w), rel=1e-9)
+    gait = gc.find_gait(m, params=params, integrator=LEAN)
+    assert gait.state[1] == pytest.approx(float(w), rel=1e-9)
+    assert gait.multipliers[0].real == pytest.approx(float(mu), rel=2e-6)
+
+
+def test_compass_stride_matches_scipy():
+    p = COMPASS.model.make_params()
+    x0 = COMPASS.lift(jnp.asarray(Z_COMPASS), p)
+    s = jstride(COMPASS.system)(x0, p)
+    c = oracle.coefficients(**oracle.DEFAULTS)
+    x_ref, T_ref, xm_ref = oracle.stride(np.asarray(x0), PSI, c, rtol=1e-13, atol=1e-14)
+    assert int(s.status) == 0
+    np.testing.assert_allclose(s.x_minus, xm_ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(s.x_plus, x_ref, rtol=0, atol=1e-9)
+    assert float(s.time) == pytest.approx(T_ref, abs=1e-9)
+
+
+# -- derivatives -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["long", "short"])
+def test_jacobian_matches_saltation_and_central_differences(name):
+    J = np.asarray(jjac(M.system)(X[name], P))
+    S = np.asarray(gc.saltation_jacobian(M.system, X[name], P, gc.Integrator(rtol=1e-12, atol=1e-14)))
+    np.testing.assert_allclose(J, S, atol=2e-6 * np.abs(S).max())
+    C = central_jacobian(lambda x: jstride(M.system)(x, P).x_plus, np.asarray(X[name]), 1e-5)
+    np.testing.assert_allclose(J, C, atol=5e-5 * np.abs(J).max())
+
+
+@pytest.mark.slow
+def test_compass_jacobian_matches_saltation_and_central_differences():
+    p = COMPASS.model.make_params()
+    x0 = COMPASS.lift(jnp.asarray(Z_COMPASS), p)
+    J = np.asarray(jjac(COMPASS.system)(x0, p))
+    S = np.asarray(gc.saltation_jacobian(COMPASS.system, x0, p, gc.Integrator(rtol=1e-12, atol=1e-14)))
+    np.testing.assert_allclose(J, S, atol=2e-6 * np.abs(S).max())
+    C = central_jacobian(lambda x: jstride(COMPASS.system)(x, p).x_plus, np.asarray(x0), 1e-5)
+    np.testing.assert_allclose(J, C, atol=5e-5 * np.abs(J).max())
+
+
+def test_parameter_derivative_through_the_event_time():
+    """dT/dγ and dx⁺/dγ from jacfwd against central differences in the slope."""
+    def out(g):
+        s = gc.stride(M.system, X["long"], {"slope": g}, LEAN)
+        return jnp.concatenate([s.time[None], s.x_plus])
+
+    d_ad = np.asarray(jax.jit(jax.jacfwd(out))(P["slope"]))
+    f = jax.jit(out)
+    h = 1e-6
+    d_cd = (np.asarray(f(P["slope"] + h)) - np.asarray(f(P["slope"] - h))) / (2 * h)
+    np.testing.assert_allclose(d_ad, d_cd, rtol=1e-5, atol=1e-5 * np.abs(d_ad).max())
+
+
+# -- transformations -----------------------------------------------------------------------
+
+
+def test_jit_and_vmap_agree_and_are_deterministic():
+    xs = jnp.stack([X["long"], X["short"], X["long"] * 1.01])
+    batch = jax.jit(jax.vmap(lambda x, p: gc.stride(M.system, x, p, LEAN), in_axes=(0, None)))(xs, P)
+    for i in range(3):
+        one = jstride(M.system)(xs[i], P)
+        np.testing.assert_array_equal(batch.status[i], one.status)
+        np.testing.assert_allclose(batch.x_plus[i], one.x_plus, rtol=1e-9, atol=1e-11)
+        assert float(batch.time[i]) == pytest.approx(float(one.time), rel=1e-11)
+    again = jstride(M.system)(xs[0], P)
+    np.testing.assert_array_equal(again.x_plus, jstride(M.system)(xs[0], P).x_plus)
+
+
+def test_contract_shapes_match_diffrax():
+    out_l = flow_to_guard(M.system, X["long"], P, LEAN, dense=7)
+    out_d = flow_to_guard(M.system, X["long"], P, gc.Integrator(), dense=7)
+    for a, b in zip(jax.tree.leaves(out_l), jax.tree.leaves(out_d)):
+        assert np.shape(a) == np.shape(b) and jnp.asarray(a).dtype == jnp.asarray(b).dtype
+    np.testing.assert_allclose(out_l[3][1], out_d[3][1], atol=1e-8)
+
+
+# -- guards, falls, statuses -----------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["long", "short"])
+def test_armed_rule_finds_the_heel_strike(name):
+    s = jstride(M.system)(X[name], P)
+    assert int(s.status) == gc.StrideStatus.STRIKE
+    assert float(s.time) == pytest.approx(T[name], abs=1e-5)
+    assert float(s.x_minus[0]) < 0
+
+
+def test_guard_traps_t0_and_scuffing():
+    naive = with_guard(gc.Guard(heel_strike, gc.UP))  # no arming: the stride starts on the guard
+    assert float(jstride(naive)(X["long"], P).time) < 1e-3
+    first_touch = with_guard(gc.Guard(heel_strike, gc.DOWN))  # the scuffing crossing itself
+    s = jstride(first_touch)(X["short"], P)
+    assert 0.5 < float(s.time) < 2.5 and float(s.x_minus[0]) < 0
+
+
+def test_rimless_too_slow_is_a_fall():
+    m = gc.models.rimless
+    p = m.make_params({"alpha": 0.4, "slope": 0.08})
+    s = jstride(m.system)(jnp.array([0.08 - 0.4, 0.3]), p)
+    assert int(s.status) == gc.StrideStatus.FELL
+    assert np.all(np.isnan(np.asarray(s.x_plus)))
+    assert float(s.x_minus[0]) == pytest.approx(0.08 - 0.4, abs=1e-12)  # back on the spoke it started on
+
+
+def test_time_limit_and_step_budget():
+    s = jstride(M.system, LeanDOP853(t_max=1.0))(X["long"], P)
+    assert int(s.status) == gc.StrideStatus.NO_STRIKE and float(s.time) == pytest.approx(1.0, abs=1e-12)
+    s = jstride(M.system, LeanDOP853(max_steps=3))(X["long"], P)
+    assert int(s.status) == gc.StrideStatus.SOLVER_FAILED
+
+
+def test_validation():
+    for kw, word in (({"rtol": 0.0}, "rtol"), ({"atol": -1.0}, "atol"), ({"t_max": 0.0}, "t_max"),
+                     ({"max_steps": 0}, "max_steps"), ({"max_steps": 2.5}, "max_steps")):
+        with pytest.raises(ValueError, match=word):
+            LeanDOP853(**kw)
+    with pytest.raises(ValueError, match="dense"):
+        LEAN.flow_to_guard(M.system, X["long"], P, dense=-1)
+
+
+# -- end to end ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("gait", ["long", "short"])
+def test_find_gait_same_as_diffrax_simplest(gait):
+    a = gc.find_gait(M, gait=gait, params={"slope": 0.009}, integrator=LEAN)
+    b = gc.find_gait(M, gait=gait, params={"slope": 0.009})
+    np.testing.assert_allclose(a.state, b.state, atol=1e-8)
+    np.testing.assert_allclose(a.step_times, b.step_times, rtol=1e-8)  # diffrax Dopri8: ~1e-9 in the state
+    np.testing.assert_allclose(a.multipliers, b.multipliers, atol=1e-6)
+    assert a.stable == b.stable
+
+
+@pytest.mark.slow
+def test_find_gait_same_as_diffrax_compass():
+    a = gc.find_gait(COMPASS.model, gait="stable", integrator=LEAN)
+    b = gc.find_gait(COMPASS.model, gait="stable")
+    np.testing.assert_allclose(a.state, b.state, atol=1e-8)
+    np.testing.assert_allclose(np.sort_complex(a.multipliers), np.sort_complex(b.multipliers), atol=1e-6)
+
+
+def test_simulate_conserves_stance_energy():
+    walk = gc.simulate(M.system, X["long"], P, 2, integrator=LEAN)
+    s1 = jstride(M.system)(X["long"], P)
+    s2 = jstride(M.system)(s1.x_plus, P)
+    np.testing.assert_allclose(walk.strike_times, [float(s1.time), float(s1.time + s2.time)], rtol=1e-12)
+    E = 0.5 * walk.x[:, 1] ** 2 + np.cos(walk.x[:, 0] - 0.009)
+    for i in range(2):
+        Ei = E[walk.stride_index == i]
+        assert np.ptp(Ei) < 1e-9 * np.abs(Ei).max()
+    assert np.all(np.diff(walk.t) >= 0)
