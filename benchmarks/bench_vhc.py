@@ -66,43 +66,44 @@ def main():
                                                                              ds_max=4e-3, max_points=400))
                    for s in (1, -1)]
             t_cont = time.perf_counter() - t
-            lam = np.concatenate([b.param for b in brs])
-            st = np.concatenate([np.asarray(b.state).reshape(len(b), -1)[:, :4] for b in brs])
-            per = np.concatenate([b.period for b in brs])
-            keep = (lam >= args.low * DEG - 1e-12) & (lam <= args.high * DEG + 1e-12)
-            lam, st, per = lam[keep], st[keep], per[keep]
             start = next(c for c in V.search(model, {"slope": 2.87 * DEG}, confirm_cycles=False) if c.d_root == r)
-            order = np.argsort(np.abs(lam - 2.87 * DEG))
+            base = {k: float(v) for k, v in model.make_params().items()}
             worst_s = worst_t = 0.0
-            t_red = []
-            for i in order:
-                done = order[: list(order).index(i)]
-                # start from the nearest slope already solved (its continuation state), not from the answer
-                guess = st[done[np.argmin(np.abs(lam[done] - lam[i]))]][[0, 2]] if len(done) else start.u
-                t = time.perf_counter()
-                c = V.newton(model, guess, r, params={"slope": float(lam[i])})
-                t_red.append(time.perf_counter() - t)
-                if c is None:
-                    worst_s = worst_t = math.inf
-                    continue
-                worst_s = max(worst_s, float(np.max(np.abs(c.state - st[i]))))
-                worst_t = max(worst_t, abs(c.period - per[i]))
-            cont[name] = {"points": int(len(lam)), "continuation_s": t_cont, "continuation_s_per_point": t_cont / len(lam),
+            t_red, n = [], 0
+            lo_seen, hi_seen = math.inf, -math.inf
+            for br in brs:  # each half in its own order, outward from 2.87 deg
+                hist = [(2.87 * DEG, start.u)]
+                for lam, x, per in zip(br.param, br.state, br.period):
+                    if not (args.low * DEG - 1e-12 <= lam <= args.high * DEG + 1e-12):
+                        continue
+                    c, secs = V._march(model, hist, float(lam), r, base, "slope", V.REDUCED)
+                    t_red.append(secs)
+                    n += 1
+                    lo_seen, hi_seen = min(lo_seen, lam), max(hi_seen, lam)
+                    if c is None:
+                        worst_s = worst_t = math.inf
+                        continue
+                    worst_s = max(worst_s, float(np.max(np.abs(c.state - x))))
+                    worst_t = max(worst_t, abs(c.period - per))
+            lam = np.array([lo_seen, hi_seen])
+            npts = sum(len(b) for b in brs)
+            cont[name] = {"points": n, "continuation_s": t_cont, "continuation_s_per_point": t_cont / npts,
                           "reduced_median_s": float(np.median(t_red)), "worst_state": worst_s, "worst_period": worst_t,
                           "range_deg": [float(lam.min() / DEG), float(lam.max() / DEG)]}
-            print(f"{name}: {len(lam)} continuation points on [{lam.min() / DEG:.3f}, {lam.max() / DEG:.3f}] deg; "
+            print(f"{name}: {n} continuation points on [{lam.min() / DEG:.3f}, {lam.max() / DEG:.3f}] deg; "
                   f"reduced vs continuation worst |dstate| {worst_s:.1e}, |dT| {worst_t:.1e}")
     c = out["cost"]
     print("\n## Cost per solve (one slope, Newton from the secant predictor)\n")
-    print("| method | unknowns | ODE order | events | median wall time (s) |")
-    print("|---|---|---|---|---|")
+    print("| method | unknowns | ODE order | events | rtol | median wall time per slope (s) |")
+    print("|---|---|---|---|---|---|")
     print(f"| reduced (Prop. 1, (26) + (28)) | {c['reduced']['unknowns']} | {c['reduced']['ode_order']} "
-          f"(+1 quadrature for T) | {c['reduced']['events']} | {c['reduced']['median_s']:.4f} |")
+          f"(+1 quadrature for T) | {c['reduced']['events']} | {c['reduced']['rtol']:g} | {c['reduced']['median_s']:.4f} "
+          f"(Newton kernel alone {c['reduced']['median_kernel_s']:.4f}; the rest is the Case-2 check on 201 points) |")
     print(f"| full shooting (find_gait, problem (10)) | {c['full']['unknowns']} | {c['full']['ode_order']} | "
-          f"{c['full']['events']} | {c['full']['median_s']:.4f} |")
+          f"{c['full']['events']} | {c['full']['rtol']:g} | {c['full']['median_s']:.4f} |")
     for name, v in cont.items():
         print(f"| pseudo-arclength continuation, {name} | {c['full']['unknowns']} + 1 | {c['full']['ode_order']} | "
-              f"{c['full']['events']} | {v['continuation_s_per_point']:.4f} per point |")
+              f"{c['full']['events']} | {c['full']['rtol']:g} | {v['continuation_s_per_point']:.4f} per branch point |")
     print(f"\nreduced search from scratch at 2.87 deg (scan + Newton, both roots): {c['reduced']['search_at_start_s']:.2f} s")
     if args.json:
         with open(args.json, "w") as fh:

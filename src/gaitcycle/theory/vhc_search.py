@@ -324,7 +324,8 @@ class Cycle:
     ``state``: post-impact (q1, q2, q1_dot, q2_dot) = (a, e, b, f); ``period``: the step
     time T (e); ``d_root``: which root of (22) (0: larger |d|), ``d``: its value;
     ``residual_28``: |R| of (28); ``case``: 1, or 2 if D ≡ 0 on a sub-arc (27) was met,
-    with ``min_abs_D`` (relative to |α||β|) and ``D_sign_changes`` along the arc.
+    with ``min_abs_D`` (relative to |α||β|) and ``D_sign_changes`` along the arc;
+    ``seconds``: wall time of the compiled Newton solve.
     ``multipliers``, ``stride_residual``, ``stable``: from the full stride map at ``state``
     (``confirm``), NaN until confirmed.
     """
@@ -343,6 +344,7 @@ class Cycle:
     trivial_multipliers: np.ndarray = field(default_factory=lambda: np.full(1, np.nan + 0j))
     stride_residual: float = math.nan
     stride_period: float = math.nan
+    seconds: float = math.nan  #: wall time of the compiled Newton solve (not the Case check or the stride map)
 
     @property
     def stable(self) -> bool:
@@ -390,8 +392,10 @@ def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, i
     if g.shape != (2,) or not np.all(np.isfinite(g)):
         raise ValueError(f"guess must be two finite numbers (a, b) = (q1(0+), q1_dot(0+)), got {guess!r}")
     p = _params(model, params)
+    t0 = time.perf_counter()
     u, rn, it, done, T, d, f = disk_jit(_newton_kernel, (prob, integrator, float(tol), int(max_iter)),
                                         (jnp.asarray(g), jnp.asarray(d_root, dtype=jnp.int32), p))
+    seconds = time.perf_counter() - t0 if bool(done) else math.nan
     if not bool(done):
         return None
     u = np.asarray(u)
@@ -403,7 +407,7 @@ def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, i
     return Cycle(
         params={k: float(v) for k, v in p.items()}, state=state, period=float(T), d_root=int(d_root), d=float(d),
         residual_28=float(rn), iterations=int(it), case=case, min_abs_D=float(np.min(np.abs(rel))),
-        D_sign_changes=int(np.sum(np.sign(D[1:]) != np.sign(D[:-1]))),
+        D_sign_changes=int(np.sum(np.sign(D[1:]) != np.sign(D[:-1]))), seconds=seconds,
     )
 
 
@@ -505,8 +509,41 @@ def confirm(model: Model, cycle: Cycle, integrator: Integrator | None = None) ->
                    stride_period=float(t))
 
 
+def _march(model, hist, s, r, base, param, integrator, min_fraction=1.0 / 64):
+    """Newton in (a, b) at ``param = s``, reached from the last solved value in ``hist`` (a list
+    of (value, u)) with the secant predictor; a step that fails is halved (Newton cannot start
+    where (22) has no real root), a step that succeeds doubles. Appends each solved value
+    to ``hist``; returns (Cycle at s or None, seconds of all solves)."""
+
+    def predict(v):
+        if len(hist) >= 2:
+            (s1, u1), (s2, u2) = hist[-2], hist[-1]
+            return u2 + (u2 - u1) * (v - s2) / (s2 - s1)
+        return hist[-1][1]
+
+    secs, cur = 0.0, hist[-1][0]
+    full = s - cur
+    h = full
+    while True:
+        nxt = s if abs(s - cur) <= abs(h) else cur + h
+        t0 = time.perf_counter()
+        c = newton(model, predict(nxt), r, params=model.make_params({**base, param: float(nxt)}), integrator=integrator)
+        secs += time.perf_counter() - t0
+        if c is None:
+            h *= 0.5
+            if abs(h) < abs(full) * min_fraction:
+                return None, secs
+            continue
+        hist.append((float(nxt), c.u))
+        cur = nxt
+        if nxt == s:
+            return c, secs
+        h *= 2.0
+
+
 def follow(model: Model, cycle: Cycle, slopes, *, param: str = "slope", integrator: Integrator = REDUCED):
-    """The reduced family of ``cycle`` over ``slopes`` (natural continuation, secant predictor, Newton in (a, b)).
+    """The reduced family of ``cycle`` over ``slopes``, in the order given (natural continuation: secant
+    predictor, Newton in (a, b), the step halved where Newton fails).
 
     Returns ``(cycles, seconds)``: one Cycle (or None) per value and the wall time of each solve.
     """
@@ -514,18 +551,9 @@ def follow(model: Model, cycle: Cycle, slopes, *, param: str = "slope", integrat
     hist = [(float(cycle.params[param]), cycle.u)]
     base = dict(cycle.params)
     for s in slopes:
-        if len(hist) >= 2:
-            (s1, u1), (s2, u2) = hist[-2], hist[-1]
-            guess = u2 + (u2 - u1) * (s - s2) / (s2 - s1)
-        else:
-            guess = hist[-1][1]
-        p = model.make_params({**base, param: float(s)})
-        t0 = time.perf_counter()
-        c = newton(model, guess, cycle.d_root, params=p, integrator=integrator)
-        secs.append(time.perf_counter() - t0)
+        c, t = _march(model, hist, float(s), cycle.d_root, base, param, integrator)
         out.append(c)
-        if c is not None:
-            hist.append((float(s), c.u))
+        secs.append(t)
     return out, secs
 
 
@@ -592,7 +620,7 @@ def cross_validate(model: Model, slopes, *, start_slope: float = math.radians(2.
     t0 = time.perf_counter()
     cycles = {c.d_root: c for c in search(model, p0, confirm_cycles=False)}
     t_search = time.perf_counter() - t0
-    rows, t_red, t_full, n_full_fail = [], [], [], 0
+    rows, t_red, t_full, t_kernel, n_full_fail = [], [], [], [], 0
     for r in families:
         if r not in cycles:
             raise RuntimeError(f"the reduced search found no cycle on root {r} of (22) at slope {start_slope:g}")
@@ -611,10 +639,8 @@ def cross_validate(model: Model, slopes, *, start_slope: float = math.radians(2.
                         return u2 + (u2 - u1) * (s - s2) / (s2 - s1)
                     return hist[-1][1]
 
-                p = model.make_params({**base, "slope": s})
-                t = time.perf_counter()
-                c = newton(model, predict(hist_r), r, params=p)
-                t_red.append(time.perf_counter() - t)
+                c, secs = _march(model, hist_r, s, r, base, "slope", REDUCED)
+                t_red.append(secs)
                 t = time.perf_counter()
                 g = find_gait(model, predict(hist_f), params={**base, "slope": s}, throw=False)
                 t_full.append(time.perf_counter() - t)
@@ -623,20 +649,24 @@ def cross_validate(model: Model, slopes, *, start_slope: float = math.radians(2.
                     rows.append({"slope": s, "d_root": r, "reduced": None if c is None else c.state.tolist(),
                                  "full": g.state.tolist() if g.converged else None, "ok": False})
                     continue
-                hist_r.append((s, c.u))
                 hist_f.append((s, g.state))
+                t_kernel.append(c.seconds)
                 rows.append({
                     "slope": s, "d_root": r, "reduced": c.state.tolist(), "full": g.state.tolist(),
                     "period_reduced": c.period, "period_full": g.period,
                     "state_diff": float(np.max(np.abs(c.state - g.state))), "period_diff": abs(c.period - g.period),
                     "stable": g.stable, "max_abs_multiplier": float(np.max(np.abs(g.multipliers))), "ok": True,
+                    "reduced_s": secs, "reduced_kernel_s": c.seconds, "full_s": t_full[-1],
                 })
     rows.sort(key=lambda x: (x["d_root"], x["slope"]))
     cost = {
         "reduced": {"unknowns": 2, "ode_order": 2, "quadrature": "step time T (e), 1 more component",
+                    "rtol": REDUCED.rtol, "atol": REDUCED.atol,
+                    "median_kernel_s": float(np.nanmedian([x for x in t_kernel])) if t_kernel else math.nan,
                     "events": "none (fixed interval theta in [a, c])", "median_s": float(np.median(t_red)),
                     "total_s": float(np.sum(t_red)), "search_at_start_s": t_search},
         "full": {"unknowns": model.section.dim, "ode_order": len(model.state_names),
+                 "rtol": Integrator().rtol, "atol": Integrator().atol,
                  "events": f"{len(model.system.guard.phases)} directed events (arming + strike)",
                  "median_s": float(np.median(t_full)), "total_s": float(np.sum(t_full)), "failures": n_full_fail},
     }
