@@ -187,7 +187,35 @@ def _fridman(quick: bool, outdir=None) -> PaperTable:
     return PaperTable("fridman", "Fridman, Aoustin, Plestan: three-link biped with a heavy torso", rows, doc, figures)
 
 
-PAPERS: dict[str, Callable[..., PaperTable]] = {"makarenkov": _makarenkov, "fridman": _fridman}
+def _freidovich(quick: bool, outdir=None) -> PaperTable:
+    import gaitcycle as gc
+
+    from ..families import ContinuationOptions, GaitProblem, PseudoArclength, continuation
+    from ..theory import vhc_search
+
+    doc = "docs/vhc.md"
+    rows = [make_row(r["quantity"], r["location"], r["printed"], r["ours"], r.get("explanation", ""))
+            for r in vhc_search.reproduction_rows()]
+    # shooting (problem (10)) at 2.87 deg, independent of the reduced search
+    m = gc.get_model("compass")
+    g = gc.find_gait(m, gait="stable")
+    rows.append(make_row("stable cycle by shooting (10): q(0+), q̇(0+)", "(29)",
+                         ["0.21689", "-0.31708", "-1.08428", "-0.39728"], g.state))
+    # stability in the slope: the stable cycle period-doubles "at about 4.4°"
+    prob = GaitProblem(m, "slope", params={"slope": math.radians(2.87)}, gait="stable")
+    up = continuation(prob, PseudoArclength(), ContinuationOptions(p_max=math.radians(5.0), ds=2e-3, ds_max=4e-3,
+                                                                     max_points=400))
+    pds = up.special("period-doubling")
+    rows.append(make_row("end of stability of the stable cycle (period doubling) [deg]", "Sec. IV, Fig. 4",
+                         "4.4", math.degrees(pds[0].param) if pds else None,
+                         "" if pds else "no period doubling found below 5 deg"))
+    figures = _figures("freidovich", outdir)
+    return PaperTable("freidovich", "Freidovich, Mettin, Shiriaev, Spong: compass-gait cycles by virtual constraints",
+                      rows, doc, figures)
+
+
+PAPERS: dict[str, Callable[..., PaperTable]] = {"makarenkov": _makarenkov, "freidovich": _freidovich,
+                                                "fridman": _fridman}
 
 
 def reproduce(which: str = "all", quick: bool = True, outdir=None) -> list[PaperTable]:

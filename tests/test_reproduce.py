@@ -1,0 +1,46 @@
+"""The reproduction tables: verdict rules, and one paper end to end through the CLI."""
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from gaitcycle.cli.main import app
+from gaitcycle.report.reproduce import EXPLAINED, MATCH, UNEXPLAINED, last_unit, make_row, verdict
+
+
+def test_last_unit_of_printed_decimals():
+    assert last_unit("0.970956") == pytest.approx(1e-6)
+    assert last_unit("-2.95323") == pytest.approx(1e-5)
+    assert last_unit("4.4") == pytest.approx(0.1)
+    assert last_unit("1793.6") == pytest.approx(0.1)
+    assert last_unit("1.5e-3") == pytest.approx(1e-4)
+
+
+def test_verdicts():
+    assert verdict("0.970956", 0.97095612)[0] == MATCH
+    assert verdict("0.970956", 0.9709566)[0] == UNEXPLAINED  # 0.6 units: not a rounding
+    assert verdict("0.970956", 0.9709566, "documented cause")[0] == EXPLAINED
+    assert verdict(["1.0", "-2.00"], [1.04, -2.004])[0] == MATCH
+    with pytest.raises(ValueError):
+        verdict(["1.0"], [1.0, 2.0])
+
+
+def test_rows_without_our_value():
+    assert make_row("basin", "Sec. IV", ["-2.5", "-1.5"], None, "empty: see docs").verdict == EXPLAINED
+    assert make_row("basin", "Sec. IV", ["-2.5", "-1.5"], None).verdict == UNEXPLAINED
+
+
+def test_unknown_paper_is_a_clean_error():
+    r = CliRunner().invoke(app, ["reproduce", "nosuchpaper"])
+    assert r.exit_code == 2 and r.stderr.startswith("error: unknown paper")
+
+
+@pytest.mark.slow
+def test_reproduce_fridman_end_to_end(tmp_path):
+    r = CliRunner().invoke(app, ["reproduce", "fridman", "--out", str(tmp_path), "--json"])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)["fridman"]
+    assert out["unexplained"] == 0 and len(out["rows"]) >= 8
+    assert any(row["verdict"] == MATCH for row in out["rows"])
+    assert (tmp_path / "fridman_time_series.png").exists() and (tmp_path / "fridman_time_series.svg").exists()
