@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import inspect
 import sys
+from pathlib import Path
 from collections.abc import Callable
 
 import jax
@@ -41,12 +42,20 @@ def _module_hash(mod_name: str) -> str:
     return _source_hashes[mod_name]
 
 
-def _engine_hash() -> str:
-    import gaitcycle
+_ENGINE: list[str] = []
 
-    names = sorted(n for n in list(sys.modules) if n == "gaitcycle" or n.startswith("gaitcycle."))
-    del gaitcycle
-    return hashlib.sha256("".join(_module_hash(n) for n in names).encode()).hexdigest()
+
+def _engine_hash() -> str:
+    """Hash of every source file of the package, loaded or not, so that processes that
+    imported different modules (CLI, tests, Dask workers) share their exported kernels."""
+    if not _ENGINE:
+        root = Path(__file__).resolve().parent
+        h = hashlib.sha256()
+        for f in sorted(root.rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+        _ENGINE.append(h.hexdigest())
+    return _ENGINE[0]
 
 
 class _NoKey(Exception):
