@@ -516,7 +516,7 @@ def _march(model, hist, s, r, base, param, integrator, min_fraction=1.0 / 64):
     to ``hist``; returns (Cycle at s or None, seconds of all solves)."""
 
     def predict(v):
-        if len(hist) >= 2:
+        if len(hist) >= 2 and hist[-1][0] != hist[-2][0]:
             (s1, u1), (s2, u2) = hist[-2], hist[-1]
             return u2 + (u2 - u1) * (v - s2) / (s2 - s1)
         return hist[-1][1]
@@ -534,7 +534,8 @@ def _march(model, hist, s, r, base, param, integrator, min_fraction=1.0 / 64):
             if abs(h) < abs(full) * min_fraction:
                 return None, secs
             continue
-        hist.append((float(nxt), c.u))
+        if float(nxt) != hist[-1][0]:
+            hist.append((float(nxt), c.u))
         cur = nxt
         if nxt == s:
             return c, secs
