@@ -41,7 +41,7 @@ def main():
     out = V.cross_validate(model, slopes)
     rows = out["rows"]
     print("## Reduced search vs full shooting\n")
-    print("| psi (deg) | root | q1(0+) | q2(0+) | q1_dot(0+) | q2_dot(0+) | T (s) | max |dstate| | |dT| | stable |")
+    print("| psi (deg) | root | q1(0+) | q2(0+) | q1_dot(0+) | q2_dot(0+) | T (s) | max abs dstate | abs dT | stable |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if not r["ok"]:

@@ -160,8 +160,8 @@ def test_newton_input_errors(model):
 
 
 def test_cross_validation_reduced_grid(model):
-    out = V.cross_validate(model, np.radians([1.0, 4.0]))
-    assert len(out["rows"]) == 4 and all(r["ok"] for r in out["rows"])
+    out = V.cross_validate(model, np.radians([1.0, 1.5, 2.0, 2.5, 3.5, 4.0]))  # marched 0.5 deg at a time
+    assert len(out["rows"]) == 12 and all(r["ok"] for r in out["rows"]), [r for r in out["rows"] if not r["ok"]]
     for r in out["rows"]:
         assert r["state_diff"] < 1e-8 and r["period_diff"] < 1e-8, r
     c = out["cost"]
