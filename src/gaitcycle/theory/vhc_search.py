@@ -73,6 +73,7 @@ __all__ = [
     "reset_relations",
     "scan",
     "search",
+    "stability_boundary",
 ]
 
 REDUCED = Integrator(rtol=1e-12, atol=1e-13, max_steps=2048)  # (26) has no events: a fixed θ interval
@@ -569,6 +570,29 @@ def energy_root_index(model: Model, state, params=None) -> int:
     return int(np.argmin(err)) if np.min(err) < 1e-6 * (1.0 + abs(x[3])) else -1
 
 
+def stability_boundary(model: Model, cycle: Cycle, lo: float, hi: float, *, param: str = "slope",
+                       tol: float = 1e-6) -> float:
+    """The value of ``param`` in [lo, hi] where the reduced family of ``cycle`` loses stability:
+    max |μ| = 1, μ from the full stride map (``confirm``) at the reduced cycle; bisection."""
+    base = dict(cycle.params)
+    hist = [(float(cycle.params[param]), cycle.u)]
+
+    def excess(v):
+        c, _ = _march(model, hist, float(v), cycle.d_root, base, param, REDUCED)
+        if c is None:
+            raise RuntimeError(f"the reduced family was lost at {param} = {v:g}")
+        return float(np.max(np.abs(confirm(model, c).multipliers))) - 1.0
+
+    f_lo, f_hi = excess(lo), excess(hi)
+    if np.sign(f_lo) == np.sign(f_hi):
+        raise ValueError(f"max |multiplier| - 1 has the same sign at {param} = {lo:g} and {hi:g}")
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        f_mid = excess(mid)
+        lo, f_lo, hi, f_hi = (mid, f_mid, hi, f_hi) if np.sign(f_mid) == np.sign(f_lo) else (lo, f_lo, mid, f_mid)
+    return 0.5 * (lo + hi)
+
+
 def reproduction_rows(cycles: list[Cycle] | None = None) -> list[dict]:
     """The Freidovich et al. numbers this module reproduces: printed against ours (see docs/vhc.md).
 
@@ -592,6 +616,10 @@ def reproduction_rows(cycles: list[Cycle] | None = None) -> list[dict]:
          "ours": float(stable.state[1]), "explanation": ""},
         {"quantity": "phi'(theta(0)) = f/b", "location": "Sec. V, after (30)", "printed": "0.36640",
          "ours": float(stable.state[3] / stable.state[2]), "explanation": ""},
+        {"quantity": "stable cycle loses stability at slope (deg; printed '~4.4')", "location": "Sec. IV, Fig. 2",
+         "printed": "4.4",
+         "ours": math.degrees(stability_boundary(model, stable, math.radians(4.0), math.radians(4.8), tol=1e-7)),
+         "explanation": ""},
     ]
     return rows
 
