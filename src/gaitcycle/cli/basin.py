@@ -9,20 +9,7 @@ import typer
 
 from .common import CliError, cli_errors, console, emit_json, parse_number, parse_sets
 
-JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON summary instead of text.")]
-SetOpt = Annotated[
-    Optional[list[str]],
-    typer.Option("--set", help="Parameter NAME=VALUE; angles accept a 'deg' suffix (slope=2.87deg). Repeatable."),
-]
-
-
-def _model(name: str):
-    from ..models import get_model
-
-    try:
-        return get_model(name)
-    except ValueError as e:
-        raise CliError(str(e), "run `gaitcycle models` to list them") from None
+from .basic import JsonOpt, SetOpt, _model
 
 
 def _list(text: str, what: str, example: str) -> list[str]:

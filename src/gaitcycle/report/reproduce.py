@@ -210,6 +210,24 @@ def _freidovich(quick: bool, outdir=None) -> PaperTable:
                          "4.4", math.degrees(pds[0].param) if pds else None,
                          "" if pds else "no period doubling found below 5 deg"))
     figures = _figures("freidovich", outdir)
+    if outdir is not None:  # the bifurcation diagram: q1(0+) and |μ| along the stable branch
+        from pathlib import Path
+
+        from ..plot.branch import figure, plot_branch, plot_multipliers
+
+        fig, ax = figure(2, 1)
+        plot_branch(up, coord=0, ax=ax[0][0], scale=180.0 / math.pi)
+        ax[0][0].set_xlabel("slope ψ [deg]")
+        ax[0][0].set_ylabel("q₁(0+) [rad]")
+        plot_multipliers(up, ax=ax[0][1])
+        fig.tight_layout()
+        for ext in ("png", "svg"):
+            path = str(Path(outdir) / f"freidovich_branch.{ext}")
+            fig.savefig(path, dpi=120)
+            figures.append(path)
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
     return PaperTable("freidovich", "Freidovich, Mettin, Shiriaev, Spong: compass-gait cycles by virtual constraints",
                       rows, doc, figures)
 
