@@ -14,6 +14,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -95,7 +96,7 @@ def main():
 
     if args.cli:
         exe = [sys.executable, "-m", "gaitcycle", "cycle", "simplest", "--set", "slope=0.009", "--json"]
-        env = dict(os.environ, GAITCYCLE_CACHE=str(Path(os.environ.get("TMPDIR", "/tmp")) / f"gc-bench-{os.getpid()}"))
+        env = dict(os.environ, GAITCYCLE_CACHE=str(Path(tempfile.gettempdir()) / f"gc-bench-{os.getpid()}"))
         times = []
         for _ in range(2):
             t = time.perf_counter()
