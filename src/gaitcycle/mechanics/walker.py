@@ -155,8 +155,12 @@ class Walker:
         fall_text: str = "",
         control: Callable | None = None,
         impulse: Callable | None = None,
+        geometry: Callable | None = None,
     ):
-        """A ``Model`` (registrable, usable by ``find_gait`` and the CLI) of this walker."""
+        """A ``Model`` (registrable, usable by ``find_gait`` and the CLI) of this walker.
+
+        ``geometry(x, p)`` gives the links' polylines for drawing (see ``Model.geometry``).
+        """
         from ..models.base import Model  # models/ imports this module for its built-in walkers
 
         system = self.system(guard, fall=fall, control=control, impulse=impulse)
@@ -170,6 +174,7 @@ class Walker:
             gaits=dict(gaits or {}),
             check=check,
             fall_text=fall_text,
+            geometry=geometry,
         )
 
 
@@ -189,7 +194,7 @@ def planar_walker(
     """Build the ``Walker`` and its ``Model`` in one call; returns ``(walker, model)``.
 
     ``model_options`` are those of ``Walker.model`` (section, fall, gaits, check, title,
-    citation, fall_text, control, impulse).
+    citation, fall_text, control, impulse, geometry).
     """
     walker = Walker(kinetic, potential, swing_foot, relabel, tuple(coordinates), input_matrix=input_matrix)
     return walker, walker.model(name, guard=guard, params=params, **model_options)

@@ -47,7 +47,6 @@ the root of smaller |d| (``energy_relation_roots``). Above ψ ≈ 4.4° the stab
 period-doubles into an asymmetric gait (a fixed point of P², ``gait="asymmetric"``).
 """
 
-import dataclasses
 import math
 
 import jax
@@ -216,6 +215,16 @@ PARAMS = (
           angle=True, symbol="ψ", hint="|slope| must be below 90 deg; passive gaits exist for small downhill slopes"),
 )
 
+def geometry(x, p):
+    """Legs as drawn by the animation and the report (stance foot at the origin)."""
+    qe = jnp.concatenate([x[:2], jnp.zeros(2)])
+    stance_mass, hip, swing_mass = positions(qe, p)
+    foot = swing_foot(qe, p)
+    return {"stance_leg": jnp.stack([jnp.zeros(2), hip]), "swing_leg": jnp.stack([hip, foot]),
+            "hip": hip[None], "stance_mass": stance_mass[None], "swing_mass": swing_mass[None],
+            "swing_foot": foot[None]}
+
+
 model = walker.model(
     "compass",
     guard=guard,
@@ -227,18 +236,6 @@ model = walker.model(
     title="Compass-gait biped (Goswami et al. 1998)",
     citation="Goswami, Thuilot, Espiau, Int. J. Robot. Res. 17 (1998); Freidovich, Mettin, Shiriaev, Spong, eqs. (1)-(4), (10), (22)",
     fall_text="the hip reached the ground (|q1 + slope| = pi/2)",
+    geometry=geometry,
 )
 system = model.system
-
-
-def geometry(x, p):
-    """Legs as drawn by the animation and the report (stance foot at the origin)."""
-    qe = jnp.concatenate([x[:2], jnp.zeros(2)])
-    stance_mass, hip, swing_mass = positions(qe, p)
-    foot = swing_foot(qe, p)
-    return {"stance_leg": jnp.stack([jnp.zeros(2), hip]), "swing_leg": jnp.stack([hip, foot]),
-            "hip": hip[None], "stance_mass": stance_mass[None], "swing_mass": swing_mass[None],
-            "swing_foot": foot[None]}
-
-
-model = dataclasses.replace(model, geometry=geometry)

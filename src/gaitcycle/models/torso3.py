@@ -57,7 +57,6 @@ docs/torso3.md); only the printed I = 0.406 gives a solution on which the reduce
 model (31) is regular (f_σ > 0), so it is the default.
 """
 
-import dataclasses
 import math
 
 import jax
@@ -262,6 +261,16 @@ def _check(v):
         raise ValueError(f"r = {v['r']:g} m must be below L = {v['L']:g} m (the leg's centre of mass is on the leg)")
 
 
+def geometry(x, p):
+    """Legs and torso as drawn by the animation and the report (stance foot at the origin)."""
+    qe = jnp.concatenate([x[:3], jnp.zeros(2)])
+    hip = p["L"] * _up(qe[0])
+    foot = swing_foot(qe, p)
+    top = hip + 2.0 * p["r3"] * _up(qe[2])
+    return {"stance_leg": jnp.stack([jnp.zeros(2), hip]), "swing_leg": jnp.stack([hip, foot]),
+            "stance_torso": jnp.stack([hip, top]), "hip": hip[None], "swing_foot": foot[None]}
+
+
 model = walker.model(
     "torso3",
     guard=guard,
@@ -274,18 +283,6 @@ model = walker.model(
     title="Three-link biped with a heavy torso (Fridman, Aoustin, Plestan)",
     citation="Fridman, Aoustin, Plestan, model (2), impact (5)-(6), reference (29)-(30), zero dynamics (31)-(39)",
     fall_text="the biped fell back (the stance leg turned back, qdot1 = 0)",
+    geometry=geometry,
 )
 system = model.system
-
-
-def geometry(x, p):
-    """Legs and torso as drawn by the animation and the report (stance foot at the origin)."""
-    qe = jnp.concatenate([x[:3], jnp.zeros(2)])
-    hip = p["L"] * _up(qe[0])
-    foot = swing_foot(qe, p)
-    top = hip + 2.0 * p["r3"] * _up(qe[2])
-    return {"stance_leg": jnp.stack([jnp.zeros(2), hip]), "swing_leg": jnp.stack([hip, foot]),
-            "stance_torso": jnp.stack([hip, top]), "hip": hip[None], "swing_foot": foot[None]}
-
-
-model = dataclasses.replace(model, geometry=geometry)
