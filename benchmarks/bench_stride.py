@@ -40,6 +40,18 @@ def median_time(fn, repeats, number=1):
     return statistics.median(ts)
 
 
+def cli_call_times() -> list[float]:
+    """Wall times of two identical CLI calls in fresh processes with a new cache: cold, then warm."""
+    exe = [sys.executable, "-m", "gaitcycle", "cycle", "simplest", "--set", "slope=0.009", "--json"]
+    env = dict(os.environ, GAITCYCLE_CACHE=str(Path(tempfile.gettempdir()) / f"gc-bench-{os.getpid()}"))
+    times = []
+    for _ in range(2):
+        t = time.perf_counter()
+        subprocess.run(exe, check=True, capture_output=True, env=env)
+        times.append(time.perf_counter() - t)
+    return times
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=10_000)
@@ -95,13 +107,7 @@ def main():
           f" batch: {ok.mean() * 100:.1f}% strikes")
 
     if args.cli:
-        exe = [sys.executable, "-m", "gaitcycle", "cycle", "simplest", "--set", "slope=0.009", "--json"]
-        env = dict(os.environ, GAITCYCLE_CACHE=str(Path(tempfile.gettempdir()) / f"gc-bench-{os.getpid()}"))
-        times = []
-        for _ in range(2):
-            t = time.perf_counter()
-            subprocess.run(exe, check=True, capture_output=True, env=env)
-            times.append(time.perf_counter() - t)
+        times = cli_call_times()
         print(f"CLI `gaitcycle cycle simplest --json`: first (cold cache) {times[0]:.1f} s, second {times[1]:.1f} s")
 
 

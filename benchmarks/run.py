@@ -28,9 +28,7 @@ import math
 import os
 import platform
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -226,13 +224,9 @@ def bench_continuation(args):
 
 
 def bench_cli():
-    exe = [sys.executable, "-m", "gaitcycle", "cycle", "simplest", "--set", "slope=0.009", "--json"]
-    env = dict(os.environ, GAITCYCLE_CACHE=str(Path(tempfile.gettempdir()) / f"gc-bench-{os.getpid()}"))
-    ts = []
-    for _ in range(2):
-        t = time.perf_counter()
-        subprocess.run(exe, check=True, capture_output=True, env=env)
-        ts.append(time.perf_counter() - t)
+    from bench_stride import cli_call_times  # benchmarks/ is on sys.path when run as a script
+
+    ts = cli_call_times()
     row("simplest", "CLI `gaitcycle cycle`", "cold cache / warm", f"{ts[0]:.1f} s / {ts[1]:.1f} s", "", "")
 
 
