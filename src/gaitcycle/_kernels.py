@@ -20,7 +20,7 @@ import jax
 
 from ._config import cache_dir
 
-__all__ = ["disk_jit"]
+__all__ = ["Deferred", "disk_jit"]
 
 _UNSTABLE_OK = tuple(
     "lapack_" + n + "_ffi"
@@ -62,8 +62,23 @@ class _NoKey(Exception):
     pass
 
 
+@dataclasses.dataclass(frozen=True)
+class Deferred:
+    """A static argument built only when the kernel is traced; ``key`` stands for it in the
+    disk key. Lets a warm process skip imports (diffrax) that only tracing needs."""
+
+    key: str
+    build: Callable
+
+
+def _built(static: tuple) -> tuple:
+    return tuple(s.build() if isinstance(s, Deferred) else s for s in static)
+
+
 def _describe(obj) -> str:
     """Stable text for a static argument: dataclass fields recursively, functions by source."""
+    if isinstance(obj, Deferred):
+        return f"Deferred({obj.key})"
     if callable(obj) and hasattr(obj, "__code__"):
         h = _module_hash(obj.__module__)
         if not h or obj.__name__ == "<lambda>" or "<locals>" in obj.__qualname__:
@@ -108,11 +123,13 @@ def disk_jit(fn: Callable, static: tuple, args: tuple):
         key_local = (fn, static, tree, tuple(map(str, specs)))
         call = _local.get(key_local)
         if call is None:
-            call = _local[key_local] = jax.jit(lambda *leaves: tuple(fn(*static, *jax.tree.unflatten(tree, leaves))))
+            call = _local[key_local] = jax.jit(
+                lambda *leaves: tuple(fn(*_built(static), *jax.tree.unflatten(tree, leaves)))
+            )
         return call(*flat)
 
     def flat_fn(*leaves):
-        return tuple(fn(*static, *jax.tree.unflatten(tree, leaves)))
+        return tuple(fn(*_built(static), *jax.tree.unflatten(tree, leaves)))
 
     call = _load_or_export(key, flat_fn, specs) or jax.jit(flat_fn)
     _memory[key] = call

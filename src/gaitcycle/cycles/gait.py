@@ -22,7 +22,7 @@ import numpy as np
 
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..models.base import Model
-from .._kernels import disk_jit
+from .._kernels import Deferred, disk_jit
 from .newton import Newton, NewtonStatus, _Eval, newton_kernel
 
 __all__ = ["Gait", "GaitNotFound", "find_gait", "multipliers"]
@@ -100,6 +100,11 @@ def multipliers(J_z, J_full):
     n_triv = full.shape[0] - nontrivial.shape[0]
     trivial = full[np.argsort(np.abs(full))][:n_triv]
     return nontrivial, trivial
+
+
+# The default integrator as a static kernel argument: built (importing diffrax) only when
+# the kernel is traced; its defaults are in the source hash of the disk key.
+_DEFAULT_INTEGRATOR = Deferred("gaitcycle.hybrid.integrate.Integrator()", Integrator)
 
 
 def _flat_kernel(system, section, k, integ, opts, z0, p):
@@ -242,7 +247,7 @@ def find_gait(
     ``throw=False`` returns a Gait with ``converged=False`` and the reason.
     """
     p = model.make_params(params)
-    integ = integrator or Integrator()
+    integ = integrator or _DEFAULT_INTEGRATOR
     opts = newton or Newton()
     entry = name = None
     if guess is None:

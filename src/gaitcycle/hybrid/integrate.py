@@ -10,11 +10,9 @@ from __future__ import annotations
 
 import enum
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import optimistix as optx
 
 from .system import UP, HybridSystem
 
@@ -38,13 +36,19 @@ class StrideStatus(enum.IntEnum):
         }[int(self)]
 
 
+def _dopri8():
+    import diffrax  # imported on first use: a warm process that loads disk kernels never needs it
+
+    return diffrax.Dopri8()
+
+
 class Integrator(eqx.Module):
     """How strides are integrated: solver, tolerances, time limit and step budget.
 
     Defaults give about 1e-11 error in the strike state for the simplest walker.
     """
 
-    solver: diffrax.AbstractSolver = eqx.field(static=True, default_factory=diffrax.Dopri8)
+    solver: diffrax.AbstractSolver = eqx.field(static=True, default_factory=_dopri8)
     rtol: float = eqx.field(static=True, default=1e-10)
     atol: float = eqx.field(static=True, default=1e-12)
     t_max: float = eqx.field(static=True, default=20.0)
@@ -63,6 +67,9 @@ class Integrator(eqx.Module):
 
 def _phase(system: HybridSystem, integ: Integrator, x0, t0, p, crossing, dense: int):
     """Integrate from (t0, x0) until ``crossing`` or a fall; return (t, x, status, samples)."""
+    import diffrax
+    import optimistix as optx
+
     term = diffrax.ODETerm(lambda t, x, args: system.flow(x, args))
     surface = crossing.surface
     conds = [lambda t, y, args, **kw: surface(y, args)]

@@ -12,7 +12,6 @@ with f and hₓ at the pre-impact state, as an independent check.
 
 from __future__ import annotations
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -81,6 +80,8 @@ def stride_jacobian(system: HybridSystem, x, p, integrator=None, k: int = 1):
 
 def flow_map(system: HybridSystem, x, p, t, integrator=None):
     """φ_t(x; p) for a fixed time t, with no events (for state-transition matrices)."""
+    import diffrax
+
     integ = integrator or Integrator()
     term = diffrax.ODETerm(lambda s, y, args: system.flow(y, args))
     sol = diffrax.diffeqsolve(
@@ -104,6 +105,8 @@ def saltation_jacobian(system: HybridSystem, x, p, integrator=None):
     The strike time T comes from an ordinary stride; Φ(T) is integrated with the state
     as the augmented ODE (x, Φ), and the saltation factor is applied at x⁻ = φ_T(x).
     """
+    import diffrax
+
     integ = integrator or Integrator()
     x = jnp.asarray(x, dtype=float)
     n = x.shape[0]

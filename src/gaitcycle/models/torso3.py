@@ -57,6 +57,7 @@ docs/torso3.md); only the printed I = 0.406 gives a solution on which the reduce
 model (31) is regular (f_σ > 0), so it is the default.
 """
 
+import functools
 import math
 
 import jax
@@ -158,7 +159,19 @@ def tracking_outputs(x, p):
     return outputs(reference_coefficients(p), x)
 
 
-zero_dynamics = ZeroDynamics(walker, reference_coefficients, com, total_mass, _gravity, _bounds)
+@functools.cache
+def _zero_dynamics() -> ZeroDynamics:
+    # Built on first use: its quadrature tables are device arrays, and creating them at
+    # import would start the JAX backend for every `gaitcycle` command.
+    return ZeroDynamics(walker, reference_coefficients, com, total_mass, _gravity, _bounds)
+
+
+def __getattr__(name):
+    if name == "zero_dynamics":  # the reduced model (31) of this biped, ``theory.hzd.ZeroDynamics``
+        return _zero_dynamics()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 control = tracking_control(walker, reference_coefficients)
 closed_loop_flow = walker.flow(control)
 
@@ -215,7 +228,7 @@ section = PostImpactSection(chart, lift, ("q1", "q3", "q1_dot", "q2_dot", "q3_do
 
 def gait_guess(p):
     """The zero dynamics' fixed point (37), lifted onto the constraint surface."""
-    a = zero_dynamics.analyse(p)
+    a = _zero_dynamics().analyse(p)
     th0 = p["q1_0"]
     return jnp.concatenate([jnp.stack([th0, -th0, p["q3_0"]]), a["qdot_0"]])
 
