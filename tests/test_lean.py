@@ -100,6 +100,60 @@ def test_batch_matches_scipy_lane_by_lane():
     np.testing.assert_allclose(np.abs(theta - 0.009), np.pi / 2, atol=1e-12)  # on the fall surface
 
 
+@pytest.mark.parametrize("lanes", [5, 64])
+def test_refilled_batch_matches_vmap_and_scipy(lanes):
+    """stride_batch with fewer lanes than states (every lane refilled many times, the last
+    round partly empty): the same statuses as vmap(stride), every strike lane against scipy."""
+    rng = np.random.default_rng(1)
+    zs = Z["long"] * (1 + 0.05 * rng.standard_normal((48, 2)))
+    xs = jax.vmap(lambda z: M.section.lift(z, P))(jnp.asarray(zs))
+    batch = jax.jit(lambda xs, p: gc.stride_batch(M.system, xs, p, LEAN, lanes=lanes))(xs, P)
+    ref = jax.jit(jax.vmap(lambda x, p: gc.stride(M.system, x, p, LEAN), in_axes=(0, None)))(xs, P)
+    np.testing.assert_array_equal(batch.status, ref.status)
+    strikes = np.flatnonzero(np.asarray(batch.status) == gc.StrideStatus.STRIKE)
+    assert 10 < len(strikes) < 48
+    np.testing.assert_allclose(batch.x_plus[strikes], ref.x_plus[strikes], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(batch.time, ref.time, rtol=0, atol=1e-12)
+    for i in strikes[::4]:
+        x_ref, T_ref, _ = simplest_stride(np.asarray(xs[i]), 0.009, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(batch.x_plus[i], x_ref, rtol=0, atol=5e-9)
+        assert float(batch.time[i]) == pytest.approx(T_ref, abs=5e-9)
+    fell = np.asarray(batch.status) == gc.StrideStatus.FELL
+    assert np.all(np.isnan(np.asarray(batch.x_plus)[fell]))
+
+
+def test_refilled_batch_compass_and_diffrax_fallback():
+    """The compass gait through the refilled batch against scipy; a diffrax integrator
+    (no flow_to_guard_batch) falls back to vmap with the same contract."""
+    c = oracle.coefficients(**oracle.DEFAULTS)
+    sys_, p = COMPASS.model.system, COMPASS.model.make_params()
+    rng = np.random.default_rng(3)
+    z0 = COMPASS.model.section.lift(jnp.asarray(Z_COMPASS), p)
+    xs = jnp.asarray(np.asarray(z0) * (1 + 0.01 * rng.standard_normal((6, 4))))
+    batch = jax.jit(lambda xs: gc.stride_batch(sys_, xs, p, LEAN, lanes=4))(xs)
+    assert np.all(np.asarray(batch.status) == gc.StrideStatus.STRIKE)
+    for i in range(6):
+        x_ref, T_ref, _ = oracle.stride(np.asarray(xs[i]), PSI, c, 1e-13, 1e-14)
+        np.testing.assert_allclose(batch.x_plus[i], x_ref, rtol=0, atol=1e-8)
+    dfx = jax.jit(lambda xs: gc.stride_batch(sys_, xs, p, gc.Integrator()))(xs[:2])
+    assert dfx.x_plus.shape == (2, 4) and dfx.status.shape == (2,)
+    np.testing.assert_allclose(dfx.x_plus, batch.x_plus[:2], rtol=0, atol=1e-7)
+
+
+def test_root_on_the_interpolant():
+    """The event root: Newton kept in the bracket, to 1e-15 in theta, from any start; a root at
+    the bracket's end; no iterations for a lane with nothing to locate."""
+    from gaitcycle.hybrid.lean import _root
+
+    for r in (1e-9, 0.3, 0.999999):
+        u = lambda th, r=r: (th - r) * (1.0 + 3.0 * th**2) * jnp.exp(th)  # noqa: E731
+        assert abs(float(jax.jit(lambda: _root(u))()) - r) < 1e-15
+    steep = lambda th: jnp.tanh(50.0 * (th - 0.7))  # noqa: E731  Newton leaves the bracket: bisection
+    assert abs(float(_root(steep)) - 0.7) < 1e-14
+    assert float(_root(lambda th: th * (1.0 + th))) == 0.0
+    assert float(_root(lambda th: th**2 - 0.25, live=False)) == 0.25  # the secant start, untouched (root 0.5)
+
+
 @pytest.mark.parametrize("alpha,slope,g,l", [(0.4, 0.08, 9.81, 1.0), (0.6, 0.3, 1.0, 1.0)])
 def test_rimless_closed_form(alpha, slope, g, l):
     m = gc.models.rimless
@@ -226,6 +280,10 @@ def test_validation():
             LeanDOP853(**kw)
     with pytest.raises(ValueError, match="dense"):
         LEAN.flow_to_guard(M.system, X["long"], P, dense=-1)
+    with pytest.raises(ValueError, match="lanes"):
+        LEAN.flow_to_guard_batch(M.system, jnp.stack([X["long"]]), P, lanes=0)
+    with pytest.raises(ValueError, match="shape"):
+        LEAN.flow_to_guard_batch(M.system, X["long"], P)
 
 
 # -- end to end ------------------------------------------------------------------------

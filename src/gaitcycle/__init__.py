@@ -11,7 +11,7 @@ hybrid system → stride map → gait (fixed point, multipliers) → branch, bas
 from . import _config  # noqa: F401  (float64, compilation cache)
 from . import models
 from .cycles import Gait, GaitNotFound, Newton, find_gait
-from .hybrid import DOWN, UP, Crossing, Guard, HybridSystem, Integrator, StrideStatus
+from .hybrid import DOWN, UP, Crossing, Guard, HybridSystem, Integrator, LeanDOP853, StrideStatus
 from .maps import (
     FullState,
     PostImpactSection,
@@ -21,6 +21,7 @@ from .maps import (
     saltation_jacobian,
     simulate,
     stride,
+    stride_batch,
     stride_jacobian,
 )
 from .models import Model, Param, get_model, list_models, register
@@ -36,6 +37,7 @@ __all__ = [
     "Guard",
     "HybridSystem",
     "Integrator",
+    "LeanDOP853",
     "Model",
     "Newton",
     "Param",
@@ -53,5 +55,6 @@ __all__ = [
     "saltation_jacobian",
     "simulate",
     "stride",
+    "stride_batch",
     "stride_jacobian",
 ]

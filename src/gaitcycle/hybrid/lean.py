@@ -74,7 +74,8 @@ _D = (
 
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR, _BETA = 0.9, 0.2, 10.0, 0.04
 _EXPO = 1.0 / 8.0 - 0.2 * _BETA  # PI exponents of Hairer's dop853 (beta = 0.04)
-_ROOT_ITERS = 8  # safeguarded Newton on the interpolant: quadratic from a secant start
+_ROOT_ITERS = 16  # safeguarded Newton on the interpolant, at most this many iterations
+_ROOT_TOL = 1e-8  # ... stopping after a Newton step in theta below this
 _RUNNING = -1
 _UNROLL_EQNS = 60  # vector fields up to this many jaxpr equations get their 12 stages unrolled
 _sg = lax.stop_gradient
@@ -110,22 +111,32 @@ def _interp(x0, F, th):
     return x0 + y
 
 
-def _root(u):
-    """theta in [0, 1] with u(theta) = 0, given u(0) <= 0 < u(1): Newton kept inside the bracket."""
+def _root(u, live=True):
+    """theta in [0, 1] with u(theta) = 0, given u(0) <= 0 < u(1): Newton kept inside the bracket.
+
+    Stops after a Newton step below _ROOT_TOL (quadratic convergence: the error left is of
+    order its square; 3-4 steps from the secant start) or at _ROOT_ITERS. ``live`` False
+    marks a lane with nothing to locate: under vmap, a step on which no lane locates
+    costs no iterations (a fixed count would be paid by every lane on every step).
+    """
     u0, u1 = u(0.0), u(1.0)
     th0 = jnp.clip(u0 / (u0 - u1), 0.0, 1.0)
+    zero = jnp.zeros_like(th0)
 
-    def it(_, c):
-        th, a, b = c
+    def it(c):
+        th, a, b, _, i = c
         v, dv = jax.jvp(u, (th,), (jnp.ones_like(th),))
         a = jnp.where(v <= 0, th, a)
         b = jnp.where(v > 0, th, b)
         tn = th - v / dv
         ok = jnp.isfinite(tn) & (tn >= a) & (tn <= b)
-        return jnp.where(v == 0, th, jnp.where(ok, tn, 0.5 * (a + b))), a, b
+        tn = jnp.where(v == 0, th, jnp.where(ok, tn, 0.5 * (a + b)))
+        # a Newton step below _ROOT_TOL leaves an error of order its square: take it and stop
+        done = (v == 0) | (ok & (jnp.abs(tn - th) <= _ROOT_TOL)) | (b - a <= 1e-15)
+        return tn, a, b, done, i + 1
 
-    th, _, _ = lax.fori_loop(0, _ROOT_ITERS, it, (th0, jnp.zeros_like(th0), jnp.ones_like(th0)))
-    return th
+    c = (th0, zero, jnp.ones_like(th0), ~jnp.asarray(live), jnp.asarray(0, jnp.int32))
+    return lax.while_loop(lambda c: ~c[3] & (c[4] < _ROOT_ITERS), it, c)[0]
 
 
 def _rms(v):
@@ -156,6 +167,47 @@ def _select(values, index):
 
 
 def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
+    carry, body = _kernel(system, integ, x0, p, dense)
+    c = lax.while_loop(lambda c: c["status"] == _RUNNING, body, carry)
+    samples = _samples(c, len(system.guard.phases), dense) if dense > 0 else None
+    return c["t"], c["x"], c["status"], samples
+
+
+def _flow_to_guard_batch(system: HybridSystem, integ, xs, p, lanes: int):
+    """flow_to_guard over a batch xs (N, n) on ``lanes`` lanes, each refilled from the queue
+    as soon as its stride ends, so that the loop runs about N * mean(steps) / lanes
+    iterations instead of max(steps) for all N (lanes advance in lock step under vmap)."""
+    N, n = xs.shape
+    L = min(lanes, N)
+    f = lambda x: system.flow(x, p)  # noqa: E731
+    h0 = jax.vmap(lambda x: _initial_step(f, x, integ))(xs)
+    init = jax.vmap(lambda x, h: _kernel(system, integ, x, p, 0, h)[0])
+    body = jax.vmap(_kernel(system, integ, xs[0], p, 0, h0[0])[1])
+    out = (jnp.zeros((N,), xs.dtype), jnp.zeros((N, n), xs.dtype), jnp.full((N,), StrideStatus.SOLVER_FAILED, jnp.int32))
+
+    def step(s):
+        c, item, active, queued, (t, x, st) = s
+        c = body(c)
+        done = active & (c["status"] != _RUNNING)
+        slot = jnp.where(done, item, N)  # out of range: dropped
+        t = t.at[slot].set(c["t"], mode="drop")
+        x = x.at[slot].set(c["x"], mode="drop")
+        st = st.at[slot].set(c["status"], mode="drop")
+        new = queued + jnp.cumsum(done) - 1
+        take = done & (new < N)
+        src = jnp.minimum(new, N - 1)
+        fresh = init(xs[src], h0[src])
+        c = jax.tree.map(lambda a, b: jnp.where(take.reshape((L,) + (1,) * (a.ndim - 1)), b, a), c, fresh)
+        item = jnp.where(take, new, item)
+        active = jnp.where(done, take, active)
+        return c, item, active, queued + jnp.sum(done), (t, x, st)
+
+    s = (init(xs[:L], h0[:L]), jnp.arange(L), jnp.ones((L,), bool), jnp.asarray(L), out)
+    return lax.while_loop(lambda s: jnp.any(s[2]), step, s)[4]
+
+
+def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
+    """(initial carry, loop body) of one stride from x0; h0 defaults to Hairer's starting step."""
     phases = system.guard.phases
     n_ph = len(phases)
     dirs = [c.direction for c in phases]
@@ -180,7 +232,7 @@ def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
     carry = dict(
         t=zero,
         x=x0,
-        h=_initial_step(f, x0, integ),
+        h=_initial_step(f, x0, integ) if h0 is None else h0,
         h_next=zero,
         err_prev=jnp.asarray(1e-4, dt),
         rejected=jnp.asarray(False),
@@ -317,7 +369,7 @@ def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
             v = value(_interp(xs, Fs, th))
             return jnp.where(use_fall, v, sign_p * v)
 
-        th_r = _root(u)
+        th_r = _root(u, cp | cf)
         retry = cf & cp & crossed(phase_value(xs, phase), phase_value(_interp(xs, Fs, th_r), phase), phase)
         fell = cf & ~retry
         event = (cp | cf) & ~retry
@@ -371,10 +423,7 @@ def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
         K = stages(c)
         return lax.cond(c["locate"], locate, normal, c, K)
 
-    c = lax.while_loop(lambda c: c["status"] == _RUNNING, body, carry)
-    t, x, status = c["t"], c["x"], c["status"]
-    samples = _samples(c, n_ph, dense) if record else None
-    return t, x, status, samples
+    return carry, body
 
 
 def _samples(c, n_ph, m):
@@ -429,3 +478,16 @@ class LeanDOP853(eqx.Module):
         if not (isinstance(dense, int) and dense >= 0):
             raise ValueError(f"LeanDOP853: dense must be an int >= 0, got {dense!r}")
         return _flow_to_guard(system, self, jnp.asarray(x0, dtype=jnp.result_type(float)), p, dense)
+
+    def flow_to_guard_batch(self, system: HybridSystem, xs, p, lanes: int = 1024):
+        """(t, x_minus, status) for every row of xs (N, n); values only (no dense output).
+
+        Runs ``lanes`` strides at a time and starts the next queued state in a lane as soon
+        as its stride ends (``hybrid.lean._flow_to_guard_batch``).
+        """
+        if not (isinstance(lanes, int) and lanes > 0):
+            raise ValueError(f"LeanDOP853: lanes must be a positive int, got {lanes!r}")
+        xs = jnp.asarray(xs, dtype=jnp.result_type(float))
+        if xs.ndim != 2 or xs.shape[0] == 0:
+            raise ValueError(f"LeanDOP853: flow_to_guard_batch takes states of shape (N, n), N > 0, got {xs.shape}")
+        return _flow_to_guard_batch(system, self, xs, p, lanes)

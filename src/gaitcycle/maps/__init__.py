@@ -2,7 +2,7 @@
 
 from .section import FullState, PostImpactSection, Section
 from .simulate import Walk, simulate
-from .stride import Stride, flow_map, return_map, saltation_jacobian, stride, stride_jacobian
+from .stride import Stride, flow_map, return_map, saltation_jacobian, stride, stride_batch, stride_jacobian
 
 __all__ = [
     "FullState",
@@ -15,5 +15,6 @@ __all__ = [
     "saltation_jacobian",
     "simulate",
     "stride",
+    "stride_batch",
     "stride_jacobian",
 ]

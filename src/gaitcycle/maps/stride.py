@@ -20,7 +20,7 @@ from ..hybrid.integrate import Integrator, StrideStatus, flow_to_guard
 from ..hybrid.system import HybridSystem
 from .section import Section
 
-__all__ = ["Stride", "stride", "return_map", "stride_jacobian", "saltation_jacobian", "flow_map"]
+__all__ = ["Stride", "stride", "stride_batch", "return_map", "stride_jacobian", "saltation_jacobian", "flow_map"]
 
 
 class Stride(eqx.Module):
@@ -39,6 +39,24 @@ def stride(system: HybridSystem, x, p, integrator: Integrator | None = None) -> 
     t, x_minus, status, _ = flow_to_guard(system, x, p, integ)
     x_plus = system.reset(x_minus, p)
     x_plus = jnp.where(status == StrideStatus.STRIKE, x_plus, jnp.nan)
+    return Stride(x_plus, x_minus, t, status)
+
+
+def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024) -> Stride:
+    """P over a batch xs (N, n): a Stride of (N, ...) arrays, values only.
+
+    With an integrator that has ``flow_to_guard_batch`` (``LeanDOP853``), ``lanes`` strides
+    run at a time and a lane takes the next queued state as soon as its stride ends, so
+    that a few long strides (falls, slow gaits) do not hold the whole batch; otherwise,
+    and for ``jacfwd``, this is ``vmap(stride)``.
+    """
+    integ = integrator or Integrator()
+    xs = jnp.asarray(xs, dtype=float)
+    if not hasattr(integ, "flow_to_guard_batch"):
+        return jax.vmap(lambda x: stride(system, x, p, integ))(xs)
+    t, x_minus, status = integ.flow_to_guard_batch(system, xs, p, lanes)
+    x_plus = jax.vmap(lambda x: system.reset(x, p))(x_minus)
+    x_plus = jnp.where((status == StrideStatus.STRIKE)[:, None], x_plus, jnp.nan)
     return Stride(x_plus, x_minus, t, status)
 
 
