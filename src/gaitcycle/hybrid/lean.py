@@ -228,6 +228,12 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
     def fall_value(x):
         return jnp.asarray(fall(x, p), dt)
 
+    unroll = integ.unroll
+    if unroll is None:  # unroll small vector fields (fast loop bodies), loop over large ones (compile time)
+        unroll = len(jax.make_jaxpr(f)(x0).jaxpr.eqns) <= _UNROLL_EQNS
+    # written-out stages keep K as 16 separate buffers (no stacking and slicing on every step)
+    pack = tuple if unroll else jnp.stack
+
     zero = jnp.zeros((), dt)
     carry = dict(
         t=zero,
@@ -242,7 +248,7 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         locate=jnp.asarray(False),
         cross_p=jnp.asarray(False),
         cross_f=jnp.asarray(False),
-        K=jnp.zeros((16, n), dt),
+        K=pack([jnp.zeros((n,), dt)] * 16),
         x1=x0,
     )
     if record:
@@ -259,7 +265,7 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
     def stages_unrolled(c):
         """The 12 stage slots: the step's stages, or (locate) K13 = f(x1) and the dense stages K14-16."""
         x, h, loc = c["x"], c["h"], c["locate"]
-        K = [c["K"][i] for i in range(16)]
+        K = list(c["K"])
         for s in range(12):
             inp = x if s == 0 else x + h * _comb(K, _A[s])
             if s < 4:
@@ -291,9 +297,6 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         K = lax.fori_loop(0, 12, slot, c["K"])
         return [K[i] for i in range(16)]
 
-    unroll = integ.unroll
-    if unroll is None:  # unroll small vector fields (fast loop bodies), loop over large ones (compile time)
-        unroll = len(jax.make_jaxpr(f)(x0).jaxpr.eqns) <= _UNROLL_EQNS
     stages = stages_unrolled if unroll else stages_looped
 
     def step_end(c, t_new, x_new, h_next):
@@ -345,7 +348,7 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
             locate=go_locate,
             cross_p=cross_p & go_locate,
             cross_f=cross_f & go_locate,
-            K=jnp.stack(K),
+            K=pack(K),
             x1=jnp.where(go_locate, y1, c["x1"]),
         )
         return out
@@ -404,7 +407,7 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
             locate=jnp.asarray(False),
             cross_p=jnp.asarray(False),
             cross_f=jnp.asarray(False),
-            K=jnp.stack(K),
+            K=pack(K),
         )
         if record:
             i = c["n_rec"]
