@@ -12,7 +12,8 @@ perturbed guess, a 200-point continuation (simplest walker) and compile times, f
   (benchmarks/numba_dop853.py; the batch is spread over all cores with ``prange``);
 - gaitcycle's diffrax path (``Integrator()``, diffrax Dopri8), also at rtol 1e-11,
   where it reaches the accuracy the DOP853 codes reach at 1e-10;
-- gaitcycle's lean path (``LeanDOP853()``, hybrid/lean.py).
+- gaitcycle's lean path (``LeanDOP853()``, hybrid/lean.py), batched both as
+  ``vmap(stride)`` and as ``stride_batch`` (1024 lanes, each refilled as its stride ends).
 
 Beside every timing is the accuracy reached: max |x+ - x+_ref| over the stride's end
 state (for batches, over sampled strike lanes), the reference being scipy at rtol 1e-13.
@@ -155,10 +156,13 @@ def bench_walker(W: Walker, args):
         W.fbatch(xs_np[:8], W.fparams, RTOL, ATOL, 20.0, fout[:8], fst[:8])  # compile
         fns = {"floor": lambda: W.fbatch(xs_np, W.fparams, RTOL, ATOL, 20.0, fout, fst)}
         errs_b, comp_b, strikes = {}, {}, {}
-        which = ("diffrax", "lean") if n <= 10_000 or args.full else ("lean",)
+        which = ("diffrax", "lean", "lean refill") if n <= 10_000 or args.full else ("lean", "lean refill")
         for k in which:
-            integ = integs[k]
-            f = jax.jit(jax.vmap(lambda x, p, integ=integ: gc.stride(sys_, x, p, integ), in_axes=(0, None)))
+            integ = integs[k.split()[0]]
+            if k == "lean refill":  # gc.stride_batch: lanes refilled from the queue as strides end
+                f = jax.jit(lambda xs, p, integ=integ: gc.stride_batch(sys_, xs, p, integ))
+            else:
+                f = jax.jit(jax.vmap(lambda x, p, integ=integ: gc.stride(sys_, x, p, integ), in_axes=(0, None)))
             res, comp_b[k] = timed(lambda f=f: f(xs, p))
             st = np.asarray(res.status)
             strikes[k] = float(np.mean(st == 0))
@@ -173,7 +177,7 @@ def bench_walker(W: Walker, args):
         row(name, label, f"numba DOP853 (floor, {os.cpu_count()} cores)", t["floor"] / n, err_fb,
             f"{float(np.mean(fst == 0)) * 100:.0f}% strikes")
         for k in which:
-            row(name, label, f"gaitcycle {k} (vmap)", t[k] / n, errs_b[k],
+            row(name, label, f"gaitcycle {k}" + ("" if "refill" in k else " (vmap)"), t[k] / n, errs_b[k],
                 f"{t[k] / t['floor']:.1f}x floor; compile {comp_b[k]:.1f} s")
 
     # -- Jacobian ------------------------------------------------------------------------

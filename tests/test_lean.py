@@ -147,11 +147,11 @@ def test_root_on_the_interpolant():
 
     for r in (1e-9, 0.3, 0.999999):
         u = lambda th, r=r: (th - r) * (1.0 + 3.0 * th**2) * jnp.exp(th)  # noqa: E731
-        assert abs(float(jax.jit(lambda: _root(u))()) - r) < 1e-15
+        assert abs(float(jax.jit(lambda: _root(u)[0])()) - r) < 1e-15
     steep = lambda th: jnp.tanh(50.0 * (th - 0.7))  # noqa: E731  Newton leaves the bracket: bisection
-    assert abs(float(_root(steep)) - 0.7) < 1e-14
-    assert float(_root(lambda th: th * (1.0 + th))) == 0.0
-    assert float(_root(lambda th: th**2 - 0.25, live=False)) == 0.25  # the secant start, untouched (root 0.5)
+    assert abs(float(_root(steep)[0]) - 0.7) < 1e-14
+    assert float(_root(lambda th: th * (1.0 + th))[0]) == 0.0
+    assert float(_root(lambda th: th**2 - 0.25, live=False)[0]) == 0.25  # the secant start, untouched (root 0.5)
 
 
 @pytest.mark.parametrize("alpha,slope,g,l", [(0.4, 0.08, 9.81, 1.0), (0.6, 0.3, 1.0, 1.0)])

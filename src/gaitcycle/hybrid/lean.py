@@ -81,6 +81,16 @@ _UNROLL_EQNS = 60  # vector fields up to this many jaxpr equations get their 12 
 _sg = lax.stop_gradient
 
 
+def _materialize(tree, token):
+    """tree as one set of buffers: XLA on CPU drops optimization barriers and recomputes a
+    fused producer inside each consumer (a step's y1 and error in a dozen selects), but it
+    does not fuse across a loop; this one never iterates unless token is NaN, and is the identity."""
+    def body(c):  # "+ 0 * token": not provably the identity, so XLA keeps the loop's buffers
+        return ~c[0], jax.tree.map(lambda v: v + 0.0 * token, c[1])
+
+    return lax.while_loop(lambda c: c[0] & (token != token), body, (jnp.asarray(True), tree))[1]
+
+
 def _dense_tableau():
     A = [[0.0] * 16 for _ in range(16)]
     for i, row in _A.items():
@@ -111,20 +121,23 @@ def _interp(x0, F, th):
     return x0 + y
 
 
-def _root(u, live=True):
+def _root(u, live=True, ends=None, through=None):
     """theta in [0, 1] with u(theta) = 0, given u(0) <= 0 < u(1): Newton kept inside the bracket.
 
     Stops after a Newton step below _ROOT_TOL (quadratic convergence: the error left is of
     order its square; 3-4 steps from the secant start) or at _ROOT_ITERS. ``live`` False
     marks a lane with nothing to locate: under vmap, a step on which no lane locates
     costs no iterations (a fixed count would be paid by every lane on every step).
+    ``ends``: (u(0), u(1)) if known. ``through`` is returned as the loop passed it on: its
+    consumers then read one buffer (XLA on CPU would otherwise recompute a fused producer,
+    such as the dense output, inside each of them). Returns (theta, through).
     """
-    u0, u1 = u(0.0), u(1.0)
+    u0, u1 = ends if ends is not None else (u(0.0), u(1.0))
     th0 = jnp.clip(u0 / (u0 - u1), 0.0, 1.0)
     zero = jnp.zeros_like(th0)
 
     def it(c):
-        th, a, b, _, i = c
+        th, a, b, _, i, thr = c
         v, dv = jax.jvp(u, (th,), (jnp.ones_like(th),))
         a = jnp.where(v <= 0, th, a)
         b = jnp.where(v > 0, th, b)
@@ -133,10 +146,12 @@ def _root(u, live=True):
         tn = jnp.where(v == 0, th, jnp.where(ok, tn, 0.5 * (a + b)))
         # a Newton step below _ROOT_TOL leaves an error of order its square: take it and stop
         done = (v == 0) | (ok & (jnp.abs(tn - th) <= _ROOT_TOL)) | (b - a <= 1e-15)
-        return tn, a, b, done, i + 1
+        thr = jax.tree.map(lambda v: v + 0.0 * tn, thr)  # not provably invariant: XLA keeps it a buffer
+        return tn, a, b, done, i + 1, thr
 
-    c = (th0, zero, jnp.ones_like(th0), ~jnp.asarray(live), jnp.asarray(0, jnp.int32))
-    return lax.while_loop(lambda c: ~c[3] & (c[4] < _ROOT_ITERS), it, c)[0]
+    c = (th0, zero, jnp.ones_like(th0), ~jnp.asarray(live), jnp.asarray(0, jnp.int32), through)
+    c = lax.while_loop(lambda c: ~c[3] & (c[4] < _ROOT_ITERS), it, c)
+    return c[0], c[5]
 
 
 def _rms(v):
@@ -314,6 +329,7 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         n5, n3 = jnp.sum(e5 * e5), jnp.sum(e3 * e3)
         den = jnp.sqrt((n5 + 0.01 * n3) * n)
         err = jnp.abs(h) * n5 / jnp.where(den > 0, den, 1.0)
+        y1, err = _materialize((y1, err), err)
         finite = jnp.all(jnp.isfinite(_sg(y1))) & jnp.isfinite(err)
         accept = finite & (err <= 1.0)
         e = jnp.where(finite, jnp.maximum(err, 1e-300), 1.0)
@@ -369,10 +385,14 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
             return jnp.where(use_fall, fall_value(y), v) if fall is not None else v
 
         def u(th):
-            v = value(_interp(xs, Fs, th))
+            return u_at(_interp(xs, Fs, th))
+
+        def u_at(y):
+            v = value(y)
             return jnp.where(use_fall, v, sign_p * v)
 
-        th_r = _root(u, cp | cf)
+        th_r, F = _root(u, cp | cf, (u_at(xs), u_at(_sg(c["x1"]))), F)
+        Fs = [_sg(v) for v in F]
         retry = cf & cp & crossed(phase_value(xs, phase), phase_value(_interp(xs, Fs, th_r), phase), phase)
         fell = cf & ~retry
         event = (cp | cf) & ~retry
