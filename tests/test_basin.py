@@ -61,6 +61,20 @@ def test_simplest_walker_on_the_gait_converges_at_once_and_too_little_energy_fal
     assert low.counts() == {"fell": 16}
 
 
+def test_lean_integrator_basin_matches_diffrax():
+    """The same grid with LeanDOP853 (strides through stride_batch, lanes refilled as they
+    finish) and with diffrax, both at rtol 1e-11: the same labels and fall steps (at the
+    basins' default 1e-8 a point that wanders for five strides may fall one stride apart)."""
+    grid = BasinGrid(("theta", "theta_dot"), (0.16, -0.26), (0.26, -0.16), (6, 6))
+    ref = _simplest(grid, integrator=gc.Integrator(rtol=1e-11, atol=1e-13))
+    lean = _simplest(grid, integrator=gc.LeanDOP853(rtol=1e-11, atol=1e-13))
+    assert 0 < np.sum(ref.labels == FELL) < grid.size  # both outcomes on the grid
+    np.testing.assert_array_equal(lean.labels, ref.labels)
+    np.testing.assert_array_equal(lean.fall_step, ref.fall_step)
+    converged = ref.labels >= 0
+    np.testing.assert_allclose(lean.end_state[converged], ref.end_state[converged], atol=1e-6)
+
+
 def _cli(store, *extra):
     return [
         sys.executable, "-m", "gaitcycle", "basin", "simplest", "--set", f"slope={SLOPE}",

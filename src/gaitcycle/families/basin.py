@@ -63,7 +63,7 @@ import numpy as np
 
 from .._kernels import disk_jit
 from ..hybrid.integrate import Integrator, StrideStatus
-from ..maps.stride import return_map, stride
+from ..maps.stride import return_map, stride_batch
 from ..models.base import Model
 
 __all__ = [
@@ -314,7 +314,7 @@ def _chunk_kernel(system, section, integ, z0, p, targets, target_label, tol, cyc
     B, m = z0.shape
     lift = jax.vmap(lambda z: section.lift(z, p))
     chart = jax.vmap(lambda x: section.chart(x, p))
-    walk = jax.vmap(lambda x: stride(system, x, p, integ))
+    walk = lambda xs: stride_batch(system, xs, p, integ)  # noqa: E731  (lanes refilled as strides end)
 
     # No NaN may enter a max-reduction here: XLA on CPU returns -inf for max(NaN, ...) once the
     # batch is wide enough to vectorise (seen at 72 lanes), so padding is masked, never NaN.
@@ -589,7 +589,8 @@ def _fingerprint(model_name, params, grid, n_steps, tol, integ: Integrator, bloc
 
 
 def _integrator_dict(integ: Integrator) -> dict:
-    return {"solver": type(integ.solver).__name__, "rtol": float(integ.rtol), "atol": float(integ.atol),
+    solver = type(integ).__name__ if hasattr(integ, "flow_to_guard") else type(integ.solver).__name__
+    return {"solver": solver, "rtol": float(integ.rtol), "atol": float(integ.atol),
             "t_max": float(integ.t_max), "max_steps": int(integ.max_steps)}
 
 

@@ -154,6 +154,17 @@ def _root(u, live=True, ends=None, through=None):
     return c[0], c[5]
 
 
+def _sum(v):
+    """Sum over a short state vector as written-out adds: XLA on CPU hands even a 4-element
+    reduction to a library call, which costs more than the step's arithmetic under vmap."""
+    if v.shape[-1] > 32:
+        return jnp.sum(v, axis=-1)
+    out = v[..., 0]
+    for i in range(1, v.shape[-1]):
+        out = out + v[..., i]
+    return out
+
+
 def _rms(v):
     return jnp.sqrt(jnp.mean(v * v))
 
@@ -326,11 +337,11 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         Ks = [_sg(k) for k in K]
         sc = integ.atol + integ.rtol * jnp.maximum(jnp.abs(_sg(x)), jnp.abs(_sg(y1)))
         e5, e3 = _comb(Ks, _E5) / sc, _comb(Ks, _E3) / sc
-        n5, n3 = jnp.sum(e5 * e5), jnp.sum(e3 * e3)
+        n5, n3 = _sum(e5 * e5), _sum(e3 * e3)
         den = jnp.sqrt((n5 + 0.01 * n3) * n)
         err = jnp.abs(h) * n5 / jnp.where(den > 0, den, 1.0)
         y1, err = _materialize((y1, err), err)
-        finite = jnp.all(jnp.isfinite(_sg(y1))) & jnp.isfinite(err)
+        finite = jnp.isfinite(_sum(_sg(y1)) + err)  # a NaN or inf anywhere makes the sum non-finite
         accept = finite & (err <= 1.0)
         e = jnp.where(finite, jnp.maximum(err, 1e-300), 1.0)
         fac_acc = jnp.clip(_SAFETY * e ** (-_EXPO) * c["err_prev"] ** _BETA, _MIN_FACTOR, _MAX_FACTOR)
