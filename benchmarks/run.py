@@ -13,7 +13,8 @@ perturbed guess, a 200-point continuation (simplest walker) and compile times, f
 - gaitcycle's diffrax path (``Integrator()``, diffrax Dopri8), also at rtol 1e-11,
   where it reaches the accuracy the DOP853 codes reach at 1e-10;
 - gaitcycle's lean path (``LeanDOP853()``, hybrid/lean.py), batched both as
-  ``vmap(stride)`` and as ``stride_batch`` (1024 lanes, each refilled as its stride ends).
+  ``vmap(stride)`` and as ``stride_batch`` (1024 lanes, each refilled as its stride ends),
+  on one CPU device and split over all of them (gaitcycle makes one per core).
 
 Beside every timing is the accuracy reached: max |x+ - x+_ref| over the stride's end
 state (for batches, over sampled strike lanes), the reference being scipy at rtol 1e-13.
@@ -156,11 +157,13 @@ def bench_walker(W: Walker, args):
         W.fbatch(xs_np[:8], W.fparams, RTOL, ATOL, 20.0, fout[:8], fst[:8])  # compile
         fns = {"floor": lambda: W.fbatch(xs_np, W.fparams, RTOL, ATOL, 20.0, fout, fst)}
         errs_b, comp_b, strikes = {}, {}, {}
-        which = ("diffrax", "lean", "lean refill") if n <= 10_000 or args.full else ("lean", "lean refill")
+        refill = ("lean refill", f"lean refill, {len(jax.devices('cpu'))} devices")
+        which = ("diffrax", "lean", *refill) if n <= 10_000 or args.full else ("lean", *refill)
         for k in which:
             integ = integs[k.split()[0]]
-            if k == "lean refill":  # gc.stride_batch: lanes refilled from the queue as strides end
-                f = jax.jit(lambda xs, p, integ=integ: gc.stride_batch(sys_, xs, p, integ))
+            if k.startswith("lean refill"):  # gc.stride_batch: lanes refilled from the queue as strides end
+                dev = None if "devices" in k else 1  # None: one shard per CPU device (one per core)
+                f = jax.jit(lambda xs, p, integ=integ, dev=dev: gc.stride_batch(sys_, xs, p, integ, devices=dev))
             else:
                 f = jax.jit(jax.vmap(lambda x, p, integ=integ: gc.stride(sys_, x, p, integ), in_axes=(0, None)))
             res, comp_b[k] = timed(lambda f=f: f(xs, p))

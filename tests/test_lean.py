@@ -122,6 +122,35 @@ def test_refilled_batch_matches_vmap_and_scipy(lanes):
     assert np.all(np.isnan(np.asarray(batch.x_plus)[fell]))
 
 
+@pytest.mark.skipif(len(jax.devices("cpu")) < 2, reason="one CPU device (one core)")
+def test_batch_split_over_cpu_devices_matches_one_device():
+    """devices=None shards the batch over every CPU device (an odd N: padded, then cut)."""
+    rng = np.random.default_rng(2)
+    zs = Z["long"] * (1 + 0.03 * rng.standard_normal((37, 2)))
+    xs = jax.vmap(lambda z: M.section.lift(z, P))(jnp.asarray(zs))
+    one = jax.jit(lambda xs: gc.stride_batch(M.system, xs, P, LEAN, lanes=8))(xs)
+    split = jax.jit(lambda xs: gc.stride_batch(M.system, xs, P, LEAN, lanes=8, devices=None))(xs)
+    assert split.x_plus.shape == (37, 4)
+    np.testing.assert_array_equal(split.status, one.status)
+    np.testing.assert_allclose(split.x_plus, one.x_plus, rtol=0, atol=1e-10)  # NaN where both fell
+    np.testing.assert_allclose(split.time, one.time, rtol=0, atol=1e-10)
+    with pytest.raises(ValueError, match="devices"):
+        gc.stride_batch(M.system, xs, P, LEAN, devices=0)
+    with pytest.raises(ValueError, match="devices"):
+        gc.stride_batch(M.system, xs, P, LEAN, devices=len(jax.devices("cpu")) + 1)
+
+
+def test_one_cpu_device_on_request():
+    """GAITCYCLE_CPU_DEVICES=1 keeps JAX's single CPU device (and float64 stays on)."""
+    import subprocess
+    import sys
+
+    code = "import gaitcycle, jax; print(len(jax.devices('cpu')), jax.config.jax_enable_x64)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**__import__("os").environ, "GAITCYCLE_CPU_DEVICES": "1"})
+    assert out.stdout.split() == ["1", "True"]
+
+
 def test_refilled_batch_compass_and_diffrax_fallback():
     """The compass gait through the refilled batch against scipy; a diffrax integrator
     (no flow_to_guard_batch) falls back to vmap with the same contract."""

@@ -1,8 +1,11 @@
-"""Process-wide JAX settings: float64 and the persistent compilation cache.
+"""Process-wide JAX settings: float64, CPU devices and the persistent compilation cache.
 
 Imported first by ``gaitcycle/__init__.py``. The cache directory is
 ``$GAITCYCLE_CACHE`` or ``~/.cache/gaitcycle/jax``; set ``GAITCYCLE_CACHE=off``
-to disable it.
+to disable it. The host is split into one JAX CPU device per core (``$GAITCYCLE_CPU_DEVICES``
+to choose the number), so that ``stride_batch(..., devices=None)`` can run a batch on all
+cores; everything else runs on the first device as before. If JAX was already in use
+when gaitcycle was imported, its devices are left as they are.
 """
 
 import os
@@ -15,6 +18,21 @@ os.environ.setdefault("EQX_ON_ERROR", "nan")
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+
+
+def _split_host() -> None:
+    try:
+        n = int(os.environ.get("GAITCYCLE_CPU_DEVICES", os.cpu_count() or 1))
+    except ValueError:
+        n = 1
+    if n > 1 and jax.config.jax_num_cpu_devices == -1 and "host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+        try:
+            jax.config.update("jax_num_cpu_devices", n)
+        except RuntimeError:  # JAX already ran something: keep its devices
+            pass
+
+
+_split_host()
 
 
 def cache_dir() -> Path | None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..hybrid.integrate import Integrator, StrideStatus, flow_to_guard
 from ..hybrid.system import HybridSystem
@@ -42,16 +43,44 @@ def stride(system: HybridSystem, x, p, integrator: Integrator | None = None) -> 
     return Stride(x_plus, x_minus, t, status)
 
 
-def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024) -> Stride:
+def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024, devices: int | None = 1) -> Stride:
     """P over a batch xs (N, n): a Stride of (N, ...) arrays, values only.
 
     With an integrator that has ``flow_to_guard_batch`` (``LeanDOP853``), ``lanes`` strides
     run at a time and a lane takes the next queued state as soon as its stride ends, so
-    that a few long strides (falls, slow gaits) do not hold the whole batch; otherwise,
-    and for ``jacfwd``, this is ``vmap(stride)``.
+    that a few long strides (falls, slow gaits) do not hold the whole batch; otherwise
+    this is ``vmap(stride)``. ``devices``: split the batch over that many JAX CPU devices
+    (None: all of them; gaitcycle makes one per core, ``_config``), each on its own thread.
     """
     integ = integrator or Integrator()
     xs = jnp.asarray(xs, dtype=float)
+    if xs.ndim != 2:
+        raise ValueError(f"stride_batch: states must have shape (N, n), got {xs.shape}")
+    avail = jax.devices("cpu")
+    k = len(avail) if devices is None else devices
+    if not (isinstance(k, int) and 1 <= k <= len(avail)):
+        raise ValueError(f"stride_batch: devices must be None or an int in 1..{len(avail)} (the CPU devices), got {devices!r}")
+    k = min(k, xs.shape[0])
+    if k == 1:
+        return _stride_batch(system, xs, p, integ, lanes)
+    from jax.sharding import Mesh, PartitionSpec
+
+    N = xs.shape[0]
+    pad = -N % k  # equal shards: repeat the last state, drop its copies after
+    xp = jnp.concatenate([xs, jnp.repeat(xs[-1:], pad, axis=0)]) if pad else xs
+    mesh = Mesh(np.array(avail[:k]), ("batch",))
+    run = jax.shard_map(
+        lambda x, q: _stride_batch(system, x, q, integ, lanes),
+        mesh=mesh,
+        in_specs=(PartitionSpec("batch"), PartitionSpec()),
+        out_specs=PartitionSpec("batch"),
+        check_vma=False,
+    )
+    out = run(xp, p)
+    return jax.tree.map(lambda a: a[:N], out) if pad else out
+
+
+def _stride_batch(system, xs, p, integ, lanes):
     if not hasattr(integ, "flow_to_guard_batch"):
         return jax.vmap(lambda x: stride(system, x, p, integ))(xs)
     t, x_minus, status = integ.flow_to_guard_batch(system, xs, p, lanes)
