@@ -216,7 +216,7 @@ def bench_walker(W: Walker, args):
 def bench_continuation(args):
     from gaitcycle.families import ContinuationOptions, GaitProblem, PseudoArclength, continuation
 
-    opts = ContinuationOptions(p_min=1e-4, p_max=0.0185, ds=2e-4, ds_max=2e-4, max_points=200)
+    opts = ContinuationOptions(p_min=1e-4, p_max=0.0185, ds=1.5e-4, ds_max=1.5e-4, max_points=200)
     for k, integ in (("diffrax", gc.Integrator()), ("lean", LeanDOP853())):
         prob = GaitProblem(gc.models.simplest, "slope", params={"slope": 0.009}, integrator=integ)
         br, c = timed(lambda prob=prob: continuation(prob, PseudoArclength(), opts))
@@ -243,11 +243,12 @@ def main():
     ap.add_argument("--quick", action="store_true", help="batch 1e4 only, no continuation")
     ap.add_argument("--full", action="store_true", help="also the diffrax path on 1e5 states (slow)")
     ap.add_argument("--cli", action="store_true", help="also a cold and a warm CLI call")
-    ap.add_argument("--walkers", default="simplest,compass")
+    ap.add_argument("--walkers", default="simplest,compass", help="comma-separated; 'none' for only the continuation/CLI rows")
     args = ap.parse_args()
     t0 = time.perf_counter()
     for name in args.walkers.split(","):
-        bench_walker(Walker(name), args)
+        if name != "none":
+            bench_walker(Walker(name), args)
     if not args.quick:
         bench_continuation(args)
     if args.cli:
