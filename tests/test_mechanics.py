@@ -226,3 +226,21 @@ def test_walker_docstring_example_runs():
     import gaitcycle.mechanics.walker as mod
 
     assert doctest.testmod(mod).failed == 0
+
+
+@pytest.mark.parametrize("name", ["compass", "torso3"])
+def test_point_mass_inertia_terms_equal_the_lagrangian_derivatives(name):
+    """PointKinetic.inertia_terms (Σ m JᵀJ and Σ m Jᵀ r''[q̇, q̇], forward mode only), which the
+    flow uses, against M = ∂²T/∂q̇² and c = (∂²T/∂q̇∂q) q̇ − ∂T/∂q differentiated from T, for the
+    free walker and the pinned stance (torso3 with rigid-body inertias)."""
+    mod = importlib.import_module(f"gaitcycle.models.{name}")
+    p = mod.model.make_params()
+    rng = np.random.default_rng(7)
+    for lag in (mod.walker.free, mod.walker.stance):
+        assert callable(lag.kinetic.inertia_terms)
+        for _ in range(5):
+            q = jnp.asarray(rng.uniform(-1.0, 1.0, lag.n))
+            qd = jnp.asarray(rng.uniform(-2.0, 2.0, lag.n))
+            M, c = lag.kinetic.inertia_terms(q, qd, p)
+            np.testing.assert_allclose(M, lag.mass_matrix(q, p), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(c, lag.coriolis(q, qd, p), rtol=1e-12, atol=1e-12)

@@ -90,13 +90,18 @@ class Lagrangian:
         return jax.grad(self.potential, argnums=0)(q, p)
 
     def accelerations(self, q, qdot, p, u=None):
-        """q̈ solving M q̈ = B u − c − G."""
-        rhs = -self.coriolis(q, qdot, p) - self.gravity(q, p)
+        """q̈ solving M q̈ = B u − c − G (M and c from ``PointKinetic.inertia_terms`` when T is
+        a sum over points and bodies: the same matrices by forward mode only, ~10x cheaper)."""
+        if callable(getattr(self.kinetic, "inertia_terms", None)):
+            M, c = self.kinetic.inertia_terms(q, qdot, p)
+        else:
+            M, c = self.mass_matrix(q, p), self.coriolis(q, qdot, p)
+        rhs = -c - self.gravity(q, p)
         if u is not None:
             if self.input_matrix is None:
                 raise ValueError("an input u was given but the Lagrangian has no input_matrix B(q, p)")
             rhs = rhs + self.input_matrix(q, p) @ u
-        return spd_solve(self.mass_matrix(q, p), rhs)
+        return spd_solve(M, rhs)
 
     def energy(self, q, qdot, p):
         """Total energy T + V."""
@@ -154,6 +159,33 @@ class PointKinetic:
     masses: Callable
     angles: Callable | None = None
     inertias: Callable | None = None
+
+    def inertia_terms(self, q, qdot, p):
+        """(M, c) without differentiating T: with rᵢ(q) and its Jacobian Jᵢ, Lagrange's identity
+        d/dt ∂T/∂q̇ − ∂T/∂q = Σ mᵢ Jᵢᵀ r̈ᵢ and r̈ᵢ = Jᵢ q̈ + (∂²rᵢ/∂q²)[q̇, q̇] give
+
+            M = Σ mᵢ JᵢᵀJᵢ + Σ Iⱼ aⱼaⱼᵀ,   c = Σ mᵢ Jᵢᵀ (∂²rᵢ/∂q²)[q̇, q̇] + Σ Iⱼ aⱼ (∂²θⱼ/∂q²)[q̇, q̇],
+
+        aⱼ = ∂θⱼ/∂q, all by forward mode (jacfwd and a jvp of a jvp)."""
+
+        def terms(fn, weights):
+            J = jax.jacfwd(fn)(q)
+            acc = jax.jvp(lambda q_: jax.jvp(fn, (q_,), (qdot,))[1], (q,), (qdot,))[1]
+            J2, a2 = J.reshape(-1, q.shape[0]), acc.reshape(-1)
+            w = jnp.broadcast_to(weights[:, None], J.shape[:-1]).reshape(-1) if J.ndim == 3 else weights
+            # written-out sums over the few rows: XLA on CPU sends even a tiny matmul to a library call
+            M = c = 0.0
+            for r in range(J2.shape[0]):
+                wJ = w[r] * J2[r]
+                M = M + wJ[:, None] * J2[r][None, :]
+                c = c + wJ * a2[r]
+            return M, c
+
+        M, c = terms(lambda q_: self.positions(q_, p), self.masses(p))
+        if self.angles is not None:
+            Ma, ca = terms(lambda q_: self.angles(q_, p), self.inertias(p))
+            M, c = M + Ma, c + ca
+        return M, c
 
     def __call__(self, q, qdot, p):
         _, v = jax.jvp(lambda q_: self.positions(q_, p), (q,), (qdot,))

@@ -225,6 +225,18 @@ class _PinnedKinetic:
     def __call__(self, q, qdot, p):
         return self.kinetic(_extend(q), _extend(qdot), p)
 
+    def __getattr__(self, name):
+        # inertia_terms exactly when the wrapped kinetic energy has them (PointKinetic)
+        if name == "inertia_terms" and callable(getattr(self.kinetic, "inertia_terms", None)):
+            return self._pinned_inertia_terms
+        raise AttributeError(name)
+
+    def _pinned_inertia_terms(self, q, qdot, p):
+        """The free walker's (M, c) with the stance foot's two coordinates held at zero."""
+        n = q.shape[0]
+        M, c = self.kinetic.inertia_terms(_extend(q), _extend(qdot), p)
+        return M[:n, :n], c[:n]
+
 
 @dataclass(frozen=True)
 class _PinnedPotential:
