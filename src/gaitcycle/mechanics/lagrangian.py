@@ -10,7 +10,9 @@ and a potential V(q, p), the equations of motion are
     G(q)    = ∂V/∂q                          gravity vector,
 
 the first two from d/dt ∂T/∂q̇ = (∂²T/∂q̇ ∂q) q̇ + M q̈. Nothing here is specific to a
-walker; ``point_masses`` writes T and V for a chain of point masses and rigid bodies.
+walker; ``point_masses`` writes T and V for a chain of point masses and rigid bodies, and
+for those T the flow takes M and c from the positions' Jacobians by forward mode only
+(``PointKinetic.inertia_terms``: the same matrices, tested against the ones above).
 """
 
 from __future__ import annotations
