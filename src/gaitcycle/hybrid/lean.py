@@ -28,6 +28,9 @@ Hairer's ``dop853.f``, as in scipy):
   X(theta), using the slots of the ordinary stages (so under vmap no lane pays for them on
   ordinary steps), and locates theta* by safeguarded Newton on s(X(theta)) -- a polynomial,
   no vector-field evaluations. The step is truncated at theta*; the next phase starts there.
+- **Batches.** ``flow_to_guard_batch`` (``gc.stride_batch``) runs a fixed number of lanes
+  and starts the next queued state in a lane as soon as its stride ends, so that the loop
+  runs about N mean(steps) / lanes iterations, not max(steps) for all N as under vmap.
 - **Derivative of the event time.** theta* carries the implicit-function tangent
   d theta* = -(s_x . dX + s_p . dp) / (s_x . X'(theta*)), i.e. dt* = -(h_x . dx)/(h_x . f) on the
   interpolant; the state at the event carries dX + X' d theta*.
