@@ -16,6 +16,9 @@ perturbed guess, a 200-point continuation (simplest walker) and compile times, f
   ``vmap(stride)`` and as ``stride_batch`` (1024 lanes, each refilled as its stride ends),
   on one CPU device and split over all of them (gaitcycle makes one per core).
 
+Where JAX sees a GPU (its CUDA build), the batched lean path also runs there on 1e5 and
+1e6 states, reported as strides per minute beside the same batch on all CPU devices.
+
 Beside every timing is the accuracy reached: max |x+ - x+_ref| over the stride's end
 state (for batches, over sampled strike lanes), the reference being scipy at rtol 1e-13.
 The implementations are timed round-robin in one process (medians of the repeats), so
@@ -230,6 +233,40 @@ def bench_continuation(args):
             f"first call {c:.1f} s")
 
 
+def bench_gpu(args):
+    """Strides per minute on a GPU (JAX's CUDA build), beside the same batch on the CPU."""
+    try:
+        gpus = [d for d in jax.devices() if d.platform != "cpu"]
+    except RuntimeError:
+        gpus = []
+    if not gpus:
+        row("simplest", "GPU batched", "-", "-", "", f"no GPU in this JAX ({jax.default_backend()} backend)")
+        return
+    W = Walker("simplest")
+    sys_, gpu = W.model.system, gpus[0]
+    p_gpu = jax.device_put(W.p, gpu)
+    for n in (100_000, 1_000_000):
+        xs = W.states(n)
+        xs_gpu = jax.device_put(xs, gpu)
+        cases = {
+            "lean (vmap)": jax.jit(jax.vmap(lambda x, p: gc.stride(sys_, x, p, LeanDOP853()), in_axes=(0, None))),
+            "lean refill": jax.jit(lambda xs, p: gc.stride_batch(sys_, xs, p, LeanDOP853(), lanes=min(n, 1 << 16))),
+        }
+        for k, f in cases.items():
+            res, comp = timed(lambda f=f: f(xs_gpu, p_gpu))
+            st = np.asarray(res.status)
+            sample = np.flatnonzero(st == 0)[:: max(1, int(np.sum(st == 0)) // 6)][:6]
+            err = max(float(np.max(np.abs(np.asarray(res.x_plus[i]) - W.ref(np.asarray(xs[i]))))) for i in sample)
+            t = round_robin({k: lambda f=f: jax.block_until_ready(f(xs_gpu, p_gpu).x_plus)}, max(2, args.repeats // 2))[k]
+            row("simplest", f"GPU batched 1e{int(round(math.log10(n)))}", f"gaitcycle {k}, {gpu.device_kind}", t / n, err,
+                f"{60 * n / t:.2e} strides/min; compile {comp:.1f} s")
+        cpu = jax.jit(lambda xs, p: gc.stride_batch(sys_, xs, p, LeanDOP853(), devices=None).x_plus)
+        cpu(xs, W.p).block_until_ready()
+        t = round_robin({"cpu": lambda: cpu(xs, W.p).block_until_ready()}, 2)["cpu"]
+        row("simplest", f"GPU batched 1e{int(round(math.log10(n)))}", "gaitcycle lean refill, all CPU devices", t / n, "",
+            f"{60 * n / t:.2e} strides/min (the CPU beside it)")
+
+
 def bench_cli():
     from bench_stride import cli_call_times  # benchmarks/ is on sys.path when run as a script
 
@@ -251,6 +288,7 @@ def main():
             bench_walker(Walker(name), args)
     if not args.quick:
         bench_continuation(args)
+    bench_gpu(args)
     if args.cli:
         bench_cli()
     load = os.getloadavg()
