@@ -84,16 +84,6 @@ _UNROLL_EQNS = 60  # vector fields up to this many jaxpr equations get their 12 
 _sg = lax.stop_gradient
 
 
-def _materialize(tree, token):
-    """tree as one set of buffers: XLA on CPU drops optimization barriers and recomputes a
-    fused producer inside each consumer (a step's y1 and error in a dozen selects), but it
-    does not fuse across a loop; this one never iterates unless token is NaN, and is the identity."""
-    def body(c):  # "+ 0 * token": not provably the identity, so XLA keeps the loop's buffers
-        return ~c[0], jax.tree.map(lambda v: v + 0.0 * token, c[1])
-
-    return lax.while_loop(lambda c: c[0] & (token != token), body, (jnp.asarray(True), tree))[1]
-
-
 def _dense_tableau():
     A = [[0.0] * 16 for _ in range(16)]
     for i, row in _A.items():
@@ -343,7 +333,6 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         n5, n3 = _sum(e5 * e5), _sum(e3 * e3)
         den = jnp.sqrt((n5 + 0.01 * n3) * n)
         err = jnp.abs(h) * n5 / jnp.where(den > 0, den, 1.0)
-        y1, err = _materialize((y1, err), err)
         finite = jnp.isfinite(_sum(_sg(y1)) + err)  # a NaN or inf anywhere makes the sum non-finite
         accept = finite & (err <= 1.0)
         e = jnp.where(finite, jnp.maximum(err, 1e-300), 1.0)
