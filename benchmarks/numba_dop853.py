@@ -25,6 +25,16 @@ D = np.ascontiguousarray(_c.D)
 STRIKE, FELL, NO_STRIKE, SOLVER_FAILED = 0, 1, 2, 3
 
 
+@nb.njit
+def stage_input(x, h, K, s, out):
+    """out = x + h sum_{j<s} A[s, j] K[j]: the input of stage s (or of dense stage s >= 13)."""
+    for i in range(x.shape[0]):
+        acc = 0.0
+        for j in range(s):
+            acc += A[s, j] * K[j, i]
+        out[i] = x[i] + h * acc
+
+
 def make_stride(rhs, surface, fall, directions, max_steps=4096):
     """``rhs(x, prm, out)``, ``surface(phase, x, prm) -> float``, ``fall(x, prm) -> float``."""
     dirs = np.asarray(directions, dtype=np.float64)
@@ -104,11 +114,7 @@ def make_stride(rhs, surface, fall, directions, max_steps=4096):
         for _ in range(max_steps):
             rhs(x, prm, K[0])
             for s in range(1, 12):
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += A[s, j] * K[j, i]
-                    y[i] = x[i] + h * acc
+                stage_input(x, h, K, s, y)
                 rhs(y, prm, K[s])
             n5 = n3 = 0.0
             ok = True
@@ -146,11 +152,7 @@ def make_stride(rhs, surface, fall, directions, max_steps=4096):
             if cp or cf:
                 rhs(y1, prm, K[12])
                 for s in range(13, 16):
-                    for i in range(n):
-                        acc = 0.0
-                        for j in range(s):
-                            acc += A[s, j] * K[j, i]
-                        y[i] = x[i] + h * acc
+                    stage_input(x, h, K, s, y)
                     rhs(y, prm, K[s])
                 for i in range(n):
                     dl = y1[i] - x[i]

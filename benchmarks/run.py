@@ -122,6 +122,12 @@ class Walker:
         rng = np.random.default_rng(seed)
         return self.lift(jnp.asarray(self.z * (1 + spread * rng.standard_normal((n, self.z.size)))), self.p)
 
+    def batch_error(self, xs, res):
+        """max |x+ - x+_ref| over six strike lanes spread through a batch result."""
+        st = np.asarray(res.status)
+        sample = np.flatnonzero(st == 0)[:: max(1, int(np.sum(st == 0)) // 6)][:6]
+        return max(float(np.max(np.abs(np.asarray(res.x_plus[i]) - self.ref(xs[i])))) for i in sample)
+
     def reset_floor(self, out):
         """x+ from the floor's pre-impact state (the model's own reset, outside the timing)."""
         return np.asarray(self.model.system.reset(jnp.asarray(out[1:]), self.p))
@@ -170,10 +176,8 @@ def bench_walker(W: Walker, args):
             else:
                 f = jax.jit(jax.vmap(lambda x, p, integ=integ: gc.stride(sys_, x, p, integ), in_axes=(0, None)))
             res, comp_b[k] = timed(lambda f=f: f(xs, p))
-            st = np.asarray(res.status)
-            strikes[k] = float(np.mean(st == 0))
-            sample = np.flatnonzero(st == 0)[:: max(1, int(np.sum(st == 0)) // 6)][:6]
-            errs_b[k] = max(float(np.max(np.abs(np.asarray(res.x_plus[i]) - W.ref(xs_np[i])))) for i in sample)
+            strikes[k] = float(np.mean(np.asarray(res.status) == 0))
+            errs_b[k] = W.batch_error(xs_np, res)
             fns[k] = lambda f=f: jax.block_until_ready(f(xs, p).x_plus)
         fns["floor"]()
         sample = np.flatnonzero(fst == 0)[:6]
@@ -254,9 +258,7 @@ def bench_gpu(args):
         }
         for k, f in cases.items():
             res, comp = timed(lambda f=f: f(xs_gpu, p_gpu))
-            st = np.asarray(res.status)
-            sample = np.flatnonzero(st == 0)[:: max(1, int(np.sum(st == 0)) // 6)][:6]
-            err = max(float(np.max(np.abs(np.asarray(res.x_plus[i]) - W.ref(np.asarray(xs[i]))))) for i in sample)
+            err = W.batch_error(np.asarray(xs), res)
             t = round_robin({k: lambda f=f: jax.block_until_ready(f(xs_gpu, p_gpu).x_plus)}, max(2, args.repeats // 2))[k]
             row("simplest", f"GPU batched 1e{int(round(math.log10(n)))}", f"gaitcycle {k}, {gpu.device_kind}", t / n, err,
                 f"{60 * n / t:.2e} strides/min; compile {comp:.1f} s")
