@@ -24,7 +24,6 @@ import shutil
 import tempfile
 import time
 
-import numpy as np
 
 import gaitcycle as gc
 from gaitcycle.families.basin import BasinGrid, compute_basin

@@ -9,12 +9,16 @@ forward-mode autodiff (``diffrax.ForwardMode``) through the steps and the root f
 from __future__ import annotations
 
 import enum
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from .system import UP, HybridSystem
+
+if TYPE_CHECKING:  # for the annotation only: diffrax is imported where a solve is traced
+    import diffrax
 
 __all__ = ["Integrator", "StrideStatus", "flow_to_guard"]
 
