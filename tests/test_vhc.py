@@ -78,6 +78,63 @@ def test_search_returns_the_stable_cycle_29_and_the_unstable_one(cycles, stable,
         assert abs(c.trivial_multipliers[0]) < 1e-10
 
 
+def test_legs_together_root_of_28_is_refused(model, p):
+    """(28) holds trivially where a = c (legs together, no step, T = 0): at a = -psi, e = a.
+
+    Newton started exactly there converges at once; the result must be refused, with the reason,
+    never returned as a cycle. (On one machine a seed of the scan reached this root by rounding;
+    one ulp off the seed, Newton did not converge: the check, not luck, must decide.)"""
+    b = -1.0299681287941926
+    assert V.newton(model, (-PSI, b), 0, params=p) is None
+    with pytest.raises(gc.errors.RefusedResult, match="degenerate step"):
+        V.newton(model, (-PSI, b), 0, params=p, throw=True)
+
+
+def test_search_refuses_and_reports_degenerate_candidates(model, p):
+    refused = []
+    found = V.search(model, p, refused=refused)
+    assert [c.d_root for c in found] == [0, 1]
+    for c in found:
+        assert c.defect() == "" and abs(c.theta_span) > 0.4 and c.period > 0.5
+    assert all(r["reason"] for r in refused)
+
+
+def test_cycle_defect_checks_its_own_definition(stable):
+    from dataclasses import replace
+
+    assert stable.defect() == ""
+    assert "degenerate" in replace(stable, theta_span=0.0).defect()
+    assert "not positive" in replace(stable, period=0.0).defect()
+    assert "does not return" in replace(stable, stride_residual=math.inf).defect()
+    assert "not finite" in replace(stable, state=np.array([np.nan, 0, 0, 0])).defect()
+    assert "takes" in replace(stable, stride_period=stable.period + 1e-3).defect()
+
+
+def test_hzd_invariance_refuses_a_degenerate_cycle(model, stable):
+    from dataclasses import replace
+
+    with pytest.raises(gc.errors.RefusedResult, match="degenerate"):
+        H.distance_curve(model, replace(stable, theta_span=0.0))
+
+
+def test_local_minima_mask_non_finite_cells():
+    v = np.array([[np.nan, 3.0, 2.0], [np.nan, 1.0, 2.5], [np.inf, 4.0, 0.5]])
+    assert sorted(map(tuple, V._local_minima(v).tolist())) == [(2, 2)]
+    v[2, 2] = np.nan  # (1, 1) now has only finite neighbours >= 1 (and non-finite ones, ignored)
+    assert sorted(map(tuple, V._local_minima(v).tolist())) == [(1, 1)]
+    assert V._local_minima(np.full((3, 3), np.nan)).size == 0
+
+
+def test_stability_boundary_march_errors_say_where_and_why(model, stable):
+    # towards level ground the passive family ends: the march says from where, to where, and Newton's reason
+    with pytest.raises(gc.errors.ComputationError, match=r"lost on the way from slope = .* no solution at slope = .*"
+                                                          r"last reason: Newton on \(28\)"):
+        V.stability_boundary(model, stable, math.radians(-5.0), math.radians(-4.0))
+    # at 40 deg the reduced equations still have a solution, but it is no gait of the model: refused
+    with pytest.raises(gc.errors.RefusedResult, match="fails the full stride map"):
+        V.stability_boundary(model, stable, math.radians(40.0), math.radians(41.0))
+
+
 def test_unstable_cycle_agrees_with_full_shooting(model, unstable):
     g = gc.find_gait(model, gait="unstable", params={"slope": PSI})
     np.testing.assert_allclose(unstable.state, g.state, atol=3e-9)
@@ -208,7 +265,8 @@ def test_cli_vhc_json(stable):
     r = runner.invoke(app, ["vhc", "compass", "--set", "slope=2.87deg", "--json"])
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)
-    assert len(out["cycles"]) == 2
+    assert len(out["cycles"]) == 2  # exactly the stable and the unstable cycle
+    assert all(abs(c["theta_span"]) > 0.4 and c["period"] > 0.5 for c in out["cycles"])
     for c in out["cycles"]:
         for key in ("state", "period", "stable", "multipliers", "d_root"):
             assert key in c

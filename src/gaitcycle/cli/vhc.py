@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from typing import Annotated, Optional
 
 import typer
@@ -44,13 +45,18 @@ def vhc_cmd(
     from ..theory.vhc_search import search
 
     m, p = _prepare(model, set_)
-    cycles = search(m, p)
+    refused: list = []
+    cycles = search(m, p, refused=refused)
+    for r in refused:
+        print(f"note: refused a candidate from seed (a, b) = ({r['seed'][0]:.6g}, {r['seed'][1]:.6g}) on root "
+              f"{r['d_root']}: {r['reason']}", file=sys.stderr)
     if not cycles:
         raise CliError("the reduced search found no cycle at these parameters",
                        "try another slope; passive gaits of the compass exist for slopes up to about 5 deg")
     if json:
         emit_json({"model": m.name, "params": {k: float(v) for k, v in p.items()},
-                   "state_names": list(m.state_names), "cycles": [c.to_dict() for c in cycles]})
+                   "state_names": list(m.state_names), "cycles": [c.to_dict() for c in cycles],
+                   "refused": refused})
         return
     print(f"{m.title}: {len(cycles)} cycle(s) of the reduced search, slope {math.degrees(float(p['slope'])):.6g} deg")
     for c in cycles:

@@ -31,6 +31,7 @@ import numpy as np
 from .._kernels import disk_jit
 from ..hybrid.integrate import Integrator
 from ..models.base import Model
+from ..errors import RefusedResult
 from .vhc_search import CONFIRM, Cycle, _params
 
 __all__ = ["Invariance", "distance_curve", "gamma_minus", "gamma_plus", "lemma2", "line_distance"]
@@ -120,7 +121,13 @@ def distance_curve(model: Model, cycle: Cycle, offsets=None, *, integrator: Inte
     """Run the Fig. 5 experiment: from γ₊ at q̇1 = b + δ to the next strike; distance from γ₋ per δ.
 
     The default offsets span ±20 % of |b| and include 0 and a geometric run down to 1e-6.
+    Refused (``RefusedResult``) for a cycle that fails its own checks (``Cycle.defect``),
+    and when fewer than two starts near the cycle reach the next strike (no order to fit).
     """
+    why = cycle.defect()
+    if why:
+        raise RefusedResult(f"the invariance test needs a cycle of the model, and this one is not: {why}",
+                            "take a cycle from the reduced search (`gaitcycle vhc`) that passed its checks")
     p = _params(model, cycle.params)
     b = cycle.state[2]
     if offsets is None:
@@ -140,5 +147,7 @@ def distance_curve(model: Model, cycle: Cycle, offsets=None, *, integrator: Inte
         order = float(np.polyfit(lo, dl, 1)[0])
         slope = float(np.median(dist[nz] / np.abs(offsets[nz])))
     else:
-        order = slope = math.nan
+        raise RefusedResult(
+            f"only {int(np.count_nonzero(nz))} of the starts within 1e-4 |b| of the cycle reached the next strike; "
+            "the distance's order at the cycle cannot be fitted", "check the cycle with `gaitcycle vhc`")
     return Invariance(offsets, dist, xm, t, st, slope, order, lemma2(model, cycle))

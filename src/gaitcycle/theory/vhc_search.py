@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import diffrax
@@ -52,6 +52,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._kernels import disk_jit
+from ..errors import ComputationError, RefusedResult
 from ..hybrid.integrate import Integrator
 from ..mechanics.walker import Reset, Walker
 from ..models.base import Model
@@ -79,6 +80,8 @@ __all__ = [
 REDUCED = Integrator(rtol=1e-12, atol=1e-13, max_steps=2048)  # (26) has no events: a fixed θ interval
 SCAN = Integrator(solver=diffrax.Tsit5(), rtol=1e-6, atol=1e-8, max_steps=256)  # rough values to seed Newton
 CONFIRM = Integrator(rtol=1e-12, atol=1e-13, max_steps=8192)  # the full stride map, to check a cycle
+SPAN_MIN = 1e-6  # |c − a| below this (rad) is the legs-together root of (28), not a step
+STRIDE_TOL = 1e-8  # a confirmed cycle: |P(x) − x| and |T_full − T| within this, relative to 1 + |x|, 1 + T
 
 
 @dataclass(frozen=True)
@@ -346,6 +349,38 @@ class Cycle:
     stride_residual: float = math.nan
     stride_period: float = math.nan
     seconds: float = math.nan  #: wall time of the compiled Newton solve (not the Case check or the stride map)
+    theta_span: float = math.nan  #: c − a, the stance angle swept in one step (0: legs together, no step)
+
+    def defect(self) -> str:
+        """Why this cycle fails its own definition, or ``""`` if it passes every check.
+
+        A cycle of (28) must be a step: finite state, θ sweeping a nonzero angle c − a
+        (a = c is the legs-together root, where (28) holds trivially), a positive finite
+        step time T (e), and |R| of (28) at Newton's tolerance. Once confirmed, the full
+        stride map must strike (status 0), return to the state (|P(x) − x| ≤ 1e-8·(1 + |x|)),
+        in the same time (to 1e-8·(1 + T)), with finite multipliers.
+        """
+        x = np.asarray(self.state, dtype=float)
+        if not np.all(np.isfinite(x)):
+            return f"the state {x.tolist()} is not finite"
+        if not (np.isfinite(self.theta_span) and abs(self.theta_span) > SPAN_MIN):
+            return (f"degenerate step: theta sweeps {self.theta_span:.3g} rad from impact to impact (legs together at "
+                    f"q1 = {x[0]:.6g}); (28) holds trivially there")
+        if not (np.isfinite(self.period) and self.period > 0.0):
+            return f"the step time T = {self.period:.6g} is not positive"
+        if not (np.isfinite(self.residual_28) and self.residual_28 <= 1e-9):
+            return f"|R| of (28) = {self.residual_28:.3g} is above 1e-9"
+        if math.isnan(self.stride_residual):
+            return ""  # not confirmed yet
+        scale = 1.0 + float(np.max(np.abs(x)))
+        if not (np.isfinite(self.stride_residual) and self.stride_residual <= STRIDE_TOL * scale):
+            return (f"the full stride map does not return to the state: |P(x) - x| = {self.stride_residual:.3g} "
+                    f"(allowed {STRIDE_TOL * scale:.1e}; inf: no strike)")
+        if not abs(self.stride_period - self.period) <= STRIDE_TOL * (1.0 + self.period):
+            return f"the full stride takes {self.stride_period:.10g}, the reduced cycle {self.period:.10g}"
+        if not (np.all(np.isfinite(self.multipliers)) and np.all(np.isfinite(self.trivial_multipliers))):
+            return "its multipliers are not finite"
+        return ""
 
     @property
     def stable(self) -> bool:
@@ -372,6 +407,7 @@ class Cycle:
             "min_abs_D": float(self.min_abs_D),
             "D_sign_changes": int(self.D_sign_changes),
             "iterations": int(self.iterations),
+            "theta_span": float(self.theta_span),
         }
 
 
@@ -384,8 +420,13 @@ def _params(model: Model, params) -> dict:
 
 
 def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, integrator: Integrator = REDUCED,
-           tol: float = 1e-12, max_iter: int = 40) -> Cycle | None:
-    """Solve (28) = 0 for (a, b) on root ``d_root`` of (22) from ``guess`` = (a, b); None if it fails."""
+           tol: float = 1e-12, max_iter: int = 40, throw: bool = False) -> Cycle | None:
+    """Solve (28) = 0 for (a, b) on root ``d_root`` of (22) from ``guess`` = (a, b).
+
+    A converged solution is kept only if it passes ``Cycle.defect`` (a real step, T > 0).
+    Otherwise: ``None``, or with ``throw=True`` a ``ComputationError`` (no convergence)
+    or ``RefusedResult`` (converged to something that is not a cycle), with the reason.
+    """
     prob = VHCProblem.of(model)
     if d_root not in (0, 1):
         raise ValueError(f"d_root must be 0 (larger |d|) or 1, got {d_root!r}")
@@ -398,18 +439,28 @@ def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, i
                                         (jnp.asarray(g), jnp.asarray(d_root, dtype=jnp.int32), p))
     seconds = time.perf_counter() - t0 if bool(done) else math.nan
     if not bool(done):
+        if throw:
+            raise ComputationError(
+                f"Newton on (28) from (a, b) = ({g[0]:.6g}, {g[1]:.6g}) did not converge on root {d_root} of (22) "
+                f"(|R| = {float(rn):.3g} after {int(it)} iterations)", "start closer to a cycle")
         return None
     u = np.asarray(u)
-    q_plus, _ = _configurations(prob, jnp.asarray(u[0]), p)
+    q_plus, q_minus = _configurations(prob, jnp.asarray(u[0]), p)
     state = np.array([u[0], float(q_plus[1]), u[1], float(f)])
+    span = float(q_minus[0] - q_plus[0])
+    c = Cycle(params={k: float(v) for k, v in p.items()}, state=state, period=float(T), d_root=int(d_root),
+              d=float(d), residual_28=float(rn), iterations=int(it), seconds=seconds, theta_span=span)
+    why = c.defect()
+    if why:
+        if throw:
+            raise RefusedResult(f"Newton on (28) from (a, b) = ({g[0]:.6g}, {g[1]:.6g}) reached no cycle: {why}",
+                                "start closer to a cycle")
+        return None
     th, ys, dd, K, D, rel, f2 = _profile(prob, integrator, u, int(d_root), p)
     small = np.abs(rel) < 1e-9
     case = 2 if np.any(small[:-1] & small[1:]) else 1  # D ≡ 0 on a sub-arc: two neighbouring samples
-    return Cycle(
-        params={k: float(v) for k, v in p.items()}, state=state, period=float(T), d_root=int(d_root), d=float(d),
-        residual_28=float(rn), iterations=int(it), case=case, min_abs_D=float(np.min(np.abs(rel))),
-        D_sign_changes=int(np.sum(np.sign(D[1:]) != np.sign(D[:-1]))), seconds=seconds,
-    )
+    return replace(c, case=case, min_abs_D=float(np.min(np.abs(rel))),
+                   D_sign_changes=int(np.sum(np.sign(D[1:]) != np.sign(D[:-1]))))
 
 
 def _profile(prob, integ, u, r, p, n=201):
@@ -440,43 +491,73 @@ def scan(model: Model, params=None, *, a_range=(0.02, 0.6), b_range=(-3.0, -0.2)
 
 
 def _local_minima(v):
-    """Grid indices of strict local minima (8 neighbours) of a 2-D array with NaN as +inf."""
-    w = np.where(np.isfinite(v), v, np.inf)
-    pad = np.pad(w, 1, constant_values=np.inf)
-    core = pad[1:-1, 1:-1]
-    is_min = np.isfinite(core)
+    """Grid indices of local minima (8 neighbours) of a 2-D array, judged on finite values only.
+
+    A cell is a minimum when it is finite and no finite neighbour inside the grid is
+    smaller; non-finite cells (where (22) has no real root or the walker stalls) are
+    masked out explicitly, never compared, so the result does not depend on how NaN
+    compares or propagates. A cell beside the masked region is a seed like any other:
+    the unstable compass cycle lies next to it. Such seeds can lead Newton to roots of
+    (28) that are no steps (legs together); ``newton`` refuses those (``Cycle.defect``).
+    """
+    v = np.asarray(v, dtype=float)
+    finite = np.isfinite(v)
+    w = np.where(finite, v, 0.0)
+    n0, n1 = v.shape
+    is_min = finite.copy()
     for di in (-1, 0, 1):
         for dj in (-1, 0, 1):
-            if di or dj:
-                is_min &= core <= pad[1 + di: pad.shape[0] - 1 + di, 1 + dj: pad.shape[1] - 1 + dj]
+            if not (di or dj):
+                continue
+            # cells (si, sj) have their neighbour (i + di, j + dj) inside the grid, at (ti, tj)
+            si, ti = slice(max(0, -di), n0 - max(0, di)), slice(max(0, di), n0 - max(0, -di))
+            sj, tj = slice(max(0, -dj), n1 - max(0, dj)), slice(max(0, dj), n1 - max(0, -dj))
+            smaller = np.zeros_like(finite)
+            smaller[si, sj] = finite[ti, tj] & (w[ti, tj] < w[si, sj])
+            is_min &= ~smaller
     return np.argwhere(is_min)
 
 
 def search(model: Model, params=None, *, a_range=(0.02, 0.6), b_range=(-3.0, -0.2), n=(32, 32),
-           integrator: Integrator = REDUCED, confirm_cycles: bool = True, max_seeds: int = 6) -> list[Cycle]:
+           integrator: Integrator = REDUCED, confirm_cycles: bool = True, max_seeds: int = 6,
+           refused: list | None = None) -> list[Cycle]:
     """Every period-1 cycle the reduced search finds: scan (a, b) for each root of (22), then Newton.
 
-    The grid's local minima of |R| (28) seed Newton; distinct converged (a, b) are kept,
-    checked with the full stride map (``confirm``) unless ``confirm_cycles=False``.
-    Sorted by root, then a.
+    The grid's local minima of |R| (28) (``_local_minima``: finite cells whose neighbours
+    are all finite) seed Newton, smallest |R| first; distinct converged (a, b) are kept.
+    Each is checked against its own definition (``Cycle.defect``) and, unless
+    ``confirm_cycles=False``, against the full stride map (``confirm``); a candidate that
+    fails is dropped, and appended to ``refused`` as ``{"seed", "d_root", "reason"}`` when
+    a list is given. Sorted by root, then a.
     """
-    prob = VHCProblem.of(model)
+    VHCProblem.of(model)
     p = _params(model, params)
     a, b, v = scan(model, p, a_range=a_range, b_range=b_range, n=n)
     found: list[Cycle] = []
     for r in (0, 1):
         idx = _local_minima(v[:, :, r])
-        idx = idx[np.argsort(v[idx[:, 0], idx[:, 1], r])][:max_seeds]
+        vals = v[idx[:, 0], idx[:, 1], r]
+        idx = idx[np.lexsort((idx[:, 1], idx[:, 0], vals))][:max_seeds]  # by |R|, ties by grid index
         for i, j in idx:
-            c = newton(model, (a[i], b[j]), r, params=p, integrator=integrator)
-            if c is None or not np.all(np.isfinite(c.state)):
+            seed = (float(a[i]), float(b[j]))
+            try:
+                c = newton(model, seed, r, params=p, integrator=integrator, throw=True)
+            except ComputationError as e:
+                if refused is not None and isinstance(e, RefusedResult):
+                    refused.append({"seed": list(seed), "d_root": r, "reason": e.reason})
                 continue
             if any(o.d_root == r and np.max(np.abs(o.u - c.u)) < 1e-7 for o in found):
                 continue
+            if confirm_cycles:
+                c = confirm(model, c)
+                why = c.defect()
+                if why:
+                    if refused is not None:
+                        refused.append({"seed": list(seed), "d_root": r, "reason": why})
+                    continue
             found.append(c)
-    del prob
     found.sort(key=lambda c: (c.d_root, c.state[0]))
-    return [confirm(model, c) for c in found] if confirm_cycles else found
+    return found
 
 
 # -- the full stride map at a reduced cycle ------------------------------------------------------
@@ -497,8 +578,6 @@ def _stride_kernel(system, section, integ, x, p):
 
 def confirm(model: Model, cycle: Cycle, integrator: Integrator | None = None) -> Cycle:
     """The cycle with the full stride map's residual |P(x) − x|, step time and multipliers at its state."""
-    from dataclasses import replace
-
     from ..cycles.gait import multipliers
 
     p = _params(model, cycle.params)
@@ -510,11 +589,13 @@ def confirm(model: Model, cycle: Cycle, integrator: Integrator | None = None) ->
                    stride_period=float(t))
 
 
-def _march(model, hist, s, r, base, param, integrator, min_fraction=1.0 / 64):
+def _march(model, hist, s, r, base, param, integrator, min_fraction=1.0 / 64, throw=False):
     """Newton in (a, b) at ``param = s``, reached from the last solved value in ``hist`` (a list
     of (value, u)) with the secant predictor; a step that fails is halved (Newton cannot start
     where (22) has no real root), a step that succeeds doubles. Appends each solved value
-    to ``hist``; returns (Cycle at s or None, seconds of all solves)."""
+    to ``hist``; returns (Cycle at s or None, seconds of all solves). With ``throw=True`` a
+    lost family raises ``ComputationError`` naming the last value solved, the value that
+    failed and Newton's reason."""
 
     def predict(v):
         if len(hist) >= 2 and hist[-1][0] != hist[-2][0]:
@@ -528,11 +609,21 @@ def _march(model, hist, s, r, base, param, integrator, min_fraction=1.0 / 64):
     while True:
         nxt = s if abs(s - cur) <= abs(h) else cur + h
         t0 = time.perf_counter()
-        c = newton(model, predict(nxt), r, params=model.make_params({**base, param: float(nxt)}), integrator=integrator)
+        try:
+            c = newton(model, predict(nxt), r, params=model.make_params({**base, param: float(nxt)}),
+                       integrator=integrator, throw=True)
+        except ComputationError as e:
+            c, why = None, e.reason
         secs += time.perf_counter() - t0
         if c is None:
             h *= 0.5
             if abs(h) < abs(full) * min_fraction:
+                if throw:
+                    raise ComputationError(
+                        f"the reduced family (root {r} of (22)) was lost on the way from {param} = {cur:.8g} "
+                        f"to {s:.8g}: no solution at {param} = {float(nxt):.8g} with the step cut to "
+                        f"{abs(full) * min_fraction:.3g}; last reason: {why}",
+                        "march in smaller steps, or start from a cycle closer to this value")
                 return None, secs
             continue
         if float(nxt) != hist[-1][0]:
@@ -578,14 +669,18 @@ def stability_boundary(model: Model, cycle: Cycle, lo: float, hi: float, *, para
     hist = [(float(cycle.params[param]), cycle.u)]
 
     def excess(v):
-        c, _ = _march(model, hist, float(v), cycle.d_root, base, param, REDUCED)
-        if c is None:
-            raise RuntimeError(f"the reduced family was lost at {param} = {v:g}")
-        return float(np.max(np.abs(confirm(model, c).multipliers))) - 1.0
+        c, _ = _march(model, hist, float(v), cycle.d_root, base, param, REDUCED, throw=True)
+        c = confirm(model, c)
+        why = c.defect()
+        if why:
+            raise RefusedResult(f"the reduced cycle at {param} = {v:.8g} fails the full stride map: {why}",
+                                "the reduced family has left the model's gaits here")
+        return float(np.max(np.abs(c.multipliers))) - 1.0
 
     f_lo, f_hi = excess(lo), excess(hi)
     if np.sign(f_lo) == np.sign(f_hi):
-        raise ValueError(f"max |multiplier| - 1 has the same sign at {param} = {lo:g} and {hi:g}")
+        raise ComputationError(f"max |multiplier| - 1 has the same sign at {param} = {lo:g} and {hi:g}",
+                               "widen the bracket [lo, hi] around the loss of stability")
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
         f_mid = excess(mid)
@@ -603,7 +698,10 @@ def reproduction_rows(cycles: list[Cycle] | None = None) -> list[dict]:
     model = gc.get_model("compass")
     if cycles is None:
         cycles = search(model, model.make_params({"slope": math.radians(2.87)}))
-    stable = next(c for c in cycles if c.d_root == 0)
+    stable = next((c for c in cycles if c.d_root == 0 and c.stable), None)
+    if stable is None:
+        raise ComputationError("the reduced search found no stable cycle on root 0 of (22) at 2.87 deg",
+                               "run `gaitcycle vhc compass --set slope=2.87deg` to see what it finds")
     rows = [
         {"quantity": "stable cycle q(0+), qdot(0+) by the reduced search (Prop. 1)", "location": "(29)",
          "printed": ["0.21689", "-0.31708", "-1.08428", "-0.39728"], "ours": [float(v) for v in stable.state],
@@ -652,7 +750,8 @@ def cross_validate(model: Model, slopes, *, start_slope: float = math.radians(2.
     rows, t_red, t_full, t_kernel, n_full_fail = [], [], [], [], 0
     for r in families:
         if r not in cycles:
-            raise RuntimeError(f"the reduced search found no cycle on root {r} of (22) at slope {start_slope:g}")
+            raise ComputationError(f"the reduced search found no cycle on root {r} of (22) at slope {start_slope:g}",
+                                   "choose start_slope where `gaitcycle vhc` finds both families")
         start = cycles[r]
         # warm-up: compile the full-shooting kernel at the start point
         full0 = find_gait(model, start.state, params={**base, "slope": start_slope})
