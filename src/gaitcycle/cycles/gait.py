@@ -138,6 +138,20 @@ _REASONS = {
 }
 
 
+def _defect(z, times, nontrivial, trivial, residual) -> str:
+    """Why a converged Newton point is no period-k gait (``""`` if it is one): every stride
+    must take a positive finite time, and state, residual and multipliers must be finite."""
+    if not np.all(np.isfinite(z)):
+        return f"the section state {z.tolist()} is not finite"
+    if not (np.all(np.isfinite(times)) and np.all(times > 0.0)):
+        return f"the step times {times.tolist()} are not all positive and finite"
+    if not np.isfinite(residual):
+        return "the residual |P^k(z) - z| is not finite"
+    if not (np.all(np.isfinite(nontrivial)) and np.all(np.isfinite(trivial))):
+        return "its multipliers are not finite"
+    return ""
+
+
 def _newton(model, z0, p, k, integ, opts) -> tuple[Gait, str]:
     section = model.section
     z, ev, it, status, last = _solve(model.system, section, z0, p, int(k), integ, opts)
@@ -151,6 +165,11 @@ def _newton(model, z0, p, k, integ, opts) -> tuple[Gait, str]:
         template, hint = _REASONS[status]
         reason = template.format(k=int(k), why=why)
     nontrivial, trivial = multipliers(ev.J_z, ev.J_full)
+    if converged:  # the result against its own definition, before it is returned
+        defect = _defect(np.asarray(z), np.asarray(ev.times), nontrivial, trivial, float(jnp.linalg.norm(ev.R)))
+        if defect:
+            converged, reason = False, f"Newton's result is refused: {defect}"
+            hint = "try another guess; this point is not a gait of the model"
     gait = Gait(
         model=model.name,
         params={k_: float(v) for k_, v in p.items()},
