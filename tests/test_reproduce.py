@@ -44,3 +44,25 @@ def test_reproduce_fridman_end_to_end(tmp_path):
     assert out["unexplained"] == 0 and len(out["rows"]) >= 8
     assert any(row["verdict"] == MATCH for row in out["rows"])
     assert (tmp_path / "fridman_time_series.png").exists() and (tmp_path / "fridman_time_series.svg").exists()
+
+
+@pytest.mark.slow
+def test_reproduce_freidovich_same_table_on_1_and_2_cpu_devices(tmp_path):
+    """The table that once crashed on a fresh machine: identical rows with 1 and 2 JAX CPU devices,
+    each in its own process (the device count is fixed when JAX starts), sharing the kernel cache
+    of this run (the second process reads what the first compiled: cold against warm as well)."""
+    import os
+    import subprocess
+    import sys
+
+    rows = {}
+    for n in ("1", "2"):
+        env = {**os.environ, "GAITCYCLE_CPU_DEVICES": n}
+        r = subprocess.run([sys.executable, "-m", "gaitcycle", "reproduce", "freidovich", "--json",
+                            "--out", str(tmp_path / n)], env=env, capture_output=True, text=True, timeout=1200)
+        assert r.returncode == 0, r.stderr[-2000:]
+        table = json.loads(r.stdout)["freidovich"]
+        assert table["unexplained"] == 0
+        rows[n] = table["rows"]
+    assert rows["1"] == rows["2"]
+    assert any("reduced search" in row["quantity"] and row["verdict"] == MATCH for row in rows["1"])
