@@ -101,7 +101,9 @@ def test_simulate_reports_a_fall():
 )
 def test_errors_are_one_line_reasons_with_hints(args, needle):
     r = run(*args)
-    assert r.exit_code == 2, r.output
+    # exit 1: the computation failed (no gait from the guess); exit 2: the input is wrong
+    failed = needle in ("does not complete", "did not converge", "rolled back")
+    assert r.exit_code == (1 if failed else 2), r.output
     err = r.stderr
     assert err.startswith("error: ") and needle in err, err
     assert "hint: " in err

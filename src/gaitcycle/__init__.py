@@ -10,6 +10,7 @@ hybrid system → stride map → gait (fixed point, multipliers) → branch, bas
 
 from . import _config  # noqa: F401  (float64, compilation cache)
 from . import models
+from .errors import ComputationError, GaitcycleError, RefusedResult, UsageError
 from .cycles import Gait, GaitNotFound, Newton, find_gait
 from .hybrid import DOWN, UP, Crossing, Guard, HybridSystem, Integrator, LeanDOP853, StrideStatus
 from .maps import (
@@ -29,6 +30,10 @@ from .models import Model, Param, get_model, list_models, register
 __version__ = "0.1.0"
 
 __all__ = [
+    "ComputationError",
+    "GaitcycleError",
+    "RefusedResult",
+    "UsageError",
     "Crossing",
     "DOWN",
     "FullState",

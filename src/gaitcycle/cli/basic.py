@@ -7,13 +7,20 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import CliError, cli_errors, emit_json, parse_sets, parse_vector
+from .common import CliError, check_int, check_job, check_output, cli_errors, emit_json, parse_sets, parse_vector, write_output
+
+MAX_PERIOD = 1000  # strides in one period: --period beyond this is refused
+MAX_ITER = 10_000
+YesOpt = Annotated[bool, typer.Option("--yes", help="Run a job estimated to take over 10 minutes or 2 GB anyway.")]
 
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object instead of text.")]
 SetOpt = Annotated[
     Optional[list[str]],
     typer.Option("--set", help="Parameter NAME=VALUE; angles accept a 'deg' suffix (slope=2.87deg). Repeatable."),
 ]
+
+
+SECONDS_PER_STRIDE = 5e-3  # one dense stride in `simulate`, on one CPU core (an upper estimate)
 
 
 def _model(name: str):
@@ -86,20 +93,45 @@ def cycle_cmd(
 
     m = _model(model)
     params = parse_sets(m, set_)
-    if period is not None and period < 1:
-        raise CliError(f"--period must be ≥ 1, got {period}", "e.g. --period 2 for an asymmetric gait")
+    if period is not None:
+        check_int(period, what="--period", low=1, high=MAX_PERIOD, example="2")
     x0 = None
     if guess is not None:
         if gait is not None:
-            raise CliError("give either --guess or --gait, not both")
+            raise CliError("give either --guess or --gait, not both", "--guess starts Newton at a state; --gait picks a catalogued gait")
         x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
-    if max_iter < 1 or not tol > 0:
-        raise CliError(f"--max-iter must be ≥ 1 and --tol > 0, got {max_iter} and {tol}", "e.g. --max-iter 30 --tol 1e-10")
+    check_int(max_iter, what="--max-iter", low=1, high=MAX_ITER, example="30")
+    if not (0 < tol < 1):
+        raise CliError(f"--tol must be a number in (0, 1), got {tol!r}", "e.g. --tol 1e-10")
     g = find_gait(m, x0, params=params, gait=gait, k=period, newton=Newton(tol=tol, max_iter=max_iter))
+    g, note = _minimal(m, g, params, Newton(tol=tol, max_iter=max_iter))
     if json:
-        emit_json({"model": m.name, **g.to_dict()})
+        out = {"model": m.name, **g.to_dict()}
+        if note:
+            out["note"] = note
+        emit_json(out)
     else:
         print(_gait_text(g, m))
+        if note:
+            print(f"  note: {note}")
+
+
+def _minimal(m, g, params, newton):
+    """The gait at its minimal period: a period-k orbit that repeats after d | k strides is the period-d gait."""
+    import numpy as np
+
+    from ..cycles.gait import find_gait
+
+    k = g.k
+    for d in (d for d in range(1, k) if k % d == 0):
+        t = np.asarray(g.step_times)
+        if not np.allclose(t.reshape(k // d, d), t[:d], rtol=0, atol=1e-6 * max(1.0, float(np.max(np.abs(t))))):
+            continue
+        h = find_gait(m, g.state, params=params, k=d, newton=newton, throw=False)
+        if h.converged and np.max(np.abs(h.state - g.state)) < 1e-7 * max(1.0, float(np.max(np.abs(g.state)))):
+            return h, (f"asked for --period {k}, but the orbit repeats after {d} stride{'s' if d > 1 else ''}: "
+                       f"this is the period-{d} gait (its minimal period), reported as such")
+    return g, ""
 
 
 @cli_errors
@@ -143,16 +175,23 @@ def simulate_cmd(
     x0: Annotated[Optional[str], typer.Option("--x0", help="Post-impact start state V1,V2,... (default: the model's first gait guess).")] = None,
     set_: SetOpt = None,
     out: Annotated[Optional[str], typer.Option("--out", help="Write the dense trajectory to this CSV file.")] = None,
+    yes: YesOpt = False,
     json: JsonOpt = False,
 ):
     """Walk N strides; report strike times and whether and when the walker fell."""
+    m = _model(model)
+    check_int(steps, what="--steps", low=1, example="20")
+    if out is not None:
+        check_output(out, suffixes=(".csv",))
+    phases, samples, n = len(m.system.guard.phases), 60, len(m.state_names)
+    per_stride = phases * samples * (n + 2) * 8 * (3 if out else 2)  # samples kept, and their CSV text
+    check_job(f"simulate --steps {steps}", memory=steps * per_stride, seconds=steps * SECONDS_PER_STRIDE,
+              disk=steps * per_stride if out else 0.0, yes=yes, smaller="use fewer --steps")
+
     import numpy as np
 
     from ..maps.simulate import simulate
 
-    m = _model(model)
-    if steps < 1:
-        raise CliError(f"--steps must be ≥ 1, got {steps}", "e.g. --steps 20")
     p = m.make_params(parse_sets(m, set_))
     if x0 is None:
         if not m.gaits:
@@ -162,14 +201,15 @@ def simulate_cmd(
         start = np.asarray(parse_vector(x0, len(m.state_names), what="--x0", names=m.state_names))
     walk = simulate(m.system, start, p, steps, fall_text=m.fall_text)
     if out:
-        try:
-            with open(out, "w", newline="") as fh:
+
+        def write(path):
+            with open(path, "w", newline="") as fh:
                 w = csv.writer(fh)
                 w.writerow(["t", "stride", *m.state_names])
                 for t, i, x in zip(walk.t, walk.stride_index, walk.x):
                     w.writerow([f"{t:.12g}", int(i), *(f"{v:.12g}" for v in x)])
-        except OSError as e:
-            raise CliError(f"cannot write {out}: {e.strerror}", "check the path") from None
+
+        write_output(out, write)
     result = {
         "model": m.name,
         "params": {k: float(v) for k, v in p.items()},

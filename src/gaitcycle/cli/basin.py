@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import math
+import os
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from .common import CliError, cli_errors, console, emit_json, parse_number, parse_sets
+from .common import CliError, check_int, check_job, check_output, cli_errors, console, emit_json, parse_int, parse_number, parse_sets, write_output
+
+SECONDS_PER_POINT_STRIDE = 4e-5  # one stride of one lane in a batched chunk, on one core (lean stepper)
 
 from .basic import JsonOpt, SetOpt, _model
 
@@ -87,6 +91,7 @@ def basin_cmd(
     workers: Annotated[Optional[int], typer.Option("--workers", help="Local Dask workers (default: CPU count; 0: this process, no Dask).")] = None,
     scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Address of a running Dask scheduler (tcp://host:port).")] = None,
     discover: Annotated[bool, typer.Option("--discover/--no-discover", help="Find new attractors (period-2, ...) by Newton.")] = True,
+    yes: Annotated[bool, typer.Option("--yes", help="Run a basin estimated to take over 10 minutes or 2 GB anyway.")] = False,
     plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the basin figure (.png, .pdf, .svg).")] = None,
     json: JsonOpt = False,
 ):
@@ -109,10 +114,7 @@ def basin_cmd(
     if len(rng) != 2 * len(ax):
         raise CliError(f"--range needs {2 * len(ax)} numbers (LO,HI for each axis), got {len(rng)}",
                        "e.g. --range 0.1,0.3,-0.4,-0.05")
-    try:
-        shp = [int(s) for s in _list(shape, "--shape", "100,100")]
-    except ValueError:
-        raise CliError(f"--shape: {shape!r} is not a list of integers", "e.g. --shape 100,100") from None
+    shp = [parse_int(s, what="--shape", low=2, example="100,100") for s in _list(shape, "--shape", "100,100")]
     if len(shp) != len(ax):
         raise CliError(f"--shape needs {len(ax)} integers, got {len(shp)}", "e.g. --shape 100,100")
     fixed = {}
@@ -125,17 +127,25 @@ def basin_cmd(
             raise CliError(f"--fix: {k!r} is not a section coordinate off the grid",
                            f"choose from {', '.join(n for n in names if n not in ax) or 'none'}")
         fixed[k] = parse_number(v, what=f"--fix {k}")
-    if steps < 1 or chunk < 1 or not (0 < tol < 1):
-        raise CliError(f"need --steps >= 1, --chunk >= 1 and 0 < --tol < 1; got {steps}, {chunk}, {tol:g}",
-                       "e.g. --steps 100 --chunk 256 --tol 1e-4")
-    if workers is not None and workers < 0:
-        raise CliError(f"--workers must be >= 0, got {workers}", "0 runs in this process; e.g. --workers 2")
+    check_int(steps, what="--steps", low=1, high=1_000_000, example="100")
+    check_int(chunk, what="--chunk", low=1, high=1 << 20, example="256")
+    if not (0 < tol < 1):
+        raise CliError(f"--tol must be a number in (0, 1), got {tol!r}", "e.g. --tol 1e-4")
+    if workers is not None:
+        check_int(workers, what="--workers", low=0, high=1024, example="2")
+    check_output(store, what="--store", directory=True)
+    if plot is not None:
+        check_output(plot, what="--plot", suffixes=(".png", ".pdf", ".svg"))
+    points = math.prod(shp)
+    per_point = 16 + 8 * len(names)  # label, steps, fall step and status, cycle, end state
+    lanes = workers if workers else (max(1, min(os.cpu_count() or 1, 8)) if workers is None else 1)
+    check_job(f"basin --shape {','.join(map(str, shp))} ({points:.3g} points)", memory=3.0 * points * per_point,
+              disk=float(points * per_point), seconds=points * steps * SECONDS_PER_POINT_STRIDE / lanes, yes=yes,
+              smaller="use a smaller --shape or fewer --steps")
     try:
         grid = BasinGrid(tuple(ax), tuple(rng[0::2]), tuple(rng[1::2]), tuple(shp), fixed)
     except ValueError as e:
         raise CliError(str(e), "e.g. --axes theta,theta_dot --range 0.1,0.3,-0.4,-0.05 --shape 100,100") from None
-    if plot is not None and plot.suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise CliError(f"--plot {plot}: unknown figure format", "use a .png, .pdf or .svg path")
     try:
         with _Bar(f"basin {m.name}") as bar:
             b = compute_basin(m, grid, params=params, steps=steps, tol=tol, chunk=chunk, store=store, workers=workers,
@@ -149,10 +159,8 @@ def basin_cmd(
     if plot is not None:
         from ..plot.basin import plot_basin, save
 
-        try:
-            save(plot_basin(b), plot)
-        except (OSError, ValueError) as e:
-            raise CliError(f"cannot write the figure {plot}: {e}", "use a .png, .pdf or .svg path in an existing directory") from None
+        fig = plot_basin(b)
+        write_output(plot, lambda tmp: save(fig, tmp), what="--plot")
     if json:
         emit_json({**b.summary(), "store": str(store), "plot": str(plot) if plot else None})
         return

@@ -1,25 +1,59 @@
-"""Shared CLI plumbing: parameter parsing, JSON output, and errors without tracebacks."""
+"""Shared CLI plumbing: parsing, strict JSON, atomic output files, and the one error boundary.
+
+Every command runs inside ``run_command`` (called by the app's group, ``cli/main.py``), so
+no exception reaches the user as a traceback:
+
+=====  ==========================================================================
+ exit  meaning
+=====  ==========================================================================
+ 0     success
+ 1     the computation failed (``ComputationError``: no gait, a fall, a lost
+       branch, a refused result, a solver failure), an I/O failure, or an
+       unexpected internal error (one line; ``--debug`` shows the traceback)
+ 2     usage error (``UsageError``, a model's ``ValueError``, a bad option)
+ 130   interrupted (Ctrl-C)
+=====  ==========================================================================
+
+Messages go to stderr as ``error: ...`` and ``hint: ...``; with ``--json`` the same
+error is also printed on stdout as ``{"error": ..., "hint": ..., "kind": ...}``.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 import re
 import sys
-from collections.abc import Callable, Sequence
-from functools import wraps
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 
 import typer
 
-__all__ = ["CliError", "cli_errors", "parse_sets", "parse_vector", "emit_json", "console"]
+from ..errors import ComputationError, GaitcycleError, UsageError
+
+__all__ = [
+    "CliError",
+    "atomic_output",
+    "check_output",
+    "cli_errors",
+    "console",
+    "emit_json",
+    "parse_int",
+    "parse_number",
+    "parse_sets",
+    "parse_vector",
+    "run_command",
+    "strict_json",
+]
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
-class CliError(Exception):
-    """A user-facing failure: one-line reason and a hint."""
-
-    def __init__(self, reason: str, hint: str = ""):
-        super().__init__(reason)
-        self.reason, self.hint = reason, hint
+class CliError(UsageError):
+    """A usage error raised by a command: one-line reason and a hint (exit 2)."""
 
 
 def console():
@@ -29,45 +63,181 @@ def console():
 
 
 def cli_errors(fn: Callable) -> Callable:
-    """Turn CliError, ValueError and numerical failures into ``error: ...`` + ``hint: ...``, exit 2."""
-
-    @wraps(fn)
-    def wrapper(*args, **kwargs):
-        from ..cycles.gait import GaitNotFound
-
-        try:
-            return fn(*args, **kwargs)
-        except CliError as e:
-            _fail(e.reason, e.hint)
-        except GaitNotFound as e:
-            _fail(f"no gait found: {e.reason}", e.hint)
-        except ValueError as e:
-            _fail(str(e), "see `gaitcycle models` for models, parameters and valid ranges")
-
-    return wrapper
+    """Kept for the command modules that use it: errors are handled once, by ``run_command``."""
+    return fn
 
 
-def _fail(reason: str, hint: str) -> None:
+# --------------------------------------------------------------------------- the error boundary
+
+
+class _State:
+    """What the boundary knows about the current invocation (reset by each ``run_command``)."""
+
+    debug = False
+    json = False
+    command = ""
+
+
+STATE = _State()
+
+
+def debug_enabled() -> bool:
+    return STATE.debug or os.environ.get("GAITCYCLE_DEBUG", "").strip().lower() not in ("", "0", "false", "no", "off")
+
+
+def version() -> str:
+    try:
+        from importlib.metadata import version as _v
+
+        return _v("gaitcycle")
+    except Exception:  # not installed (a source checkout on sys.path)
+        return "unknown"
+
+
+def _report(reason: str, hint: str, kind: str) -> None:
+    reason = " ".join(str(reason).split()) or "unknown error"
+    hint = " ".join(str(hint).split())
+    if STATE.json:
+        print(json.dumps({"error": reason, "hint": hint or None, "kind": kind}), flush=True)
     print(f"error: {reason}", file=sys.stderr)
     if hint:
         print(f"hint: {hint}", file=sys.stderr)
-    raise typer.Exit(2)
+    sys.stderr.flush()
+
+
+def _raised_by_gaitcycle(exc: BaseException) -> bool:
+    """True when the innermost frame of ``exc`` is gaitcycle's own code (a deliberate check)."""
+    tb = exc.__traceback__
+    last = None
+    while tb is not None:
+        last = tb
+        tb = tb.tb_next
+    if last is None:
+        return False
+    pkg = str(Path(__file__).resolve().parents[1])
+    return str(Path(last.tb_frame.f_code.co_filename).resolve()).startswith(pkg)
+
+
+def click_classes():
+    """(ClickException, Exit, Abort) classes of click and of typer's own copy of click, if it has one."""
+    import click
+
+    mods = [click.exceptions]
+    with contextlib.suppress(ImportError):
+        from typer._click import exceptions as vendored
+
+        mods.append(vendored)
+    clicks = tuple(m.ClickException for m in mods)
+    exits = tuple({typer.Exit, click.exceptions.Exit})
+    aborts = tuple({typer.Abort, click.exceptions.Abort})
+    return clicks, exits, aborts
+
+
+def _cmd() -> str:
+    return f"gaitcycle {STATE.command}".strip()
+
+
+def handle(exc: BaseException) -> int:
+    """Print ``exc`` as the documented one-line error and return the exit code."""
+    clicks, _, _ = click_classes()
+    gait_mod = sys.modules.get("gaitcycle.cycles.gait")  # not loaded: exc cannot be a GaitNotFound
+    GaitNotFound = getattr(gait_mod, "GaitNotFound", ())
+
+    if isinstance(exc, KeyboardInterrupt):
+        print(f"\ninterrupted: `{_cmd()}` stopped by Ctrl-C; no partial output was written", file=sys.stderr)
+        if STATE.json:
+            print(json.dumps({"error": "interrupted", "hint": None, "kind": "interrupted"}), flush=True)
+        return EXIT_INTERRUPTED
+    if isinstance(exc, clicks):
+        if type(exc).__name__ == "NoArgsIsHelpError":  # `gaitcycle` or a group with no arguments: the help
+            exc.show()
+            return exc.exit_code
+        sub = f" {STATE.command}" if STATE.command else ""
+        _report(exc.format_message(), f"run `gaitcycle{sub} --help` for the options", "usage")
+        return EXIT_USAGE
+    if isinstance(exc, GaitNotFound):
+        _report(f"no gait found: {exc.reason}", exc.hint, exc.kind)
+        return exc.exit_code
+    if isinstance(exc, GaitcycleError):
+        _report(exc.reason, exc.hint, exc.kind)
+        return exc.exit_code
+    if isinstance(exc, ValueError) and _raised_by_gaitcycle(exc):
+        _report(str(exc), "see `gaitcycle models` for models, parameters and valid ranges", "usage")
+        return EXIT_USAGE
+    if isinstance(exc, MemoryError):
+        _report("ran out of memory", "use a smaller job (fewer points, strides or values)", "computation")
+        return EXIT_FAILED
+    if isinstance(exc, OSError) and not isinstance(exc, (ConnectionError, TimeoutError)):
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        _report(f"{exc.strerror or exc}{where}", "check the path, its permissions and the free disk space", "io")
+        return EXIT_FAILED
+    if debug_enabled():
+        import traceback
+
+        traceback.print_exception(exc, file=sys.stderr)
+    detail = f"{type(exc).__name__}: {' '.join(str(exc).split())}".rstrip(": ")
+    _report(
+        f"internal error in `{_cmd()}` (gaitcycle {version()}): {detail}",
+        "" if debug_enabled() else "run it again with --debug (or GAITCYCLE_DEBUG=1) to see the traceback, and report it",
+        "internal",
+    )
+    return EXIT_FAILED
+
+
+def run_command(fn: Callable[[], object]):
+    """Run ``fn`` inside the boundary: expected failures become messages and exit codes."""
+    clicks, exits, aborts = click_classes()
+    try:
+        return fn()
+    except exits + aborts + clicks:
+        raise  # exits, and parse errors (formatted by the group's ``main``, which sees them all)
+    except (Exception, KeyboardInterrupt) as e:
+        code = handle(e)
+        raise typer.Exit(code) from None
+
+
+# --------------------------------------------------------------------------- parsing
 
 
 _NUM = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(deg|rad)?\s*$")
 
 
 def parse_number(text: str, *, what: str, angle_ok: bool = True) -> float:
-    """A float with an optional ``deg``/``rad`` suffix (deg converted to rad)."""
+    """A finite float with an optional ``deg``/``rad`` suffix (deg converted to rad)."""
     m = _NUM.match(text)
     if not m:
         raise CliError(f"{what}: {text!r} is not a number", "write e.g. 0.009, 1e-3 or 2.87deg")
     value, unit = float(m.group(1)), m.group(2)
+    if not math.isfinite(value):
+        raise CliError(f"{what}: {text!r} is too large to be a finite number", "give a finite value, e.g. 0.009")
     if unit == "deg":
         if not angle_ok:
             raise CliError(f"{what}: a 'deg' suffix is only allowed on angles", "give the value in its unit")
         value = math.radians(value)
     return value
+
+
+def parse_int(text: str, *, what: str, low: int = 1, high: int | None = None, example: str = "") -> int:
+    """An integer in ``[low, high]``; ``1e3`` is accepted when it is a whole number."""
+    s = str(text).strip()
+    try:
+        v = int(s)
+    except ValueError:
+        try:
+            f = float(s)
+        except ValueError:
+            f = math.nan
+        if not (math.isfinite(f) and f == int(f)):
+            raise CliError(f"{what}: {text!r} is not an integer", f"e.g. {what} {example or low}") from None
+        v = int(f)
+    return check_int(v, what=what, low=low, high=high, example=example)
+
+
+def check_int(v: int, *, what: str, low: int = 1, high: int | None = None, example: str = "") -> int:
+    if v < low or (high is not None and v > high):
+        rng = f">= {low}" if high is None else f"in {low}..{high}"
+        raise CliError(f"{what} must be {rng}, got {v}", f"e.g. {what} {example or low}")
+    return v
 
 
 def parse_sets(model, sets: Sequence[str] | None) -> dict[str, float]:
@@ -82,12 +252,14 @@ def parse_sets(model, sets: Sequence[str] | None) -> dict[str, float]:
             param = model.param(name)
         except ValueError as e:
             raise CliError(str(e), "see `gaitcycle models`") from None
+        if name in out:
+            raise CliError(f"--set {name} is given twice", f"give each parameter once, e.g. --set {name}={text}")
         out[name] = parse_number(text, what=f"parameter {name}", angle_ok=param.angle)
     return out
 
 
 def parse_vector(text: str, n: int, *, what: str, names: Sequence[str] = ()) -> list[float]:
-    """Comma-separated numbers, exactly n of them."""
+    """Comma-separated finite numbers, exactly n of them."""
     parts = [s for s in text.replace(" ", "").split(",") if s != ""]
     vals = [parse_number(s, what=what) for s in parts]
     if len(vals) != n:
@@ -96,5 +268,126 @@ def parse_vector(text: str, n: int, *, what: str, names: Sequence[str] = ()) -> 
     return vals
 
 
+# --------------------------------------------------------------------------- output
+
+
+def strict_json(obj):
+    """``obj`` with numpy scalars and arrays as Python values and NaN/inf as None (RFC 8259)."""
+    if isinstance(obj, dict):
+        return {str(k): strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json(v) for v in obj]
+    if isinstance(obj, bool) or obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, int):
+        return obj
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    tolist = getattr(obj, "tolist", None)  # numpy scalars and arrays, jax arrays
+    if tolist is not None:
+        return strict_json(tolist())
+    if isinstance(obj, complex):
+        return [strict_json(obj.real), strict_json(obj.imag)]
+    return obj
+
+
 def emit_json(obj) -> None:
-    print(json.dumps(obj, indent=None, allow_nan=True))
+    """Print ``obj`` as one line of strict JSON on stdout (NaN and infinities become null)."""
+    print(json.dumps(strict_json(obj), indent=None, allow_nan=False))
+
+
+def check_output(path, *, what: str = "--out", suffixes: Sequence[str] = (), directory: bool = False) -> Path:
+    """Check, before any computation, that ``path`` can be written; return it as a Path.
+
+    ``suffixes``: the allowed extensions (lower case, with the dot). ``directory``: the path
+    is a directory that may exist or will be created (e.g. a Zarr store).
+    """
+    p = Path(path)
+    if str(path).strip() == "":
+        raise CliError(f"{what}: empty path", f"give a file name, e.g. {what} out{suffixes[0] if suffixes else ''}")
+    if directory:
+        if p.exists() and not p.is_dir():
+            raise CliError(f"{what} {path} is a file, not a store directory", f"give a new or existing store directory, or delete {path}")
+    elif p.is_dir():
+        raise CliError(f"{what} {path} is an existing directory", f"give a file name inside it, e.g. {what} {p / ('out' + (suffixes[0] if suffixes else ''))}")
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise CliError(f"{what} {path}: unknown extension {p.suffix!r}" if p.suffix else f"{what} {path}: no file extension",
+                       f"use a path ending in {', '.join(suffixes)}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise CliError(f"cannot write {what} {path}: the directory {parent} does not exist", "create it first, or choose another path")
+    if not os.access(parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise CliError(f"cannot write {what} {path}: permission denied", "choose a path in a directory you can write to")
+    return p
+
+
+@contextlib.contextmanager
+def atomic_output(path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path`` (same extension); rename it onto ``path`` on success.
+
+    On an error or Ctrl-C the temporary file is removed, so no half-written output is left.
+    """
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=p.parent if str(p.parent) else ".", prefix=f".{p.name}.", suffix=f".part{p.suffix}")
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, p)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_output(path, write: Callable[[Path], object], *, what: str = "--out") -> None:
+    """``write(tmp)`` then an atomic rename to ``path``; an OSError becomes a one-line error."""
+    try:
+        with atomic_output(path) as tmp:
+            write(tmp)
+    except OSError as e:
+        raise ComputationError(f"cannot write {what} {path}: {e.strerror or e}", "check the path and the free disk space") from None
+
+
+# --------------------------------------------------------------------------- jobs too large
+
+
+def physical_memory() -> int:
+    """Bytes of physical memory (8 GiB when the system does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if n < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000
+    return f"{n:.3g} PB"  # pragma: no cover
+
+
+def _duration(s: float) -> str:
+    for unit, secs in (("years", 365 * 86400), ("days", 86400), ("hours", 3600), ("minutes", 60)):
+        if s >= secs:
+            return f"{s / secs:.3g} {unit}"
+    return f"{s:.2g} s"
+
+
+CONFIRM_SECONDS = 600.0  # jobs estimated above this need --yes
+CONFIRM_BYTES = 2e9  # ... and above this many bytes of memory or disk
+
+
+def check_job(what: str, *, memory: float, seconds: float, disk: float = 0.0, yes: bool = False, smaller: str) -> None:
+    """Refuse, before allocating anything, a job that cannot fit in memory; ask for --yes above 10 min or 2 GB.
+
+    ``memory``/``disk`` in bytes and ``seconds`` are estimates (upper bounds) printed in the error.
+    """
+    ram = physical_memory()
+    est = f"about {_size(memory)} of memory" + (f", {_size(disk)} on disk" if disk else "") + f" and up to {_duration(seconds)}"
+    if memory > 0.5 * ram:
+        raise CliError(f"{what} is too large for this machine: {est} ({_size(ram)} of memory here)", smaller)
+    if not yes and (seconds > CONFIRM_SECONDS or max(memory, disk) > CONFIRM_BYTES):
+        raise CliError(f"{what} is a large job: {est}", f"{smaller}; or pass --yes to run it as it is")

@@ -8,7 +8,11 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import CliError, cli_errors, console, emit_json, parse_number, parse_sets, parse_vector
+from .common import (CliError, check_int, check_job, check_output, cli_errors, console, emit_json, parse_number, parse_sets,
+                     parse_vector, write_output)
+
+BRANCH_SUFFIXES = (".csv", ".parquet", ".pq")
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 
 from .basic import JsonOpt, SetOpt, _model
 
@@ -93,6 +97,19 @@ def continue_cmd(
     m = _model(model)
     p_info = _param(m, param)
     sets = parse_sets(m, set_)
+    if out is not None:
+        check_output(out, suffixes=BRANCH_SUFFIXES)
+    if plot is not None:
+        check_output(plot, what="--plot", suffixes=FIGURE_SUFFIXES)
+    if guess is not None and gait is not None:
+        raise CliError("give either --guess or --gait, not both", "--guess starts at a state; --gait picks a catalogued gait")
+    if period is not None:
+        check_int(period, what="--period", low=1, high=1000, example="2")
+    check_int(max_points, what="--max-points", low=2, high=100_000, example="300")
+    check_int(cascade, what="--cascade", low=0, high=12, example="4")
+    for name, v in (("--ds", ds), ("--ds-max", ds_max)):
+        if not (math.isfinite(v) and v != 0):
+            raise CliError(f"{name} must be a finite nonzero number, got {v!r}", "e.g. --ds 1e-3 --ds-max 1e-3")
     end = parse_number(to, what="--to", angle_ok=p_info.angle)
     if from_ is not None:
         sets[param] = parse_number(from_, what="--from", angle_ok=p_info.angle)
@@ -126,10 +143,7 @@ def continue_cmd(
             branches = [continuation(prob, alg, opts, progress=lambda n, lam: bar.branch(0, n, lam))]
     if out is not None:
         for level, br in enumerate(branches):
-            try:
-                br.save(_out_path(out, br.k, level))
-            except OSError as e:
-                raise CliError(f"cannot write {out}: {e.strerror}", "check the directory exists and is writable") from None
+            write_output(_out_path(out, br.k, level), br.save)
     if plot is not None:
         _plot_branches(branches, plot, m)
     if json:
@@ -153,10 +167,7 @@ def _plot_branches(branches, path: Path, model, od=None) -> None:
     axs[0, 0].set_title(f"{model.title}: solid stable, dashed unstable", fontsize=9)
     plot_multipliers(branches[0], ax=axs[0, 1])
     axs[0, 1].set_title(f"multipliers along the period-{branches[0].k} branch", fontsize=9)
-    try:
-        save(fig, path)
-    except (OSError, ValueError) as e:
-        raise CliError(f"cannot write the figure {path}: {e}", "use a .png, .pdf or .svg path in an existing directory") from None
+    write_output(path, lambda tmp: save(fig, tmp), what="--plot")
 
 
 @cli_errors
@@ -170,6 +181,7 @@ def orbit_cmd(
     transient: Annotated[int, typer.Option(help="Strides dropped at each value.")] = 300,
     keep: Annotated[int, typer.Option(help="Post-impact states kept at each value.")] = 32,
     follow: Annotated[bool, typer.Option("--follow/--no-follow", help="Start each value from the previous value's final state.")] = True,
+    yes: Annotated[bool, typer.Option("--yes", help="Run a job estimated to take over 10 minutes or 2 GB anyway.")] = False,
     out: Annotated[Optional[Path], typer.Option(help="Write the diagram (.csv long table or .npz).")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="Write a figure.")] = None,
     json: JsonOpt = False,
@@ -182,12 +194,19 @@ def orbit_cmd(
     m = _model(model)
     p_info = _param(m, param)
     sets = parse_sets(m, set_)
+    if out is not None:
+        check_output(out, suffixes=(".csv", ".npz"))
+    if plot is not None:
+        check_output(plot, what="--plot", suffixes=FIGURE_SUFFIXES)
     lo = parse_number(range_[0], what="--range LO", angle_ok=p_info.angle)
     hi = parse_number(range_[1], what="--range HI", angle_ok=p_info.angle)
     if not lo < hi:
         raise CliError(f"--range needs LO < HI, got {lo:g} {hi:g}", "e.g. --range 0.014 0.0195")
-    if n < 2 or keep < 1 or transient < 0:
-        raise CliError(f"need --n >= 2, --keep >= 1, --transient >= 0; got {n}, {keep}, {transient}", "e.g. --n 100 --keep 32")
+    check_int(n, what="--n", low=2, example="100")
+    check_int(keep, what="--keep", low=1, example="32")
+    check_int(transient, what="--transient", low=0, example="300")
+    check_job(f"orbit-diagram --n {n}", memory=n * keep * (len(m.state_names) + 2) * 8 * 4,
+              seconds=n * (transient + keep) * 5e-4, yes=yes, smaller="use fewer --n, --transient or --keep")
     for v in (lo, hi):
         try:
             p_info.check(v)
@@ -201,17 +220,14 @@ def orbit_cmd(
             follow=follow, progress=bar.count,
         )
     if out is not None:
-        try:
-            od.save(str(out))
-        except OSError as e:
-            raise CliError(f"cannot write {out}: {e.strerror}", "check the directory exists and is writable") from None
+        write_output(out, lambda tmp: od.save(str(tmp)))
     if plot is not None:
         from ..plot.branch import figure, plot_orbit_diagram, save
 
         fig, axs = figure()
         plot_orbit_diagram(od, ax=axs[0, 0])
         axs[0, 0].set_title(f"{m.title}: orbit diagram ({transient} strides dropped, {keep} kept)", fontsize=9)
-        save(fig, plot)
+        write_output(plot, lambda tmp: save(fig, tmp), what="--plot")
     periods = od.periods()
     loss = od.loss_of_gait()
     if json:

@@ -8,7 +8,9 @@ from typing import Annotated, Optional
 import typer
 
 from .basic import JsonOpt, SetOpt, _model
-from .common import CliError, cli_errors, emit_json, parse_sets, parse_vector
+from .common import CliError, check_int, check_output, cli_errors, emit_json, parse_sets, parse_vector, write_output
+
+MAX_DRAWN_STEPS = 500  # strides in one animation or report
 
 GuessOpt = Annotated[Optional[str], typer.Option(help="Full-state guess for Newton (V1,V2,...).")]
 X0Opt = Annotated[Optional[str], typer.Option("--x0", help="Start the walk here, without Newton (may fall).")]
@@ -20,8 +22,12 @@ def gait_and_walk(m, params: dict, guess, x0, steps: int, gait_name=None):
     from ..cycles.gait import GaitNotFound, find_gait
     from ..maps.simulate import simulate
 
-    if steps < 1:
-        raise CliError(f"--steps must be ≥ 1, got {steps}", "e.g. --steps 6")
+    check_int(steps, what="--steps", low=1, high=MAX_DRAWN_STEPS, example="6")
+    if guess is not None and x0 is not None:
+        raise CliError("give either --guess or --x0, not both",
+                       "--guess starts Newton there and draws the gait; --x0 draws the walk from that state as it is")
+    if guess is not None and gait_name is not None:
+        raise CliError("give either --guess or --gait, not both", "--guess starts Newton at a state; --gait picks a catalogued gait")
     if m.geometry is None:
         raise CliError(f"model {m.name!r} has no geometry to draw", "give the Model a geometry(x, params) function")
     p = m.make_params(params)
@@ -59,14 +65,13 @@ def animate_cmd(
     from ..plot.frames import walk_frames
 
     m = _model(model)
-    if fps < 1:
-        raise CliError(f"--fps must be ≥ 1, got {fps}")
+    check_int(fps, what="--fps", low=1, high=100, example="25")
+    check_output(out, suffixes=(".gif",))
     g, walk, p, note = gait_and_walk(m, parse_sets(m, set_), guess, x0, steps, gait)
     frames = walk_frames(m, walk, p, fps=fps)
-    try:
-        animate_gif(frames, out, title=m.title, fps=fps)
-    except OSError as e:
-        raise CliError(f"cannot write {out}: {e.strerror or e}", "check the path") from None
+    if len(frames.times) > 20_000:
+        raise CliError(f"the animation would have {len(frames.times)} frames", "use fewer --steps or a lower --fps")
+    write_output(out, lambda tmp: animate_gif(frames, str(tmp), title=m.title, fps=fps))
     res = {"model": m.name, "out": out, "frames": int(len(frames.times)), "steps_completed": walk.steps,
            "fell": walk.fell, "fell_at_stride": walk.fell_at, "reason": walk.reason, "note": note}
     if json:
@@ -94,6 +99,7 @@ def report_cmd(
     from ..report.html import figure_to_data_uri, render_report
 
     m = _model(model)
+    check_output(out, suffixes=(".html", ".htm"))
     g, walk, p, note = gait_and_walk(m, parse_sets(m, set_), guess, x0, steps, gait)
     params = {k: float(v) for k, v in p.items()}
     figs = [("Phase portrait over the walk", figure_to_data_uri(gplot.phase_portrait(m, walk))),
@@ -102,11 +108,7 @@ def report_cmd(
         figs.append(("Floquet multipliers and the unit circle", figure_to_data_uri(gplot.multipliers_plot(g))))
     page = render_report(title=f"{m.title}", model=m, params=params, gait=g,
                          frames=walk_frames(m, walk, p), figures=figs, notes=note or walk.reason)
-    try:
-        with open(out, "w", encoding="utf-8") as fh:
-            fh.write(page)
-    except OSError as e:
-        raise CliError(f"cannot write {out}: {e.strerror or e}", "check the path") from None
+    write_output(out, lambda tmp: tmp.write_text(page, encoding="utf-8"))
     res = {"model": m.name, "out": out, "bytes": len(page.encode()), "gait_found": g is not None, "fell": walk.fell}
     if json:
         emit_json(res)

@@ -19,6 +19,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+from ..errors import ComputationError
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..models.base import Model
 from .._kernels import Deferred, disk_jit
@@ -27,12 +28,12 @@ from .newton import Newton, NewtonStatus, _Eval, newton_kernel
 __all__ = ["Gait", "GaitNotFound", "find_gait", "multipliers"]
 
 
-class GaitNotFound(RuntimeError):
-    """Newton's method found no gait; ``reason`` says why and ``hint`` what to try."""
+class GaitNotFound(ComputationError):
+    """Newton's method found no gait; ``reason`` says why and ``hint`` what to try (CLI exit 1)."""
 
-    def __init__(self, reason: str, hint: str, result: "Gait | None" = None):
-        super().__init__(f"{reason}. {hint}")
-        self.reason, self.hint, self.result = reason, hint, result
+    def __init__(self, reason: str, hint: str = "", result: "Gait | None" = None):
+        super().__init__(reason, hint)
+        self.result = result
 
 
 @dataclass(frozen=True)
@@ -133,7 +134,7 @@ _REASONS = {
     ),
     NewtonStatus.MAX_ITER: (
         "Newton's method did not converge in the iteration limit",
-        "try a better guess or raise Newton(max_iter=...)",
+        "try a better guess, or raise the iteration limit (--max-iter; in Python, newton=Newton(max_iter=...))",
     ),
 }
 
