@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import CliError, check_int, check_job, check_output, cli_errors, console, emit_json, parse_int, parse_number, parse_sets, write_output
+from .common import CliError, check_int, check_job, check_output, cli_errors, console, emit_json, parse_number, parse_ranges, parse_sets, parse_shape, write_output
 
 SECONDS_PER_POINT_STRIDE = 4e-5  # one stride of one lane in a batched chunk, on one core (lean stepper)
 
@@ -110,13 +110,9 @@ def basin_cmd(
         if a not in names:
             raise CliError(f"--axes: {a!r} is not a section coordinate of {m.name}",
                            f"choose from {', '.join(names)}")
-    rng = [parse_number(s, what="--range") for s in _list(range_, "--range", "0.1,0.3,-0.4,-0.05")]
-    if len(rng) != 2 * len(ax):
-        raise CliError(f"--range needs {2 * len(ax)} numbers (LO,HI for each axis), got {len(rng)}",
-                       "e.g. --range 0.1,0.3,-0.4,-0.05")
-    shp = [parse_int(s, what="--shape", low=2, example="100,100") for s in _list(shape, "--shape", "100,100")]
-    if len(shp) != len(ax):
-        raise CliError(f"--shape needs {len(ax)} integers, got {len(shp)}", "e.g. --shape 100,100")
+    ex_range = ",".join(["0.1,0.3", "-0.4,-0.05"][: len(ax)] + ["0,1"] * max(0, len(ax) - 2))
+    rng = [v for pair in parse_ranges(range_, len(ax), example=ex_range) for v in pair]
+    shp = parse_shape(shape, len(ax), example=",".join(["100"] * len(ax)))
     fixed = {}
     for item in fix or ():
         if "=" not in item:

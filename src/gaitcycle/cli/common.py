@@ -268,6 +268,35 @@ def parse_vector(text: str, n: int, *, what: str, names: Sequence[str] = ()) -> 
     return vals
 
 
+def parse_list(text: str, *, what: str, example: str) -> list[str]:
+    """Comma-separated entries, none empty."""
+    parts = [s.strip() for s in str(text).split(",")]
+    if any(s == "" for s in parts):
+        raise CliError(f"{what}: empty entry in {text!r}", f"e.g. {what} {example}")
+    return parts
+
+
+def parse_ranges(text: str, n: int, *, what: str = "--range", example: str = "0.1,0.3,-0.4,-0.05") -> list[tuple[float, float]]:
+    """``LO1,HI1,LO2,HI2,...``: n intervals, each with finite LO < HI."""
+    vals = [parse_number(s, what=what) for s in parse_list(text, what=what, example=example)]
+    if len(vals) != 2 * n:
+        raise CliError(f"{what} needs {2 * n} numbers (LO,HI for each of {n} axes), got {len(vals)}", f"e.g. {what} {example}")
+    out = list(zip(vals[0::2], vals[1::2]))
+    for i, (lo, hi) in enumerate(out):
+        if not lo < hi:
+            kind = "empty" if lo == hi else "reversed"
+            raise CliError(f"{what}: interval {i + 1} [{lo:g}, {hi:g}] is {kind}: each axis needs finite lo < hi", f"e.g. {what} {example}")
+    return out
+
+
+def parse_shape(text: str, n: int, *, what: str = "--shape", example: str = "100,100", low: int = 2) -> list[int]:
+    """``N1,N2,...``: n integers, each at least ``low``."""
+    shp = [parse_int(s, what=what, low=low, example=example) for s in parse_list(text, what=what, example=example)]
+    if len(shp) != n:
+        raise CliError(f"{what} needs {n} integers, got {len(shp)}", f"e.g. {what} {example}")
+    return shp
+
+
 # --------------------------------------------------------------------------- output
 
 

@@ -19,13 +19,15 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from ..errors import ComputationError
+from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..models.base import Model
 from .._kernels import Deferred, disk_jit
 from .newton import Newton, NewtonStatus, _Eval, newton_kernel
 
 __all__ = ["Gait", "GaitNotFound", "find_gait", "multipliers"]
+
+MAX_PERIOD = 1000  # a longer period is refused: the k-stride map of one Newton step would take minutes
 
 
 class GaitNotFound(ComputationError):
@@ -243,9 +245,20 @@ def find_gait(
     Without ``guess``, the catalogued gait ``gait`` (default: the model's first) is
     used; if Newton fails from its guess or lands on another gait, the gait is
     continued from the entry's seed parameters. A given guess is projected onto the
-    model's post-impact section. Raises ``GaitNotFound`` on failure, or with
-    ``throw=False`` returns a Gait with ``converged=False`` and the reason.
+    model's post-impact section. Raises ``GaitNotFound`` (a ``ComputationError``) on
+    failure, or with ``throw=False`` returns a Gait with ``converged=False`` and the
+    reason. Bad arguments (a guess of the wrong shape or with NaN, unknown parameters or
+    gait names, a period outside 1..1000) raise ``UsageError`` (a ``ValueError``).
     """
+    if not isinstance(model, Model):
+        raise UsageError(f"find_gait: model must be a Model (e.g. gc.models.simplest), got {type(model).__name__}",
+                         "get one with gc.get_model(name)")
+    if newton is not None and not isinstance(newton, Newton):
+        raise UsageError(f"find_gait: newton must be a Newton(...), got {type(newton).__name__}", "e.g. newton=Newton(tol=1e-10)")
+    if gait is not None and not isinstance(gait, str):
+        raise UsageError(f"find_gait: gait must be a gait name, got {gait!r}", f"one of: {', '.join(model.gaits) or 'none'}")
+    if k is not None and not (isinstance(k, (int, np.integer)) and not isinstance(k, bool) and 1 <= k <= MAX_PERIOD):
+        raise UsageError(f"find_gait: period k must be an integer in 1..{MAX_PERIOD}, got {k!r}", "e.g. k=2")
     p = model.make_params(params)
     integ = integrator or _DEFAULT_INTEGRATOR
     opts = newton or Newton()
@@ -253,24 +266,32 @@ def find_gait(
     if guess is None:
         name = gait or next(iter(model.gaits), None)
         if name is None:
-            raise ValueError(f"model {model.name!r} has no catalogued gait: pass a guess")
+            raise UsageError(f"model {model.name!r} has no catalogued gait: pass a guess", "find_gait(model, guess, ...)")
         x_guess = model.guess(name, p)
         entry = model.gaits[name]
         k = k if k is not None else entry.k
     else:
         if gait is not None:
-            raise ValueError("pass either guess= or gait=, not both")
-        x_guess = np.asarray(guess, dtype=float)
+            raise UsageError("pass either guess= or gait=, not both", "a guess is a state; gait= names a catalogued gait")
         n = len(model.state_names)
+        try:
+            x_guess = np.asarray(guess)
+            if x_guess.dtype == bool or not (np.issubdtype(x_guess.dtype, np.floating) or np.issubdtype(x_guess.dtype, np.integer)):
+                raise TypeError
+            x_guess = x_guess.astype(float)
+        except (TypeError, ValueError):
+            raise UsageError(f"guess must be {n} real numbers ({', '.join(model.state_names)}), got {guess!r}",
+                             "pass a full state in the model's coordinates") from None
         if x_guess.shape != (n,):
-            raise ValueError(
-                f"guess must have {n} values ({', '.join(model.state_names)}), got shape {x_guess.shape}"
+            raise UsageError(
+                f"guess must have {n} values ({', '.join(model.state_names)}), got shape {x_guess.shape}",
+                "pass a full state in the model's coordinates",
             )
         if not np.all(np.isfinite(x_guess)):
-            raise ValueError(f"guess must be finite numbers, got {x_guess.tolist()}")
+            raise UsageError(f"guess must be finite numbers, got {x_guess.tolist()}", "pass a finite state")
         k = k if k is not None else 1
     if not (isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1):
-        raise ValueError(f"period k must be an integer ≥ 1, got {k!r}")
+        raise UsageError(f"period k must be an integer ≥ 1, got {k!r}", "e.g. k=2")
     z0 = model.section.chart(jnp.asarray(x_guess), p)
     result, hint = _newton(model, z0, p, k, integ, opts)
     if entry is not None:

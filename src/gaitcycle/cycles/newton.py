@@ -15,6 +15,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..errors import UsageError
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..maps.stride import _iterate
 
@@ -38,12 +39,12 @@ class Newton(eqx.Module):
     max_cond: float = eqx.field(static=True, default=1e13)
 
     def __check_init__(self):
-        if not (self.tol > 0):
-            raise ValueError(f"Newton: tol must be positive, got {self.tol!r}")
-        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
-            raise ValueError(f"Newton: max_iter must be an int ≥ 1, got {self.max_iter!r}")
-        if not (0 < self.min_damping <= 1):
-            raise ValueError(f"Newton: min_damping must be in (0, 1], got {self.min_damping!r}")
+        if not (isinstance(self.tol, (int, float)) and not isinstance(self.tol, bool) and 0 < self.tol < float("inf")):
+            raise UsageError(f"Newton: tol must be a finite positive number, got {self.tol!r}", "e.g. Newton(tol=1e-10)")
+        if not (isinstance(self.max_iter, int) and not isinstance(self.max_iter, bool) and self.max_iter >= 1):
+            raise UsageError(f"Newton: max_iter must be an int ≥ 1, got {self.max_iter!r}", "e.g. Newton(max_iter=30)")
+        if not (isinstance(self.min_damping, (int, float)) and 0 < self.min_damping <= 1):
+            raise UsageError(f"Newton: min_damping must be in (0, 1], got {self.min_damping!r}", "e.g. Newton(min_damping=1/1024)")
 
 
 class _Eval(eqx.Module):

@@ -9,12 +9,14 @@ forward-mode autodiff (``diffrax.ForwardMode``) through the steps and the root f
 from __future__ import annotations
 
 import enum
+import math
 from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..errors import UsageError
 from .system import UP, HybridSystem
 
 if TYPE_CHECKING:  # for the annotation only: diffrax is imported where a solve is traced
@@ -59,14 +61,15 @@ class Integrator(eqx.Module):
     max_steps: int = eqx.field(static=True, default=4096)
 
     def __check_init__(self):
-        if not (0 < self.rtol < 1):
-            raise ValueError(f"Integrator: rtol must be in (0, 1), got {self.rtol!r}")
-        if not (self.atol > 0):
-            raise ValueError(f"Integrator: atol must be positive, got {self.atol!r}")
-        if not (self.t_max > 0):
-            raise ValueError(f"Integrator: t_max must be positive, got {self.t_max!r}")
-        if not (isinstance(self.max_steps, int) and self.max_steps > 0):
-            raise ValueError(f"Integrator: max_steps must be a positive int, got {self.max_steps!r}")
+        num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)  # noqa: E731
+        if not (num(self.rtol) and 0 < self.rtol < 1):
+            raise UsageError(f"Integrator: rtol must be a number in (0, 1), got {self.rtol!r}", "e.g. Integrator(rtol=1e-10)")
+        if not (num(self.atol) and self.atol > 0):
+            raise UsageError(f"Integrator: atol must be a finite positive number, got {self.atol!r}", "e.g. Integrator(atol=1e-12)")
+        if not (num(self.t_max) and self.t_max > 0):
+            raise UsageError(f"Integrator: t_max must be a finite positive number, got {self.t_max!r}", "e.g. Integrator(t_max=20.0)")
+        if not (isinstance(self.max_steps, int) and not isinstance(self.max_steps, bool) and self.max_steps > 0):
+            raise UsageError(f"Integrator: max_steps must be a positive int, got {self.max_steps!r}", "e.g. Integrator(max_steps=4096)")
 
 
 def _phase(system: HybridSystem, integ: Integrator, x0, t0, p, crossing, dense: int):

@@ -486,9 +486,9 @@ class LeanDOP853(eqx.Module):
             raise ValueError(f"LeanDOP853: unroll must be None (automatic), True or False, got {self.unroll!r}")
         if not (isinstance(self.rtol, (int, float)) and 0 < self.rtol < 1):
             raise ValueError(f"LeanDOP853: rtol must be in (0, 1), got {self.rtol!r}")
-        if not (isinstance(self.atol, (int, float)) and self.atol > 0):
+        if not (isinstance(self.atol, (int, float)) and 0 < self.atol < float("inf")):
             raise ValueError(f"LeanDOP853: atol must be positive, got {self.atol!r}")
-        if not (isinstance(self.t_max, (int, float)) and self.t_max > 0):
+        if not (isinstance(self.t_max, (int, float)) and 0 < self.t_max < float("inf")):
             raise ValueError(f"LeanDOP853: t_max must be positive, got {self.t_max!r}")
         if not (isinstance(self.max_steps, int) and not isinstance(self.max_steps, bool) and self.max_steps > 0):
             raise ValueError(f"LeanDOP853: max_steps must be a positive int, got {self.max_steps!r}")

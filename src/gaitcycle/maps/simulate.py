@@ -8,6 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ..errors import UsageError
 from ..hybrid.integrate import Integrator, StrideStatus, flow_to_guard
 from ..hybrid.system import HybridSystem
 
@@ -59,18 +60,30 @@ def simulate(
     samples_per_phase: int = 60,
     fall_text: str = "",
 ) -> Walk:
-    """Walk ``steps`` strides from the post-impact state ``x0``; stops at the first failure."""
-    if not (isinstance(steps, (int, np.integer)) and steps >= 1):
-        raise ValueError(f"steps must be an integer ≥ 1, got {steps!r}")
-    if not (isinstance(samples_per_phase, int) and samples_per_phase >= 2):
-        raise ValueError(f"samples_per_phase must be an int ≥ 2, got {samples_per_phase!r}")
+    """Walk ``steps`` strides from the post-impact state ``x0``; stops at the first failure.
+
+    Raises ``UsageError`` for a start state of the wrong shape or dtype or with NaN/inf, params
+    that are not a mapping, or ``steps`` that is not an integer ≥ 1.
+    """
+    from .stride import _missing_key, _params, _states
+
+    if not (isinstance(steps, (int, np.integer)) and not isinstance(steps, bool) and steps >= 1):
+        raise UsageError(f"simulate: steps must be an integer ≥ 1, got {steps!r}", "e.g. steps=10")
+    if not (isinstance(samples_per_phase, int) and not isinstance(samples_per_phase, bool) and samples_per_phase >= 2):
+        raise UsageError(f"simulate: samples_per_phase must be an int ≥ 2, got {samples_per_phase!r}", "e.g. samples_per_phase=60")
+    x = _states(system, x0, 1, "simulate")
+    p = _params(p, "simulate")
+    if not bool(jnp.all(jnp.isfinite(x))):
+        raise UsageError(f"simulate: the start state must be finite, got {np.asarray(x).tolist()}", "pass a finite post-impact state")
     integ = integrator or Integrator()
-    x = jnp.asarray(x0, dtype=float)
     t0 = 0.0
     strikes, posts, pres, ts, xs, idx = [], [np.asarray(x)], [], [], [], []
     fell_at, reason = None, f"completed {steps} strides"
     for i in range(int(steps)):
-        t, x_minus, x_plus, status, (st, sx, valid) = _dense_stride(system, x, p, integ, samples_per_phase)
+        try:
+            t, x_minus, x_plus, status, (st, sx, valid) = _dense_stride(system, x, p, integ, samples_per_phase)
+        except KeyError as e:
+            raise _missing_key(e, "simulate") from None
         status = StrideStatus(int(status))
         valid = np.asarray(valid)
         for j in range(valid.shape[0]):
@@ -89,7 +102,7 @@ def simulate(
         pres.append(np.asarray(x_minus))
         posts.append(np.asarray(x_plus))
         x = x_plus
-    n = len(x0)
+    n = x.shape[0]
     return Walk(
         strike_times=np.asarray(strikes),
         post_impact=np.asarray(posts),

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..errors import UsageError
 from ..hybrid.integrate import Integrator, StrideStatus, flow_to_guard
 from ..hybrid.system import HybridSystem
 from .section import Section
@@ -33,12 +34,55 @@ class Stride(eqx.Module):
     status: jax.Array
 
 
-def stride(system: HybridSystem, x, p, integrator: Integrator | None = None) -> Stride:
-    """One stride P(x; p). Works under jit, vmap and jacfwd; never raises on a fall."""
-    integ = integrator or Integrator()
+def _states(system, x, ndim: int, who: str):
+    """``x`` as a float array of shape (n,) or (N, n); a UsageError names what is wrong (shapes and dtypes only:
+    values may be traced). A NaN state is not an error: its stride ends with status SOLVER_FAILED."""
+    if not isinstance(system, HybridSystem):
+        raise UsageError(f"{who}: system must be a HybridSystem, got {type(system).__name__}", "pass model.system")
+    try:
+        dtype = np.dtype(x.dtype) if hasattr(x, "dtype") else np.asarray(x).dtype
+    except Exception:  # ragged lists, objects
+        dtype = None
+    if dtype is None or not (np.issubdtype(dtype, np.floating) or np.issubdtype(dtype, np.integer)):
+        raise UsageError(f"{who}: states must be real numbers, got {type(x).__name__} of dtype {dtype}",
+                         "pass a float array of the model's state")
     x = jnp.asarray(x, dtype=float)
-    t, x_minus, status, _ = flow_to_guard(system, x, p, integ)
-    x_plus = system.reset(x_minus, p)
+    n = system.dim
+    want = "(n,)" if ndim == 1 else "(N, n)"
+    if x.ndim != ndim or (n and x.shape[-1] != n):
+        names = f" ({', '.join(system.state_names)})" if n else ""
+        raise UsageError(f"{who}: states must have shape {want} with n = {n or 'the state dimension'}{names}, got {x.shape}",
+                         "pass full post-impact states in the model's coordinates")
+    return x
+
+
+def _params(p, who: str):
+    from collections.abc import Mapping
+
+    if not isinstance(p, Mapping):
+        raise UsageError(f"{who}: params must be a mapping of names to numbers (model.make_params(...)), got {type(p).__name__}",
+                         "build them with model.make_params({...})")
+    return p
+
+
+def _missing_key(e: KeyError, who: str) -> UsageError:
+    return UsageError(f"{who}: params has no entry {e.args[0]!r}", "build the params with model.make_params({...}), which fills in the defaults")
+
+
+def stride(system: HybridSystem, x, p, integrator: Integrator | None = None) -> Stride:
+    """One stride P(x; p). Works under jit, vmap and jacfwd; never raises on a fall.
+
+    Raises ``UsageError`` for a state of the wrong shape or dtype, or params that are not a
+    mapping or lack a key the model reads; a NaN state gives status ``SOLVER_FAILED``.
+    """
+    integ = integrator or Integrator()
+    x = _states(system, x, 1, "stride")
+    p = _params(p, "stride")
+    try:
+        t, x_minus, status, _ = flow_to_guard(system, x, p, integ)
+        x_plus = system.reset(x_minus, p)
+    except KeyError as e:
+        raise _missing_key(e, "stride") from None
     x_plus = jnp.where(status == StrideStatus.STRIKE, x_plus, jnp.nan)
     return Stride(x_plus, x_minus, t, status)
 
@@ -53,16 +97,22 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
     (None: all of them; gaitcycle makes one per core, ``_config``), each on its own thread.
     """
     integ = integrator or Integrator()
-    xs = jnp.asarray(xs, dtype=float)
-    if xs.ndim != 2:
-        raise ValueError(f"stride_batch: states must have shape (N, n), got {xs.shape}")
+    xs = _states(system, xs, 2, "stride_batch")
+    p = _params(p, "stride_batch")
+    if xs.shape[0] == 0:
+        raise UsageError("stride_batch: no states (shape (0, n))", "pass at least one state")
+    if not (isinstance(lanes, int) and not isinstance(lanes, bool) and lanes >= 1):
+        raise UsageError(f"stride_batch: lanes must be a positive int, got {lanes!r}", "e.g. lanes=1024")
     avail = jax.devices("cpu")
     k = len(avail) if devices is None else devices
-    if not (isinstance(k, int) and 1 <= k <= len(avail)):
-        raise ValueError(f"stride_batch: devices must be None or an int in 1..{len(avail)} (the CPU devices), got {devices!r}")
+    if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= len(avail)):
+        raise UsageError(f"stride_batch: devices must be None or an int in 1..{len(avail)} (the CPU devices), got {devices!r}")
     k = min(k, xs.shape[0])
     if k == 1:
-        return _stride_batch(system, xs, p, integ, lanes)
+        try:
+            return _stride_batch(system, xs, p, integ, lanes)
+        except KeyError as e:
+            raise _missing_key(e, "stride_batch") from None
     from jax.sharding import Mesh, PartitionSpec
 
     N = xs.shape[0]
@@ -76,7 +126,10 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
         out_specs=PartitionSpec("batch"),
         check_vma=False,
     )
-    out = run(xp, p)
+    try:
+        out = run(xp, p)
+    except KeyError as e:
+        raise _missing_key(e, "stride_batch") from None
     return jax.tree.map(lambda a: a[:N], out) if pad else out
 
 

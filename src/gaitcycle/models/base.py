@@ -9,6 +9,7 @@ from typing import Any
 
 import jax.numpy as jnp
 
+from ..errors import UsageError
 from ..hybrid.system import HybridSystem
 from ..maps.section import Section
 
@@ -55,7 +56,7 @@ class Param:
 
     def check(self, value: float) -> None:
         if not math.isfinite(value):
-            raise ValueError(f"parameter {self.name} = {value!r} is not a finite number")
+            raise UsageError(f"parameter {self.name} = {value!r} is not a finite number", f"give {self.name} a value in {self.range_text}")
         lo_ok = value >= self.low if self.closed in ("low", "both") else value > self.low
         hi_ok = value <= self.high if self.closed in ("high", "both") else value < self.high
         if not (lo_ok and hi_ok):
@@ -64,7 +65,7 @@ class Param:
             msg = f"parameter {self.name} = {value:g} {self.unit} is outside its valid range {lb}{self.low:g}, {self.high:g}{rb}"
             if self.hint:
                 msg += f": {self.hint}"
-            raise ValueError(msg)
+            raise UsageError(msg, "see `gaitcycle models` for the valid ranges")
 
     @property
     def range_text(self) -> str:
@@ -105,17 +106,24 @@ class Model:
             if p.name == name:
                 return p
         known = ", ".join(p.name for p in self.params)
-        raise ValueError(f"model {self.name!r} has no parameter {name!r}; its parameters are: {known}")
+        raise UsageError(f"model {self.name!r} has no parameter {name!r}; its parameters are: {known}", "see `gaitcycle models`")
 
     def make_params(self, overrides: Mapping[str, float] | None = None, **kw) -> dict:
         """Validated parameter pytree: defaults updated by ``overrides`` and keywords."""
         values = {p.name: float(p.default) for p in self.params}
+        if overrides is not None and not isinstance(overrides, Mapping):
+            raise UsageError(f"params must be a mapping of parameter names to numbers, got {type(overrides).__name__}",
+                             f"e.g. params={{{self.params[0].name!r}: {self.params[0].default!r}}}" if self.params else "")
         for name, v in {**(overrides or {}), **kw}.items():
+            if not isinstance(name, str):
+                raise UsageError(f"parameter names must be strings, got {name!r}", "see `gaitcycle models`")
             self.param(name)
             try:
-                values[name] = float(v)
+                if isinstance(v, (str, bytes, complex)) or getattr(v, "shape", ()) not in ((), (1,)):
+                    raise TypeError
+                values[name] = float(v.item() if hasattr(v, "item") else v)
             except (TypeError, ValueError):
-                raise ValueError(f"parameter {name} must be a number, got {v!r}") from None
+                raise UsageError(f"parameter {name} must be a real number, got {v!r}", f"e.g. {name}={values[name]!r}") from None
         for p in self.params:
             p.check(values[p.name])
         if self.check is not None:
@@ -126,5 +134,5 @@ class Model:
         """Full-state guess for a catalogued gait."""
         if gait not in self.gaits:
             known = ", ".join(self.gaits) or "none"
-            raise ValueError(f"model {self.name!r} has no catalogued gait {gait!r}; known: {known}")
+            raise UsageError(f"model {self.name!r} has no catalogued gait {gait!r}; known: {known}", "see `gaitcycle models`")
         return jnp.asarray(self.gaits[gait].guess(params), dtype=float)
