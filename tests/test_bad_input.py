@@ -355,3 +355,28 @@ def test_nan_state_is_a_status_not_an_exception():
 
 def test_the_count_of_classes():
     assert len(CLI_CASES) + len(API_CASES) == 99 >= 40
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("workers", ["0", "1"])
+def test_ctrl_c_during_basin_prints_one_line_and_the_store_resumes(tmp_path, workers):
+    import signal
+    import time
+
+    store = tmp_path / "b.zarr"
+    args = [sys.executable, "-m", "gaitcycle", "basin", "simplest", "--axes", "theta,theta_dot",
+            "--range", "0.15,0.25,-0.25,-0.15", "--shape", "60,60", "--steps", "60", "--chunk", "16",
+            "--workers", workers, "--store", str(store), "--no-discover"]
+    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and not (store / "chunk_done").exists():
+        time.sleep(0.5)
+    time.sleep(3.0)
+    os.killpg(p.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group, Dask workers too
+    out, err = p.communicate(timeout=240)
+    assert p.returncode == 130, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("interrupted: `gaitcycle basin`") and "resume" in lines[0], err
+    r = subprocess.run(args + ["--json"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["store"] == str(store)

@@ -9,6 +9,7 @@ from typing import Annotated, Optional
 
 import typer
 
+from . import common
 from .common import CliError, check_int, check_job, check_output, cli_errors, console, emit_json, parse_number, parse_ranges, parse_sets, parse_shape, write_output
 
 SECONDS_PER_POINT_STRIDE = 4e-5  # one stride of one lane in a batched chunk, on one core (lean stepper)
@@ -51,6 +52,58 @@ class _Bar:
             self.progress.update(self.task, total=total - done, completed=0)
             return
         self.progress.update(self.task, completed=done - self.first)
+
+
+def _quiet() -> None:
+    """Silence what Dask, Zarr's event loop and asyncio would print while an interrupted run winds down."""
+    import logging
+    import sys
+    import warnings
+
+    for name in ("distributed", "asyncio", "tornado", "zarr", "jax"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    # Zarr's coroutines cut short by the interrupt are closed at exit, after its event loop:
+    # each would print "Exception ignored in ..." with a traceback. The process is ending anyway.
+    sys.unraisablehook = lambda unraisable: None
+    warnings.simplefilter("ignore")  # ... and "coroutine ... was never awaited"
+
+
+class _CtrlC:
+    """Ctrl-C in the chunk loop stops at the next chunk boundary, so that no chunk is left half-written
+    and the store resumes cleanly; a second Ctrl-C, or one outside the loop, stops at once."""
+
+    def __init__(self):
+        self.in_loop = self.requested = False
+        self.old = None
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self.old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, kind, *exc):
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGINT, self.old)
+        if kind is not None and issubclass(kind, KeyboardInterrupt):
+            _quiet()
+        return False
+
+    def _handler(self, signum, frame):
+        _quiet()
+        if self.in_loop and not self.requested:
+            self.requested = True
+            return
+        raise KeyboardInterrupt
+
+    def progress(self, done: int, total: int) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.in_loop = done < total
 
 
 def _summary_text(b, store) -> str:
@@ -142,10 +195,23 @@ def basin_cmd(
         grid = BasinGrid(tuple(ax), tuple(rng[0::2]), tuple(rng[1::2]), tuple(shp), fixed)
     except ValueError as e:
         raise CliError(str(e), "e.g. --axes theta,theta_dot --range 0.1,0.3,-0.4,-0.05 --shape 100,100") from None
+    common.STATE.interrupt_note = f"the store {store} keeps every finished chunk: run the same command again to resume"
+
+    def progress(done, total):
+        ctrl_c.progress(done, total)
+        bar(done, total)
+
+    import contextlib
+
+    quiet_workers = contextlib.nullcontext()
+    if scheduler is None and workers != 0:  # our own local workers: they leave Ctrl-C to this process
+        import dask
+
+        quiet_workers = dask.config.set({"distributed.worker.preload": ["gaitcycle.cli._dask_worker"]})
     try:
-        with _Bar(f"basin {m.name}") as bar:
+        with quiet_workers, _CtrlC() as ctrl_c, _Bar(f"basin {m.name}") as bar:
             b = compute_basin(m, grid, params=params, steps=steps, tol=tol, chunk=chunk, store=store, workers=workers,
-                              scheduler=scheduler, discover_new=discover, progress=bar)
+                              scheduler=scheduler, discover_new=discover, progress=progress)
     except BasinStoreMismatch as e:
         raise CliError(str(e), f"rerun with the store's settings, pass another --store, or delete {store}") from None
     except OSError as e:

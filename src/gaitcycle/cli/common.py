@@ -76,6 +76,7 @@ class _State:
     debug = False
     json = False
     command = ""
+    interrupt_note = ""  # what Ctrl-C leaves behind, when a command knows better than the default
 
 
 STATE = _State()
@@ -144,7 +145,9 @@ def handle(exc: BaseException) -> int:
     GaitNotFound = getattr(gait_mod, "GaitNotFound", ())
 
     if isinstance(exc, KeyboardInterrupt):
-        print(f"\ninterrupted: `{_cmd()}` stopped by Ctrl-C; no partial output was written", file=sys.stderr)
+        note = STATE.interrupt_note or "no partial output was written"
+        fresh = "\n" if sys.stderr.isatty() else ""  # past the terminal's "^C"
+        print(f"{fresh}interrupted: `{_cmd()}` stopped by Ctrl-C; {note}", file=sys.stderr)
         if STATE.json:
             print(json.dumps({"error": "interrupted", "hint": None, "kind": "interrupted"}), flush=True)
         return EXIT_INTERRUPTED
