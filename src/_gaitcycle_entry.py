@@ -12,6 +12,28 @@ from __future__ import annotations
 
 import sys
 
+
+
+def _spawned_child() -> bool:
+    """True in a process that multiprocessing spawned from this script: it reruns the script as
+    ``__mp_main__`` before anything else (a local Dask worker of ``gaitcycle basin``)."""
+    if "multiprocessing.spawn" not in sys.modules:
+        return False
+    f = sys._getframe(1)
+    while f is not None:
+        if f.f_globals.get("__name__") == "__mp_main__":
+            return True
+        f = f.f_back
+    return False
+
+
+if _spawned_child():
+    # Ctrl-C reaches the whole process group; the CLI alone handles it (it stops the run at a
+    # chunk boundary and closes the workers), so its workers ignore it from their first line on.
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
 _HELP = ("-h", "--help")
 _VERSION = ("-V", "--version")
 

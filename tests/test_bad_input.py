@@ -363,8 +363,11 @@ def test_ctrl_c_during_basin_prints_one_line_and_the_store_resumes(tmp_path, wor
     import signal
     import time
 
+    import shutil
+
     store = tmp_path / "b.zarr"
-    args = [sys.executable, "-m", "gaitcycle", "basin", "simplest", "--axes", "theta,theta_dot",
+    script = shutil.which("gaitcycle", path=os.path.dirname(sys.executable))  # the installed script, as a user runs it
+    args = [script, "basin", "simplest", "--axes", "theta,theta_dot",
             "--range", "0.15,0.25,-0.25,-0.15", "--shape", "60,60", "--steps", "60", "--chunk", "16",
             "--workers", workers, "--store", str(store), "--no-discover"]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)

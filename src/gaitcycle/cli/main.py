@@ -88,8 +88,21 @@ for _name in COMMAND_MODULES:
     importlib.import_module(_name).register(app)
 
 
+def _ignore_late_ctrl_c() -> None:
+    """The command is over and its exit code chosen: a Ctrl-C while the interpreter winds down
+    (Dask's and Zarr's finalizers) would only print a traceback."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def main() -> None:
-    app()
+    try:
+        app()
+    finally:
+        _ignore_late_ctrl_c()
 
 
 if __name__ == "__main__":
