@@ -6,8 +6,8 @@ computation failed), ``error:`` on stderr (and ``hint:`` for usage errors), no t
 anywhere, and that nothing was written to the case's folder. API: each case checks the
 documented exception type (``gc.UsageError``, a ``ValueError``) or status.
 
-Distinct classes of bad input: 66 through the CLI (``CLI_CASES``) and 33 through the
-Python API (``API_CASES``): 99 in all (``test_the_count_of_classes`` keeps the count honest).
+Distinct classes of bad input: 68 through the CLI (``CLI_CASES``) and 33 through the
+Python API (``API_CASES``): 101 in all (``test_the_count_of_classes`` keeps the count honest).
 """
 
 from __future__ import annotations
@@ -83,6 +83,10 @@ CLI_CASES = [
     ("shape absurdly large", B + BR + ["--shape", "100000,100000", "--store", "{d}/b.zarr"], 2, "too large for this machine"),
     ("orbit --n absurdly large", ["orbit-diagram", "simplest", "--param", "slope", "--range", "0.01", "0.02", "--n", "100000000"],
      2, "too large for this machine"),
+    ("continue --max-points 0", ["continue", "simplest", "--param", "slope", "--to", "0.01", "--max-points", "0"], 2,
+     "--max-points must be in 2..100000"),
+    ("continue: a long job needs --yes", ["continue", "simplest", "--param", "slope", "--to", "0.01", "--max-points", "50000"],
+     2, "--yes"),
     # ranges
     ("range reversed", B + ["--range", "0.22,0.18,-0.22,-0.18", "--store", "{d}/b.zarr"] + BS, 2, "reversed"),
     ("range empty", B + ["--range", "0.2,0.2,-0.22,-0.18", "--store", "{d}/b.zarr"] + BS, 2, "empty"),
@@ -110,7 +114,7 @@ CLI_CASES = [
     ("conflict: --guess and --x0", ["animate", "simplest", "--guess", G, "--x0", G, "--out", "{d}/w.gif"], 2, "not both"),
     ("conflict: --guess and --gait", ["cycle", "simplest", "--guess", G, "--gait", "long"], 2, "not both"),
 ]
-assert len({c[0] for c in CLI_CASES}) == len(CLI_CASES) == 66
+assert len({c[0] for c in CLI_CASES}) == len(CLI_CASES) == 68
 
 
 def _files(d):
@@ -354,7 +358,7 @@ def test_nan_state_is_a_status_not_an_exception():
 
 
 def test_the_count_of_classes():
-    assert len(CLI_CASES) + len(API_CASES) == 99 >= 40
+    assert len(CLI_CASES) + len(API_CASES) == 101 >= 40
 
 
 @pytest.mark.slow

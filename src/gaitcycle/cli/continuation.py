@@ -13,6 +13,7 @@ from .common import (CliError, check_int, check_job, check_output, cli_errors, c
 
 BRANCH_SUFFIXES = (".csv", ".parquet", ".pq")
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+SECONDS_PER_POINT = 0.05  # one continuation point (predictor, Newton corrector, multipliers), period 1 (an upper estimate)
 
 from .basic import JsonOpt, SetOpt, _model
 
@@ -87,6 +88,7 @@ def continue_cmd(
     cascade: Annotated[int, typer.Option(help="Follow this many period doublings by branch switching.")] = 0,
     out: Annotated[Optional[Path], typer.Option(help="Write the branch to .csv or .parquet (cascade: NAME.k2.csv, ...).")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="Write a figure (state against parameter, multipliers).")] = None,
+    yes: Annotated[bool, typer.Option("--yes", help="Run a job estimated to take over 10 minutes or 2 GB anyway.")] = False,
     json: JsonOpt = False,
 ):
     """Continue a gait in a parameter; detect and locate folds, period doublings, Neimark-Sacker points and falls."""
@@ -110,6 +112,10 @@ def continue_cmd(
     for name, v in (("--ds", ds), ("--ds-max", ds_max)):
         if not (math.isfinite(v) and v != 0):
             raise CliError(f"{name} must be a finite nonzero number, got {v!r}", "e.g. --ds 1e-3 --ds-max 1e-3")
+    check_job(f"continue --max-points {max_points}" + (f" --cascade {cascade}" if cascade else ""),
+              memory=(cascade + 1) * max_points * 64 * len(m.state_names) ** 2,
+              seconds=(cascade + 1) * max_points * SECONDS_PER_POINT * (period or 1), yes=yes,
+              smaller="use fewer --max-points or a smaller --cascade")
     end = parse_number(to, what="--to", angle_ok=p_info.angle)
     if from_ is not None:
         sets[param] = parse_number(from_, what="--from", angle_ok=p_info.angle)
