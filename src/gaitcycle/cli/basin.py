@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import math
+import os
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from .common import CliError, cli_errors, console, emit_json, parse_number, parse_sets
+from . import common
+from .common import CliError, check_int, check_job, check_output, cli_errors, console, emit_json, parse_number, parse_ranges, parse_sets, parse_shape, write_output
+
+SECONDS_PER_POINT_STRIDE = 4e-5  # one stride of one lane in a batched chunk, on one core (lean stepper)
 
 from .basic import JsonOpt, SetOpt, _model
 
@@ -49,6 +54,58 @@ class _Bar:
         self.progress.update(self.task, completed=done - self.first)
 
 
+def _quiet() -> None:
+    """Silence what Dask, Zarr's event loop and asyncio would print while an interrupted run winds down."""
+    import logging
+    import sys
+    import warnings
+
+    for name in ("distributed", "asyncio", "tornado", "zarr", "jax"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    # Zarr's coroutines cut short by the interrupt are closed at exit, after its event loop:
+    # each would print "Exception ignored in ..." with a traceback. The process is ending anyway.
+    sys.unraisablehook = lambda unraisable: None
+    warnings.simplefilter("ignore")  # ... and "coroutine ... was never awaited"
+
+
+class _CtrlC:
+    """Ctrl-C in the chunk loop stops at the next chunk boundary, so that no chunk is left half-written
+    and the store resumes cleanly; a second Ctrl-C, or one outside the loop, stops at once."""
+
+    def __init__(self):
+        self.in_loop = self.requested = False
+        self.old = None
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self.old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, kind, *exc):
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGINT, self.old)
+        if kind is not None and issubclass(kind, KeyboardInterrupt):
+            _quiet()
+        return False
+
+    def _handler(self, signum, frame):
+        _quiet()
+        if self.in_loop and not self.requested:
+            self.requested = True
+            return
+        raise KeyboardInterrupt
+
+    def progress(self, done: int, total: int) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.in_loop = done < total
+
+
 def _summary_text(b, store) -> str:
     from ..families.basin import FELL, UNDECIDED
 
@@ -87,6 +144,7 @@ def basin_cmd(
     workers: Annotated[Optional[int], typer.Option("--workers", help="Local Dask workers (default: CPU count; 0: this process, no Dask).")] = None,
     scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Address of a running Dask scheduler (tcp://host:port).")] = None,
     discover: Annotated[bool, typer.Option("--discover/--no-discover", help="Find new attractors (period-2, ...) by Newton.")] = True,
+    yes: Annotated[bool, typer.Option("--yes", help="Run a basin estimated to take over 10 minutes or 2 GB anyway.")] = False,
     plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the basin figure (.png, .pdf, .svg).")] = None,
     json: JsonOpt = False,
 ):
@@ -105,16 +163,9 @@ def basin_cmd(
         if a not in names:
             raise CliError(f"--axes: {a!r} is not a section coordinate of {m.name}",
                            f"choose from {', '.join(names)}")
-    rng = [parse_number(s, what="--range") for s in _list(range_, "--range", "0.1,0.3,-0.4,-0.05")]
-    if len(rng) != 2 * len(ax):
-        raise CliError(f"--range needs {2 * len(ax)} numbers (LO,HI for each axis), got {len(rng)}",
-                       "e.g. --range 0.1,0.3,-0.4,-0.05")
-    try:
-        shp = [int(s) for s in _list(shape, "--shape", "100,100")]
-    except ValueError:
-        raise CliError(f"--shape: {shape!r} is not a list of integers", "e.g. --shape 100,100") from None
-    if len(shp) != len(ax):
-        raise CliError(f"--shape needs {len(ax)} integers, got {len(shp)}", "e.g. --shape 100,100")
+    ex_range = ",".join(["0.1,0.3", "-0.4,-0.05"][: len(ax)] + ["0,1"] * max(0, len(ax) - 2))
+    rng = [v for pair in parse_ranges(range_, len(ax), example=ex_range) for v in pair]
+    shp = parse_shape(shape, len(ax), example=",".join(["100"] * len(ax)))
     fixed = {}
     for item in fix or ():
         if "=" not in item:
@@ -125,21 +176,42 @@ def basin_cmd(
             raise CliError(f"--fix: {k!r} is not a section coordinate off the grid",
                            f"choose from {', '.join(n for n in names if n not in ax) or 'none'}")
         fixed[k] = parse_number(v, what=f"--fix {k}")
-    if steps < 1 or chunk < 1 or not (0 < tol < 1):
-        raise CliError(f"need --steps >= 1, --chunk >= 1 and 0 < --tol < 1; got {steps}, {chunk}, {tol:g}",
-                       "e.g. --steps 100 --chunk 256 --tol 1e-4")
-    if workers is not None and workers < 0:
-        raise CliError(f"--workers must be >= 0, got {workers}", "0 runs in this process; e.g. --workers 2")
+    check_int(steps, what="--steps", low=1, high=1_000_000, example="100")
+    check_int(chunk, what="--chunk", low=1, high=1 << 20, example="256")
+    if not (0 < tol < 1):
+        raise CliError(f"--tol must be a number in (0, 1), got {tol!r}", "e.g. --tol 1e-4")
+    if workers is not None:
+        check_int(workers, what="--workers", low=0, high=1024, example="2")
+    check_output(store, what="--store", directory=True)
+    if plot is not None:
+        check_output(plot, what="--plot", suffixes=(".png", ".pdf", ".svg"))
+    points = math.prod(shp)
+    per_point = 16 + 8 * len(names)  # label, steps, fall step and status, cycle, end state
+    lanes = workers if workers else (max(1, min(os.cpu_count() or 1, 8)) if workers is None else 1)
+    check_job(f"basin --shape {','.join(map(str, shp))} ({points:.3g} points)", memory=3.0 * points * per_point,
+              disk=float(points * per_point), seconds=points * steps * SECONDS_PER_POINT_STRIDE / lanes, yes=yes,
+              smaller="use a smaller --shape or fewer --steps")
     try:
         grid = BasinGrid(tuple(ax), tuple(rng[0::2]), tuple(rng[1::2]), tuple(shp), fixed)
     except ValueError as e:
         raise CliError(str(e), "e.g. --axes theta,theta_dot --range 0.1,0.3,-0.4,-0.05 --shape 100,100") from None
-    if plot is not None and plot.suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise CliError(f"--plot {plot}: unknown figure format", "use a .png, .pdf or .svg path")
+    common.STATE.interrupt_note = f"the store {store} keeps every finished chunk: run the same command again to resume"
+
+    def progress(done, total):
+        ctrl_c.progress(done, total)
+        bar(done, total)
+
+    import contextlib
+
+    quiet_workers = contextlib.nullcontext()
+    if scheduler is None and workers != 0:  # our own local workers: they leave Ctrl-C to this process
+        import dask
+
+        quiet_workers = dask.config.set({"distributed.worker.preload": ["gaitcycle.cli._dask_worker"]})
     try:
-        with _Bar(f"basin {m.name}") as bar:
+        with quiet_workers, _CtrlC() as ctrl_c, _Bar(f"basin {m.name}") as bar:
             b = compute_basin(m, grid, params=params, steps=steps, tol=tol, chunk=chunk, store=store, workers=workers,
-                              scheduler=scheduler, discover_new=discover, progress=bar)
+                              scheduler=scheduler, discover_new=discover, progress=progress)
     except BasinStoreMismatch as e:
         raise CliError(str(e), f"rerun with the store's settings, pass another --store, or delete {store}") from None
     except OSError as e:
@@ -149,10 +221,8 @@ def basin_cmd(
     if plot is not None:
         from ..plot.basin import plot_basin, save
 
-        try:
-            save(plot_basin(b), plot)
-        except (OSError, ValueError) as e:
-            raise CliError(f"cannot write the figure {plot}: {e}", "use a .png, .pdf or .svg path in an existing directory") from None
+        fig = plot_basin(b)
+        write_output(plot, lambda tmp: save(fig, tmp), what="--plot")
     if json:
         emit_json({**b.summary(), "store": str(store), "plot": str(plot) if plot else None})
         return
