@@ -387,3 +387,17 @@ def test_ctrl_c_during_basin_prints_one_line_and_the_store_resumes(tmp_path, wor
     r = subprocess.run(args + ["--json"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["store"] == str(store)
+
+
+def test_atomic_output_gets_the_mode_of_an_ordinary_new_file(tmp_path):
+    import os
+    import stat
+
+    from gaitcycle.cli.common import write_output
+
+    target = tmp_path / "out.csv"
+    write_output(target, lambda tmp: tmp.write_text("x\n"))
+    plain = tmp_path / "plain.csv"
+    plain.write_text("x\n")
+    assert stat.S_IMODE(os.stat(target).st_mode) == stat.S_IMODE(os.stat(plain).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv", "plain.csv"]  # no temporary file left

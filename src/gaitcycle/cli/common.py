@@ -355,6 +355,13 @@ def check_output(path, *, what: str = "--out", suffixes: Sequence[str] = (), dir
     return p
 
 
+def _new_file_mode() -> int:
+    """The mode ``open(path, "w")`` would give a new file: 0o666 less the process's umask."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 @contextlib.contextmanager
 def atomic_output(path) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` (same extension); rename it onto ``path`` on success.
@@ -366,6 +373,7 @@ def atomic_output(path) -> Iterator[Path]:
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, _new_file_mode())  # mkstemp makes it 0600; an output gets the usual mode
         os.replace(tmp, p)
     except BaseException:
         with contextlib.suppress(OSError):

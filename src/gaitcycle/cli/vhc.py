@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from .basic import JsonOpt, SetOpt, _model
-from .common import CliError, cli_errors, emit_json, parse_sets
+from .common import CliError, check_output, cli_errors, emit_json, parse_sets, write_output
 
 
 def _fmt_mu(v) -> str:
@@ -80,8 +80,10 @@ def hzd_invariance_cmd(
     from ..theory.vhc_search import search
 
     m, p = _prepare(model, set_)
-    if plot is not None and not plot.lower().endswith(".png"):
-        raise CliError(f"--plot {plot!r}: the figure is written as PNG", "give a file name ending in .png")
+    if plot is not None:
+        if not plot.lower().endswith(".png"):
+            raise CliError(f"--plot {plot!r}: the figure is written as PNG", "give a file name ending in .png")
+        check_output(plot, what="--plot", suffixes=(".png",))
     cycles = [c for c in search(m, p) if c.d_root == 0]
     if not cycles:
         raise CliError("the reduced search found no cycle on the first root of (22) here", "try e.g. --set slope=2.87deg")
@@ -90,10 +92,7 @@ def hzd_invariance_cmd(
     if plot is not None:
         from ..plot.hzd import plot_invariance
 
-        try:
-            plot_invariance(m, c, inv, path=plot)
-        except OSError as e:
-            raise CliError(f"cannot write {plot}: {e.strerror}", "check the path") from None
+        write_output(plot, lambda tmp: plot_invariance(m, c, inv, path=str(tmp)), what="--plot")
     if json:
         emit_json({"model": m.name, "params": {k: float(v) for k, v in p.items()}, "cycle": c.to_dict(),
                    **inv.to_dict(), "plot": plot})
