@@ -99,7 +99,7 @@ def test_report_renders_and_animates_in_chromium(report, tmp_path):
 @pytest.mark.parametrize(
     "model,x0",
     [("compass", "0.2168948,-0.3170767,-1.0842765,-0.3972773"),
-     ("torso3", "0.2269,-0.2269,-0.1396,-1.5623,-1.8371,-0.6371")],
+     ("torso3", "0.2269,-0.2269,-0.1396,-1.1519,-1.0388,-0.5910")],
 )
 def test_animation_and_report_for_the_other_walkers(model, x0, tmp_path):
     gif, page = tmp_path / "w.gif", tmp_path / "r.html"

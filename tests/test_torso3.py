@@ -28,8 +28,14 @@ def a(p):
 
 
 @pytest.fixture(scope="module")
+def p_tq():
+    """The reading fitted to the printed T and Q* (near-singular; docs/torso3.md)."""
+    return th.reading_params("tq", 0.406)
+
+
+@pytest.fixture(scope="module")
 def walk(p):
-    return th.closed_loop(-1.3, p, steps=3)
+    return th.closed_loop(-1.3, p, steps=3, contact="bilateral")
 
 
 def _on_constraint(theta, thetadot, p):
@@ -103,7 +109,8 @@ def test_delta_is_the_momentum_ratio_across_the_impact(p, a):
     assert a["slope"] == pytest.approx(a["delta"] ** 2, rel=1e-13)
 
 
-def test_identified_parameters_reproduce_the_printed_step_time_and_fixed_point(a):
+def test_identified_parameters_reproduce_the_printed_step_time_and_fixed_point(p_tq):
+    a = th.predict(p_tq)
     assert a["step_time"] == pytest.approx(th.PRINTED["step_time"], abs=1e-9)
     assert a["Q_star"] == pytest.approx(th.PRINTED["Q_star"], abs=1e-9)
     assert a["qdot1_0"] == pytest.approx(th.PRINTED["qdot1_0"], abs=1e-4)
@@ -151,22 +158,25 @@ def test_failure_modes_in_the_closed_loop(p, a, walk):
     slow = fm["failure_modes"][0]
     assert slow["mode"] == "falls back" and slow["end"] == "slow"
     bound = slow["qdot1_0_above"]
-    fell = th.closed_loop(bound + 0.02, p, steps=1)
-    ok = th.closed_loop(bound - 0.02, p, steps=1)
+    fell = th.closed_loop(bound + 0.02, p, steps=1, contact="bilateral")
+    ok = th.closed_loop(bound - 0.02, p, steps=1, contact="bilateral")
     assert fell["fell_back"] and not ok["fell_back"]
-    # lift-off is predicted for Q above Q_max, and seen in the closed loop
-    assert walk["qdot1_plus"][0] ** 2 > a["Q_max"] and walk["lost_contact"]
+    # lift-off is predicted for Q above Q_max, and seen in the (bilateral) closed loop
+    fast = fm["failure_modes"][1]["qdot1_0_below"]
+    assert walk["qdot1_plus"][0] ** 2 < a["Q_max"] and not walk["lost_contact"]
+    over = th.closed_loop(fast - 0.05, p, steps=1, contact="bilateral")
+    assert over["lost_contact"] and over["min_reaction"][0] < 0 and not over["fell_back"]
 
 
-def test_table_one_smooth_in_mu(p):
-    rows = th.table_one(p, scale_torso_inertia=True)
+def test_table_one_smooth_in_mu(p_tq):
+    rows = th.table_one(p_tq, scale_torso_inertia=True)
     assert all(r["regular"] for r in rows)
     k = [r["dQ"] / (r["mu"] - rows[0]["mu"]) for r in rows[1:]]
     assert np.ptp(k) < 0.15 * abs(np.mean(k))  # near-linear (the paper: about 1 %; here about 12 %, see docs)
 
 
-def test_decomposition_period_error_is_order_mu(p):
-    d = th.decomposition(p, mus=(4e-3, 2e-3, 1e-3))
+def test_decomposition_period_error_is_order_mu(p_tq):
+    d = th.decomposition(p_tq, mus=(4e-3, 2e-3, 1e-3))
     ratios = [r["T_err_over_mu"] for r in d["rows"]]
     assert d["A3"] and all(r["regular"] and r["A2"] for r in d["rows"])
     assert all(np.isfinite(ratios))
@@ -223,7 +233,9 @@ def test_find_gait_multiplier_is_the_1d_slope(a):
 
 @pytest.mark.slow
 def test_identification_for_both_readings_of_I():
-    r = th.identify(0.406)
-    assert r["regular"] and r["I3"] == pytest.approx(m.I3_ID, rel=1e-8) and r["r3"] == pytest.approx(m.R3_ID, rel=1e-8)
-    r = th.identify(0.0406)
-    assert not r["regular"]  # f_sigma changes sign: (31) singular at the only solution
+    for I in (0.406, 0.0406):
+        r = th.identify(I, reading="tq")
+        I3, r3 = m.IDENTIFIED[("tq", I)]
+        assert r["I3"] == pytest.approx(I3, rel=1e-8) and r["r3"] == pytest.approx(r3, rel=1e-8)
+        assert r["regular"] == (I == 0.406)  # with I = 0.0406 f_sigma changes sign: (31) singular
+        assert r["f_sigma_ratio"] < 0.05  # and with I = 0.406 it is near-singular

@@ -44,20 +44,35 @@ def reproduce_cmd(
             bar.advance(task)
     if json:
         emit_json({t.paper: {"title": t.title, "doc": t.doc, "figures": t.figures, "unexplained": t.unexplained,
-                             "rows": [r.__dict__ for r in t.rows]} for t in tables})
+                             "columns": t.columns, "default": t.default, "rows": [r.__dict__ for r in t.rows]}
+                   for t in tables})
     else:
         con = Console(width=160)
         for t in tables:
             tab = Table(title=t.title, show_lines=False, title_justify="left")
-            for col in ("quantity", "where", "printed", "ours", "difference", "verdict"):
+            if t.columns:  # one column per reading, the default's verdict per row
+                heads = ("quantity", "where", "printed",
+                         *(f"{c} (default)" if c == t.default else c for c in t.columns), "verdict (per reading)")
+            else:
+                heads = ("quantity", "where", "printed", "ours", "difference", "verdict")
+            for col in heads:
                 tab.add_column(col, overflow="fold")
             notes = []
             for r in t.rows:
                 style = "red" if r.verdict == UNEXPLAINED else ("yellow" if r.verdict.startswith("differs") else "green")
                 mark = ""
                 if r.note:
-                    notes.append(r.note)
-                    mark = f" [{len(notes)}]"
+                    if r.note not in notes:
+                        notes.append(r.note)
+                    mark = f" [{notes.index(r.note) + 1}]"
+                if t.columns:
+                    vals = [r.readings.get(c, {}).get("ours", r.ours) for c in t.columns]
+                    short = {"matches to printed digits": "match", UNEXPLAINED: "UNEXPLAINED"}
+                    per = ", ".join(short.get(r.readings[c]["verdict"], "explained") if c in r.readings
+                                    else short.get(r.verdict, "explained") for c in t.columns)
+                    cells = [escape(c) for c in (r.quantity, r.location, r.printed, *vals)]
+                    tab.add_row(*cells, f"[{style}]{escape(per + mark)}[/]")
+                    continue
                 cells = [escape(c) for c in (r.quantity, r.location, r.printed, r.ours, r.diff)]
                 tab.add_row(*cells, f"[{style}]{escape(r.verdict + mark)}[/]")
             con.print(tab)

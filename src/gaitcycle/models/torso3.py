@@ -39,11 +39,11 @@ crossing DOWN.
 
 **Fall.** The biped falls back: q̇1 crosses zero upward (σ = f_σ q̇1 reaches zero and
 the stance leg turns back; waiting for q1 to return to q1_0 would first meet the
-mid-stance zero of s going backwards, which the guard would take for a strike). The
-other failure, the vertical ground reaction R_N = M (g + ÿ_G) on the stance foot
-reaching zero (``lifts_off``), is computed and reported but does not stop the
-integration: the identified reference gait itself has R_N < 0 mid-step, so the
-contact is integrated as bilateral and its violation is a diagnostic.
+mid-stance zero of s going backwards, which the guard would take for a strike).
+``system`` treats the contact as bilateral (only falling back ends a step; R_N is a
+diagnostic). ``system_unilateral`` also ends a step when the stance foot loses contact:
+the vertical reaction R_N = M (g + ÿ_G) becomes negative, or the horizontal one
+R_T = M ẍ_G exceeds μ_f R_N (Coulomb friction, μ_f = ``friction``).
 
 **Section.** The post-impact set s = 0: z = (q1, q3, q̇1, q̇2, q̇3), q2 = −q1; the full
 state Jacobian has one trivial multiplier (zero).
@@ -51,12 +51,13 @@ state Jacobian has one trivial multiplier (zero).
 **Parameters.** The paper prints m = 0.4 kg, I = 0.406 kg·m², r = 0.215 m, L = 0.68 m,
 m3 = 10 kg, but neither I3 nor r3. I = 0.406 exceeds what a 0.4 kg, 0.68 m leg can
 have (a mass on the segment with its centre at r from one end has I ≤ m r (L − r) =
-0.0400 kg·m²; even 0.0406 exceeds it slightly). I3 and r3 are identified from the
-printed step time and fixed point for both readings of I (``theory.torso3``,
-docs/torso3.md); only the printed I = 0.406 gives a solution on which the reduced
-model (31) is regular (f_σ > 0), so it is the default.
+0.0400 kg·m²; 0.0406 exceeds it only slightly). I3 and r3 are identified in two
+readings (``theory.torso3.identify``, docs/torso3.md): from the printed step time and
+fixed point ("tq", near-singular), or from the printed impact ratios ("impact"). The
+default is the impact reading with I = 0.0406, the only physically valid one.
 """
 
+import dataclasses
 import functools
 import math
 
@@ -206,10 +207,36 @@ def lifts_off(x, p):
     return -ground_reaction(x, p) / (total_mass(p) * p["g"])
 
 
+def tangential_reaction(x, p):
+    """Horizontal force R_T = M ẍ_G on the stance foot in the closed loop (friction must supply it)."""
+    q, qd = x[:3], x[3:]
+    qdd = closed_loop_flow(x, p)[3:]
+    xg = lambda q_: com(q_, p)[0]  # noqa: E731
+    grad_x, hess_qd = jax.jvp(jax.grad(xg), (q,), (qd,))
+    return total_mass(p) * (grad_x @ qdd + hess_qd @ qd)
+
+
+def contact_violation(x, p):
+    """max(−R_N, (|R_T| − μ_f R_N)/√(1 + μ_f²)) / (M g): negative while the stance foot holds
+    (unilateral, Coulomb friction with coefficient μ_f = p["friction"]), positive once it lifts
+    off or slips. The second term is the signed distance to the edge of the friction cone, so
+    the event stays well scaled for any μ_f (a large μ_f leaves only the lift-off)."""
+    RN, RT = ground_reaction(x, p), tangential_reaction(x, p)
+    mu = p["friction"]
+    return jnp.maximum(-RN, (jnp.abs(RT) - mu * RN) / jnp.sqrt(1.0 + mu**2)) / (total_mass(p) * p["g"])
+
+
 def fall(x, p):
-    """Falling back ends a step; a negative R_N does not (reported by ``theory.torso3``):
-    the reference gait itself needs R_N < 0 (docs/torso3.md), so contact is treated as bilateral."""
+    """Bilateral contact: only falling back ends a step; a negative R_N is a diagnostic."""
     return falls_back(x, p)
+
+
+def fall_unilateral(x, p):
+    """Unilateral contact: falling back, lift-off (R_N < 0) or slip (|R_T| > μ_f R_N) ends the step.
+
+    Both parts are negative while walking, so their maximum crosses zero upward at the first
+    failure; which one it was is read off the end state (``theory.torso3.closed_loop``)."""
+    return jnp.maximum(falls_back(x, p), contact_violation(x, p))
 
 
 guard = Guard(heel_strike, DOWN, armed_after=(Crossing(legs_cross, UP),))
@@ -237,16 +264,27 @@ gaits = {
     "nominal": GaitEntry(1, gait_guess, doc="the reference gait (29)-(30): fixed point Q* of the 1-D map (37)"),
 }
 
-# I3 and r3 are not printed: these are identified from T = 0.2310 s and Q* = 2.4408
-# (theory.torso3.identify, docs/torso3.md). Only I = 0.406 gives a valid reduced model
-# there; with I = 0.0406 the solution has f_sigma changing sign (31 is singular).
+# I3 and r3 are not printed. Two readings identify them (theory.torso3.identify, docs/torso3.md):
+# "tq" fits the printed step time T = 0.2310 s and Q* = 2.4408; "impact" fits the impact group
+# J = q̇1(0)/q̇1(T) = 1.5623/1.8599 and q̇3(0)/q̇1(0) = 0.8015/1.5623, each for both readings of
+# the leg inertia I (printed 0.406; 0.0406 is the physically possible one). The default is the
+# impact reading with I = 0.0406, the only one that is regular (min f_σ / f_σ(q1(0)) = 0.51), keeps
+# a positive ground reaction along the nominal step and has a non-empty basin.
+IDENTIFIED = {
+    ("tq", 0.406): (0.5482937233891627, 0.21450761168692578),
+    ("tq", 0.0406): (0.4986890352792244, 0.2670660372656779),
+    ("impact", 0.406): (0.26339473940905833, 0.12683001067737024),
+    ("impact", 0.0406): (0.23643222257792434, 0.10144810232030556),
+}
 I_PRINTED = 0.406
-I3_ID = 0.5482937233891627
-R3_ID = 0.21450761168692578
+I_DEFAULT = 0.0406
+READING_DEFAULT = "impact"
+I3_ID, R3_ID = IDENTIFIED[(READING_DEFAULT, I_DEFAULT)]
+FRICTION = 0.8  # stated Coulomb coefficient for the unilateral contact (the nominal step needs 0.64)
 
 PARAMS = (
     Param("m", 0.4, "kg", "mass of each leg", low=0.0, symbol="m", hint="masses must be positive"),
-    Param("I", I_PRINTED, "kg m^2", "leg inertia about its centre of mass (as printed; see docs/torso3.md)", low=0.0,
+    Param("I", I_DEFAULT, "kg m^2", "leg inertia about its centre of mass (printed 0.406, read as 0.0406; docs/torso3.md)", low=0.0,
           closed="low", symbol="I", hint="inertias cannot be negative"),
     Param("r", 0.215, "m", "hip to leg centre of mass", low=0.0, symbol="r", hint="r must lie on the leg, 0 < r < L"),
     Param("L", 0.68, "m", "leg length", low=0.0, symbol="L", hint="lengths must be positive"),
@@ -266,6 +304,8 @@ PARAMS = (
           hint="the PD gains must be positive"),
     Param("kd", 100.0, "1/s", "output damping of the tracking law", low=0.0, symbol="k_d",
           hint="the PD gains must be positive"),
+    Param("friction", FRICTION, "1", "Coulomb friction coefficient at the stance foot (unilateral contact)", low=0.0,
+          symbol="mu_f", hint="the friction coefficient must be positive"),
 )
 
 
@@ -299,3 +339,5 @@ model = walker.model(
     geometry=geometry,
 )
 system = model.system
+#: the same closed loop with unilateral contact: lift-off or slip ends the step (``fall_unilateral``)
+system_unilateral = dataclasses.replace(system, fall=fall_unilateral)

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Row", "PaperTable", "PAPERS", "reproduce", "last_unit", "verdict"]
+__all__ = ["Row", "PaperTable", "PAPERS", "reproduce", "last_unit", "make_reading_row", "verdict"]
 
 MATCH = "matches to printed digits"
 EXPLAINED = "differs (explained: see docs)"
@@ -57,6 +57,9 @@ class Row:
     diff: str
     verdict: str
     note: str = ""
+    #: per reading of the paper (``PaperTable.columns``): {name: {"ours", "diff", "verdict"}};
+    #: ``ours``/``diff``/``verdict`` above are those of the default reading
+    readings: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -66,10 +69,15 @@ class PaperTable:
     rows: list
     doc: str
     figures: list = field(default_factory=list)
+    #: names of the readings shown side by side (empty: one column "ours")
+    columns: list = field(default_factory=list)
+    #: the reading whose values fill ``ours``
+    default: str = ""
 
     @property
     def unexplained(self) -> int:
-        return sum(r.verdict == UNEXPLAINED for r in self.rows)
+        return sum(r.verdict == UNEXPLAINED or any(v["verdict"] == UNEXPLAINED for v in r.readings.values())
+                   for r in self.rows)
 
 
 def _fmt(v) -> str:
@@ -93,6 +101,21 @@ def make_row(quantity, location, printed, ours, explanation="") -> Row:
     o_arr = np.atleast_1d(np.asarray(ours, dtype=float)).ravel()
     diff = float(np.max(np.abs(o_arr - p_arr)))
     return Row(quantity, location, ptxt, _fmt(ours), f"{diff:.2g} ({units:.2g} u)", v, explanation)
+
+
+def make_reading_row(quantity, location, printed, values: dict, default: str, explanation="") -> Row:
+    """A row with one value per reading: ``values`` = {reading: ours (None: no such quantity)}.
+
+    Each reading gets its own verdict; the row's ``ours``/``diff``/``verdict`` are the
+    ``default`` reading's. ``explanation`` (the numbered note) must name the cause of every
+    difference in the row, for every reading."""
+    per = {}
+    for name, ours in values.items():
+        r = make_row(quantity, location, printed, ours, explanation)
+        per[name] = {"ours": r.ours, "diff": r.diff, "verdict": r.verdict}
+    d = make_row(quantity, location, printed, values[default], explanation)
+    note = explanation if any(v["verdict"] != MATCH for v in per.values()) else ""
+    return Row(d.quantity, d.location, d.printed, d.ours, d.diff, d.verdict, note, per)
 
 
 # --- the papers --------------------------------------------------------------------------
@@ -148,43 +171,82 @@ def _printed_text(p: float) -> str:
 def _fridman(quick: bool, outdir=None) -> PaperTable:
     from ..theory import torso3 as t3
 
-    r = t3.predict()
     doc = "docs/torso3.md"
-    fitted = f"fitted: the unprinted I3, r3 are identified from T and Q* ({doc})"
-    rows = [
-        make_row("step time T [s]", "Sec. IV.C", "0.2310", r["step_time"], fitted),
-        make_row("fixed point Q* = q̇1(0)² [1/s²]", "(37)", "2.4408", r["Q_star"], fitted),
-        make_row("q̇1(0) [rad/s]", "Sec. IV.C", "-1.5623", r["qdot1_0"]),
-        make_row("q̇1(T) [rad/s]", "Sec. IV.C", "-1.8599", r["qdot1_T"],
-                 f"2.5% off: the paper leaves parameters unprinted beyond I3, r3 ({doc})"),
-        make_row("q̇3(0) [rad/s]", "Sec. IV.C", "-0.8015", r["qdot_0"][2],
-                 f"20% off, same cause; the reference slopes at q1(0) come from the impact map ({doc})"),
-        make_row("contraction δ", "(39)", "0.8377", r["delta"],
-                 f"(38) and (39) agree only if slope = δ²; ours: slope {r['slope']:.5f} = δ² ({doc})"),
-    ]
-    fm = t3.failure_modes(r)
-    rows.append(make_row("basin of q̇1(0) [rad/s]", "Sec. IV.C", ["-2.5534", "-1.5492"],
-                         fm["basin"] if fm["basin"] else None,
-                         f"falling back (q̇1(0) > {fm['failure_modes'][0]['qdot1_0_above']:.4f}) and loss of contact "
-                         f"(q̇1(0) < {fm['failure_modes'][1]['qdot1_0_below']:.4f}) overlap: no physical start; "
-                         f"the paper's text swaps the two failure modes ({doc})"))
+    readings = {"tq, I=0.406": ("tq", 0.406), "impact, I=0.406": ("impact", 0.406),
+                "impact, I=0.0406": ("impact", 0.0406)}
+    default = "impact, I=0.0406"
+    res = {name: t3.assess(t3.reading_params(*key), table=False) for name, key in readings.items()}
+    bound = t3.delta_bound(t3.params())
     mus = [row[0] for row in t3.TABLE_I][: 2 if quick else None]
-    for row, ours in zip(t3.TABLE_I, t3.table_one(mus=mus, scale_torso_inertia=True)):
-        why = f"Table I is smooth and near-linear in μ as printed, but its values differ at the identified parameters ({doc})"
-        rows.append(make_row(f"T^μ [s], μ = {row[0]:g}", "Table I", f"{row[1]:.8f}", ours["step_time"], why))
-        rows.append(make_row(f"Q*, μ = {row[0]:g}", "Table I", f"{row[2]:.6f}", ours["Q_star"], why))
+    tables = {name: t3.table_one(t3.reading_params(*key), mus=mus, scale_torso_inertia=True)
+              for name, key in readings.items()}
+    tq, imp = res["tq, I=0.406"], res[default]
+    two = (f"two-group inconsistency: T, Q* (and Table I) and the impact group J, q̇3(0)/q̇1(0) hold together "
+           f"only near f_σ = 0; the tq fit matches T, Q* with min f_σ/f_σ(q1(0)) = {tq['f_sigma_ratio']:.3f} and "
+           f"R_N down to {tq['R_N_min']:.3g} N, the impact fits match J, q̇3/q̇1 and give Q* = "
+           f"{res['impact, I=0.406']['Q_star']:.3f}, {imp['Q_star']:.3f} ({doc})")
+    J_txt = f"{t3.J_PRINTED:.4f}"
+    ratio_txt = f"{t3.QDOT3_RATIO_PRINTED:.4f}"
+
+    def row(q, loc, printed, key, why=two, scale=1.0):
+        return make_reading_row(q, loc, printed, {n: (None if r[key] is None else scale * r[key])
+                                                  for n, r in res.items()}, default, why)
+
+    rows = [
+        row("step time T [s]", "Sec. IV.C", "0.2310", "step_time"),
+        row("fixed point Q* = q̇1(0)² [(rad/s)²]", "(37)", "2.4408", "Q_star"),
+        row("q̇1(0) [rad/s]", "Sec. IV.C", "-1.5623", "qdot1_0"),
+        row("q̇1(T) [rad/s]", "Sec. IV.C", "-1.8599", "qdot1_T"),
+        row("q̇3(0) [rad/s]", "Sec. IV.C", "-0.8015", "qdot3_0"),
+        row("J = q̇1(0)/q̇1(T) (34) (printed ratio)", "Sec. IV.C", J_txt, "J"),
+        row("q̇3(0)/q̇1(0) (printed ratio)", "Sec. IV.C", ratio_txt, "qdot3_ratio"),
+        row("q̇2(0) [rad/s]", "Sec. IV.C", "-1.5623", "qdot2_0",
+            "misprint: the text prints \"q̇1(0) = −1.5623\" twice; a passive impact gives q̇2(0) = q̇1(0) only "
+            f"if I ≈ 0.071 (with the impact group; tested) ({doc})"),
+        row("contraction δ (39)", "Sec. IV.C", "0.8377", "delta",
+            f"δ bound: with q̇(T) ∝ (1, 1, 0), δ = 1 − 2ML² sin²q1(0)/f_σ(T) ≥ {bound['delta_min']:.4f} for every "
+            f"physical model (any I, I3, r3 ≥ 0, leg centre of mass, hip mass; {bound['delta_min_printed_r']:.4f} "
+            f"with the printed r); 0.8377 is impossible, and lies within 1.3–2.9 % of the slope (38) ({doc})"),
+        row("printed δ read as the slope dP/dQ (38)", "(38), Sec. IV.C", "0.8377", "slope",
+            f"δ bound: the printed 0.8377 is not a possible δ, so it is read as the slope (38); the remaining "
+            f"1.3–2.9 % is the two-group inconsistency (the slope depends on the whole step) ({doc})"),
+        make_reading_row("leg inertia I [kg m²]", "Sec. IV.C", "0.406",
+                         {n: key[1] for n, key in readings.items()}, default,
+                         f"misprint: a 0.4 kg, 0.68 m leg with r = 0.215 m has I ≤ m r (L − r) = "
+                         f"{0.4 * 0.215 * 0.465:.4f} kg m² (tested); 0.0406 is the physical reading ({doc})"),
+    ]
+    basin_why = ("misprint and unprinted protocol: σ² = f_σ²(q1(0)) Q + F(q1) reaches zero only for small Q, so the "
+                 "fast end cannot be a fall-back in any model (the text swaps the failure modes; tested), and the "
+                 "printed slow end Q = 1.5492² = 2.400 is 1.7 % below Q* = 2.4408, which would make the nominal step "
+                 f"nearly stall; the closed-loop basin under our stated protocol is in {doc}")
+    rows.append(make_reading_row("basin of q̇1(0) (1-D map) [rad/s]", "Sec. IV.C", ["-2.5534", "-1.5492"],
+                                 {n: r["basin"] for n, r in res.items()}, default, basin_why))
+    tab_why = ("two-group inconsistency: Table I belongs to the T/Q* group (its linear extrapolation to μ = 0.1 gives "
+               "the printed T and Q*; tested); no regular reading reproduces that group, and the tq fit, which "
+               f"matches μ = 0.1, has its m3 → ∞ limit at Q* ≈ 2.51, not 2.88 ({doc})")
+    for i, (mu, T, Q) in enumerate(t3.TABLE_I[: len(mus)]):
+        rows.append(make_reading_row(f"T^μ [s], μ = {mu:g}", "Table I", f"{T:.8f}",
+                                     {n: tables[n][i]["step_time"] for n in readings}, default, tab_why))
+        rows.append(make_reading_row(f"Q*, μ = {mu:g}", "Table I", f"{Q:.6f}",
+                                     {n: tables[n][i]["Q_star"] for n in readings}, default, tab_why))
+    mis = t3.printed_misprints()
+    rows.append(make_row("m3 of the reference row (μ = 5e-6) [kg]", "Sec. IV.C", "20000", mis["m3_reference"],
+                         "misprint: μ = 1/m3 = 5e-6 is m3 = 2e5 kg, as the table's own header says (tested)"))
+    rows.append(make_row("slope of Q* in μ (text: \"Q* ≈ Q*₀ + 4μ\")", "Sec. IV.C", "4", mis["table_Q_slope"],
+                         "misprint: Table I's own differences give Q* ≈ Q*₀ − 4.5 μ (a minus; tested)"))
     figures = []
     if outdir is not None:
         from pathlib import Path
 
         from ..plot import gait as gplot
 
-        walk = t3.closed_loop(r["qdot1_0"], steps=4)["walk"]
+        walk = t3.closed_loop(imp["qdot1_0"], steps=4)["walk"]
         stem = str(Path(outdir) / "fridman_")
         figures += gplot.save(gplot.time_series(t3.model, walk, title="Three-link biped: joint angles (cf. Figs. 2-3)"),
                               stem + "time_series")
         figures += gplot.save(gplot.phase_portrait(t3.model, walk), stem + "phase_portrait")
-    return PaperTable("fridman", "Fridman, Aoustin, Plestan: three-link biped with a heavy torso", rows, doc, figures)
+    return PaperTable("fridman", "Fridman, Aoustin, Plestan: three-link biped with a heavy torso (three readings)",
+                      rows, doc, figures, columns=list(readings), default=default)
 
 
 def _freidovich(quick: bool, outdir=None) -> PaperTable:

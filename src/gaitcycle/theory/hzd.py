@@ -214,6 +214,9 @@ class ZeroDynamics:
         Q_grf_min, _ = _parabolic_max(self._grid, lower)
         n = self.walker.n
         qd1_0 = -jnp.sqrt(Q_star)
+        # the reaction along the nominal step, on the fine grid (Chebyshev interpolant of the nodes)
+        R_nom = self._fine_values @ (A + B * Q_star)
+        i_nom = jnp.argmin(R_nom)
         return {
             "Q_star": Q_star,
             "qdot1_0": qd1_0,
@@ -229,6 +232,10 @@ class ZeroDynamics:
             "Q_min_contact": Q_grf_min,  # -inf: the reaction gives no lower bound
             "theta_lift_off": self._theta(t_lift, p),
             "f_sigma_min": jnp.min(fs),
+            "f_sigma_0": f0,
+            "f_sigma_T": fT,
+            "R_N_min": R_nom[i_nom],  # the smallest vertical reaction along the nominal step
+            "theta_R_N_min": self._theta(self._grid[i_nom], p),
             "F_T": F[-1],
             "impulse_normal": impulse[1],  # > 0: the ground pushes the new stance foot up
             "rear_foot_vy": v_rear[1],  # > 0: the old stance foot leaves the ground
