@@ -263,7 +263,7 @@ def test_closed_loop_basin_on_the_surface_equals_the_1d_map():
     p = th.params(friction=1e6)
     b = th.closed_loop_basin(p, start="surface")
     lo, hi = th.assess(p, table=False)["basin"]
-    assert b["contiguous"] and b["counts"]["undecided"] == 0
+    assert b["contiguous"] and b["counts"] == {"walks": 16, "falls back": 10, "lost contact": 31, "undecided": 0}
     assert lo <= b["basin"][0] < lo + 0.05 and hi - 0.05 < b["basin"][1] <= hi
     labels = dict(zip(np.round(b["grid"], 2), b["labels"]))
     assert labels[-2.0] == "lost contact" and labels[-0.5] == "falls back"
@@ -271,7 +271,12 @@ def test_closed_loop_basin_on_the_surface_equals_the_1d_map():
 
 @pytest.mark.slow
 def test_closed_loop_basin_printed_protocol():
+    """Off the surface (the printed q̇2(0) = q̇1(0)), unilateral contact with μ_f = 0.8: the basin is
+    [-1.25, -0.70] on the 0.05 grid; faster starts slip, slower ones fall back."""
     b = th.closed_loop_basin(th.params(), start="printed")
-    assert b["basin"] is not None and b["basin"][0] < b["qdot1_star"] < b["basin"][1]
-    assert b["counts"]["walks"] >= 5 and b["counts"]["undecided"] == 0
+    assert b["basin"] == pytest.approx([-1.25, -0.70], abs=1e-9) and b["contiguous"]
+    assert b["basin"][0] < b["qdot1_star"] < b["basin"][1]
+    assert b["counts"] == {"walks": 12, "falls back": 10, "lost contact": 35, "undecided": 0}
+    fails = [f for f, lab in zip(b["failures"], b["labels"]) if lab == "lost contact"]
+    assert all(f["kind"] == "slip" and f["R_N"] > 0 for f in fails)  # friction gives out before R_N does
     assert b["basin"][0] > -2.5534  # the printed fast end is not reached

@@ -104,7 +104,7 @@ def plot_table_one(rows_fixed, rows_scaled, printed, path=None):
     return fig
 
 
-def make_figures(outdir="docs/figures", *, steps: int = 8, start: float = -1.3):
+def make_figures(outdir="docs/figures", *, steps: int = 8, start: float = -1.0):
     """Write torso3_walk.png, torso3_perturbed.png, torso3_return_map.png and torso3_table1.png.
 
     Returns the numbers quoted in docs/torso3.md.

@@ -230,10 +230,17 @@ def _fridman(quick: bool, outdir=None) -> PaperTable:
         rows.append(make_reading_row(f"Q*, μ = {mu:g}", "Table I", f"{Q:.6f}",
                                      {n: tables[n][i]["Q_star"] for n in readings}, default, tab_why))
     mis = t3.printed_misprints()
-    rows.append(make_row("m3 of the reference row (μ = 5e-6) [kg]", "Sec. IV.C", "20000", mis["m3_reference"],
-                         "misprint: μ = 1/m3 = 5e-6 is m3 = 2e5 kg, as the table's own header says (tested)"))
-    rows.append(make_row("slope of Q* in μ (text: \"Q* ≈ Q*₀ + 4μ\")", "Sec. IV.C", "4", mis["table_Q_slope"],
-                         "misprint: Table I's own differences give Q* ≈ Q*₀ − 4.5 μ (a minus; tested)"))
+    same = lambda v: {n: v for n in readings}  # noqa: E731  (a property of the printed numbers, not of a reading)
+    rows.append(make_reading_row("m3 of the reference row (μ = 5e-6) [kg]", "Sec. IV.C", "20000",
+                                 same(mis["m3_reference"]), default,
+                                 "misprint: μ = 1/m3 = 5e-6 is m3 = 2e5 kg, as the table's own header says (tested)"))
+    rows.append(make_reading_row("slope of Q* in μ (text: \"Q* ≈ Q*₀ + 4μ\")", "Sec. IV.C", "4",
+                                 same(mis["table_Q_slope"]), default,
+                                 "misprint: Table I's own differences give Q* ≈ Q*₀ − 4.5 μ (a minus; tested)"))
+    if not quick:  # the closed-loop basin: 57 starts x 30 steps per reading (docs: the protocol)
+        cl = {n: t3.closed_loop_basin(t3.reading_params(*key))["basin"] for n, key in readings.items()}
+        rows.append(make_reading_row("basin of q̇1(0) (closed loop, printed start, μ_f = 0.8) [rad/s]", "Sec. IV.C",
+                                     ["-2.5534", "-1.5492"], cl, default, basin_why))
     figures = []
     if outdir is not None:
         from pathlib import Path

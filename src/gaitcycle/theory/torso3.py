@@ -447,7 +447,8 @@ def _classify_end(x, p, unilateral: bool = True):
     violation is at zero), "falls back" (q̇1 at zero) or "undecided" (neither: a solver failure)."""
     viol, RN, RT, qd1 = (float(v) for v in _contact(jnp.asarray(x), p))
     if unilateral and viol >= -1e-7 and qd1 < 0:
-        kind = "lift-off" if RN <= 1e-6 * float(model_mod.total_mass(p) * p["g"]) else "slip"
+        # slip needs a clearly positive normal force; at R_N ≈ 0 the foot lifts off (the cone's tip)
+        kind = "lift-off" if RN <= 1e-3 * float(model_mod.total_mass(p) * p["g"]) else "slip"
         return "lost contact", {"kind": kind, "R_N": RN, "R_T": RT}
     if qd1 >= -1e-7:
         return "falls back", {"R_N": RN, "R_T": RT}
