@@ -217,6 +217,7 @@ def test_cli_readings():
     out = json.loads(r.stdout)
     assert out["reading"] == "impact" and out["valid"] and out["params"]["I"] == 0.0406
     assert out["J"] == pytest.approx(th.J_PRINTED, abs=1e-12) and out["R_N_min"] > 0
+    assert min(out["reaction_along_step"]["R_N"]) > 0 and len(out["table_one"]) == len(th.TABLE_I)
     r = runner.invoke(app, ["torso3", "--reading", "tq", "--leg-inertia", "0.406", "--json"])
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)

@@ -67,7 +67,7 @@ def _summary(p, reading: str = "impact") -> dict:
             "and the impact do not balance)",
             "change the torso (r3, I3, m3) or the reference angles (q1_0, q3_0, q3_mid)",
         )
-    a = th.assess(p, table=False)
+    a = th.assess(p, table=True)
     return {
         "reading": reading,
         "reading_rule": th.READINGS[reading],
@@ -92,6 +92,8 @@ def _summary(p, reading: str = "impact") -> dict:
         "theta_R_N_min": a["theta_R_N_min"],
         "friction_needed": a["friction_needed"],
         "valid": a["valid"],
+        "reaction_along_step": a["reaction_along_step"],
+        "table_one": [{k: r[k] for k in ("mu", "step_time", "Q_star", "regular")} for r in a["table_one"]],
         "params": {k: float(v) for k, v in p.items()},
         "printed": {k: list(v) if isinstance(v, tuple) else v for k, v in th.PRINTED.items()},
     }

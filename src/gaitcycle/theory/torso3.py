@@ -397,6 +397,9 @@ def assess(p: Mapping | None = None, *, table: bool = True) -> dict:
         "basin": fm["basin"], "basin_bilateral": fm["basin_bilateral"], "failure_modes": fm["failure_modes"],
         "fixed_point_inside_basin": fm["fixed_point_inside"],
         "regular": f_ratio >= 0.1, "positive_reaction": positive,
+        # the reactions along the nominal step, at the quadrature nodes (q1 from q1(0) to q1(T))
+        "reaction_along_step": {"q1": np.asarray(model_mod.zero_dynamics.profile(p)["theta"]).tolist(),
+                                "R_N": RN.tolist(), "R_T": RT.tolist()},
     }
     out["valid"] = bool(out["regular"] and positive and fm["basin"] is not None and fm["fixed_point_inside"])
     if table:
