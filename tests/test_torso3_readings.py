@@ -281,3 +281,8 @@ def test_closed_loop_basin_printed_protocol():
     fails = [f for f, lab in zip(b["failures"], b["labels"]) if lab == "lost contact"]
     assert all(f["kind"] == "slip" and f["R_N"] > 0 for f in fails)  # friction gives out before R_N does
     assert b["basin"][0] > -2.5534  # the printed fast end is not reached
+
+
+def test_cli_failed_identification_exits_1():
+    r = runner.invoke(app, ["torso3", "--leg-inertia", "100"])
+    assert r.exit_code == 1 and "error: identify" in r.output and "Traceback" not in r.output

@@ -146,6 +146,9 @@ def torso3_cmd(set_: SetOpt = None, reading: ReadingOpt = "impact", leg_inertia:
     print(f"  {'':<30} {'computed':>12} {'printed':>10}")
     for name, v, ref in rows:
         print(f"  {name:<30} {v:>12.5f} {'' if ref is None else f'{ref:>10.4f}'}")
+    if pr["delta"] < out["delta_bound"]:
+        print(f"  the printed delta {pr['delta']} is below the bound {out['delta_bound']:.4f}: no physical model gives "
+              f"it; it is {100 * abs(out['slope'] / pr['delta'] - 1):.1f} % from the slope (38)")
     print(f"  basin of qdot1(0): {_fmt_interval(out['basin'])}   (printed [{pr['basin'][0]}, {pr['basin'][1]}])")
     print(f"  ignoring contact:  {_fmt_interval(out['basin_bilateral'])}")
     for f in out["failure_modes"]:
