@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import CliError, check_int, check_job, check_output, cli_errors, emit_json, parse_sets, parse_vector, write_output
+from .common import CliError, check_int, check_job, check_output, emit_json, parse_sets, parse_vector, write_output
 
 MAX_PERIOD = 1000  # strides in one period: --period beyond this is refused
 MAX_ITER = 10_000
@@ -76,7 +76,6 @@ def models_cmd(json: JsonOpt = False):
         print()
 
 
-@cli_errors
 def cycle_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
     set_: SetOpt = None,
@@ -134,7 +133,6 @@ def _minimal(m, g, params, newton):
     return g, ""
 
 
-@cli_errors
 def gaits_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
     set_: SetOpt = None,
@@ -168,7 +166,6 @@ def gaits_cmd(
         print()
 
 
-@cli_errors
 def simulate_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
     steps: Annotated[int, typer.Option("--steps", help="Number of strides to walk.")] = 10,

@@ -10,7 +10,7 @@ from typing import Annotated, Optional
 import typer
 
 from . import common
-from .common import CliError, check_int, check_job, check_output, cli_errors, console, emit_json, parse_number, parse_ranges, parse_sets, parse_shape, write_output
+from .common import CliError, check_int, check_job, check_output, console, emit_json, parse_number, parse_ranges, parse_sets, parse_shape, write_output
 
 SECONDS_PER_POINT_STRIDE = 4e-5  # one stride of one lane in a batched chunk, on one core (lean stepper)
 
@@ -126,7 +126,6 @@ def _summary_text(b, store) -> str:
     return "\n".join(lines)
 
 
-@cli_errors
 def basin_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
     axes: Annotated[str, typer.Option("--axes", help="Section coordinates on the grid, NAME1,NAME2 (e.g. theta,theta_dot).")],

@@ -38,7 +38,6 @@ __all__ = [
     "CliError",
     "atomic_output",
     "check_output",
-    "cli_errors",
     "console",
     "emit_json",
     "parse_int",
@@ -60,11 +59,6 @@ def console():
     from rich.console import Console
 
     return Console(stderr=True)
-
-
-def cli_errors(fn: Callable) -> Callable:
-    """Kept for the command modules that use it: errors are handled once, by ``run_command``."""
-    return fn
 
 
 # --------------------------------------------------------------------------- the error boundary

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import (CliError, check_int, check_job, check_output, cli_errors, console, emit_json, parse_number, parse_sets,
+from .common import (CliError, check_int, check_job, check_output, console, emit_json, parse_number, parse_sets,
                      parse_vector, write_output)
 
 BRANCH_SUFFIXES = (".csv", ".parquet", ".pq")
@@ -71,7 +71,6 @@ def _out_path(out: Path, k: int, level: int) -> Path:
     return out if level == 0 else out.with_name(f"{out.stem}.k{k}{out.suffix}")
 
 
-@cli_errors
 def continue_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
     param: Annotated[str, typer.Option("--param", help="Parameter to continue in.")],
@@ -176,7 +175,6 @@ def _plot_branches(branches, path: Path, model, od=None) -> None:
     write_output(path, lambda tmp: save(fig, tmp), what="--plot")
 
 
-@cli_errors
 def orbit_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
     param: Annotated[str, typer.Option("--param", help="Parameter on the grid.")],

@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from .common import CliError, cli_errors, emit_json
+from .common import CliError, emit_json
 
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object instead of the table.")]
 GaitOpt = Annotated[str, typer.Option("--gait", help="Family: 'long' (T2 = 3.81209, the paper's) or 'short' (T1 = pi).")]
@@ -85,4 +85,4 @@ def melnikov_cmd(json: JsonOpt = False, gait: GaitOpt = "long", exact: ExactOpt 
 
 
 def register(app: typer.Typer) -> None:
-    app.command("melnikov")(cli_errors(melnikov_cmd))
+    app.command("melnikov")(melnikov_cmd)

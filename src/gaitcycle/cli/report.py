@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from .basic import JsonOpt, SetOpt, _model
-from .common import CliError, check_int, check_output, cli_errors, emit_json, parse_sets, parse_vector, write_output
+from .common import CliError, check_int, check_output, emit_json, parse_sets, parse_vector, write_output
 
 MAX_DRAWN_STEPS = 500  # strides in one animation or report
 
@@ -48,7 +48,6 @@ def gait_and_walk(m, params: dict, guess, x0, steps: int, gait_name=None):
     return gait, walk, p, note
 
 
-@cli_errors
 def animate_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
     out: Annotated[str, typer.Option("--out", help="GIF file to write.")] = "walk.gif",
@@ -82,7 +81,6 @@ def animate_cmd(
         print(f"wrote {out}: {res['frames']} frames, {walk.steps} strides; {walk.reason}")
 
 
-@cli_errors
 def report_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
     out: Annotated[str, typer.Option("--out", help="HTML file to write.")] = "report.html",

@@ -8,10 +8,9 @@ from typing import Annotated
 import typer
 
 from .basic import JsonOpt
-from .common import CliError, cli_errors, emit_json
+from .common import CliError, emit_json
 
 
-@cli_errors
 def reproduce_cmd(
     paper: Annotated[str, typer.Argument(help="makarenkov, freidovich, fridman or all.")] = "all",
     out: Annotated[str, typer.Option("--out", help="Directory for the figures (PNG and SVG).")] = "reproduction",

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import CliError, cli_errors, emit_json, parse_sets
+from .common import CliError, emit_json, parse_sets
 
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object instead of text.")]
 SetOpt = Annotated[
@@ -106,7 +106,6 @@ def _fmt_interval(b):
     return f"[{lo}, {b[1]:.4f}] rad/s"
 
 
-@cli_errors
 def torso3_cmd(set_: SetOpt = None, reading: ReadingOpt = "impact", leg_inertia: LegOpt = None,
                json: JsonOpt = False):
     """Reference gait of the heavy-torso biped: step time, fixed point Q* (37), slope (38), delta (39), basin."""
@@ -160,7 +159,6 @@ def torso3_cmd(set_: SetOpt = None, reading: ReadingOpt = "impact", leg_inertia:
     print(f"  fixed point inside the basin: {out['fixed_point_inside_basin']}")
 
 
-@cli_errors
 def torso3_sweep_cmd(
     set_: SetOpt = None,
     scale_torso_inertia: Annotated[

@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from .basic import JsonOpt, SetOpt, _model
-from .common import CliError, check_output, cli_errors, emit_json, parse_sets, write_output
+from .common import CliError, check_output, emit_json, parse_sets, write_output
 
 
 def _fmt_mu(v) -> str:
@@ -31,7 +31,6 @@ def _prepare(model_name, set_):
     return model, p
 
 
-@cli_errors
 def vhc_cmd(
     model: Annotated[str, typer.Argument(help="Model name: a 2-DOF walker built with gaitcycle.mechanics (compass).")],
     set_: SetOpt = None,
@@ -68,7 +67,6 @@ def vhc_cmd(
               f"D changes sign {c.D_sign_changes}x")
 
 
-@cli_errors
 def hzd_invariance_cmd(
     model: Annotated[str, typer.Argument(help="Model name (compass).")],
     set_: SetOpt = None,

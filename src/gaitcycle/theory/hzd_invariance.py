@@ -21,7 +21,6 @@ in the velocities; just after it, γ₊ = {(a, e, v, φ_*'(a) v)}.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import jax
