@@ -159,7 +159,10 @@ def _sum(v):
 
 
 def _rms(v):
-    return jnp.sqrt(jnp.mean(v * v))
+    """RMS over the state as written-out adds, never a reduction: XLA on CPU picks a reduction's
+    summation order by the batch's shape (10^4 lanes and 1024 lanes differ in the last bit), and a
+    starting step one ulp apart changes every step after it (``stride_batch`` determinism)."""
+    return jnp.sqrt(_sum(v * v) / v.shape[-1])
 
 
 def _initial_step(f, x0, integ):

@@ -12,6 +12,8 @@ with f and hₓ at the pre-impact state, as an independent check.
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -51,6 +53,11 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
     that a few long strides (falls, slow gaits) do not hold the whole batch; otherwise
     this is ``vmap(stride)``. ``devices``: split the batch over that many JAX CPU devices
     (None: all of them; gaitcycle makes one per core, ``_config``), each on its own thread.
+
+    Deterministic: with ``LeanDOP853`` a state's result is the same to the last bit in any
+    batch, for any ``lanes``, on 1 or 2 devices and in any process (``tests/test_determinism.py``).
+    It can differ in the last bits from ``stride`` on that state alone, which XLA compiles
+    as another program (see ``_batch``).
     """
     integ = integrator or Integrator()
     xs = jnp.asarray(xs, dtype=float)
@@ -60,7 +67,22 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
     k = len(avail) if devices is None else devices
     if not (isinstance(k, int) and 1 <= k <= len(avail)):
         raise ValueError(f"stride_batch: devices must be None or an int in 1..{len(avail)} (the CPU devices), got {devices!r}")
-    k = min(k, xs.shape[0])
+    return _batch(system, integ, lanes, min(k, xs.shape[0]), xs, p)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _batch(system, integ, lanes, k, xs, p):
+    # Same inputs, same bits. One compiled program per (N, lanes, devices) whether or not the
+    # caller jits, with the parameters always traced: XLA folds constants at compile time
+    # (captured parameters would be folded, arguments not), and its CPU backend lets LLVM
+    # contract a*b + c into one FMA inside a fusion, so two programs that fuse differently
+    # round differently. Every lane runs the same vmapped loop body (lanes only widen it),
+    # and the lean stepper has no reduction whose order depends on the batch's shape, so
+    # a state's bits do not depend on N, lanes or k. A lone ``stride`` differs: its loop
+    # has real conditionals (under vmap both branches run and are selected), so its fusions,
+    # and with them the last bits, are its own. The barrier keeps a caller's jit with
+    # captured (constant) states or parameters from folding them into the loop.
+    xs, p = jax.lax.optimization_barrier((xs, p))
     if k == 1:
         return _stride_batch(system, xs, p, integ, lanes)
     from jax.sharding import Mesh, PartitionSpec
@@ -68,7 +90,7 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
     N = xs.shape[0]
     pad = -N % k  # equal shards: repeat the last state, drop its copies after
     xp = jnp.concatenate([xs, jnp.repeat(xs[-1:], pad, axis=0)]) if pad else xs
-    mesh = Mesh(np.array(avail[:k]), ("batch",))
+    mesh = Mesh(np.array(jax.devices("cpu")[:k]), ("batch",))
     run = jax.shard_map(
         lambda x, q: _stride_batch(system, x, q, integ, lanes),
         mesh=mesh,
