@@ -1,4 +1,4 @@
-"""Basins of attraction: label rules on closed-form cases, the Zarr store, kill-and-resume, Dask = one process."""
+"""Basins of attraction: label rules on closed-form cases, the Zarr store, Dask = one process (kill-and-resume: test_basin_resume.py)."""
 
 import json
 import os
@@ -75,50 +75,7 @@ def test_lean_integrator_basin_matches_diffrax():
     np.testing.assert_allclose(lean.end_state[converged], ref.end_state[converged], atol=1e-6)
 
 
-def _cli(store, *extra):
-    return [
-        sys.executable, "-m", "gaitcycle", "basin", "simplest", "--set", f"slope={SLOPE}",
-        "--axes", "theta,theta_dot", "--range", "0.16,0.26,-0.26,-0.16", "--shape", "24,24",
-        "--steps", "40", "--chunk", "16", "--workers", "0", "--store", str(store), "--json", *extra,
-    ]
-
-
-def _done_chunks(store: Path) -> int:
-    d = store / "chunk_done" / "c"
-    return sum(1 for p in d.rglob("*") if p.is_file() and not p.name.endswith(".partial")) if d.exists() else 0
-
-
-def _store_files(store: Path) -> dict:
-    return {str(p.relative_to(store)): p.read_bytes() for p in sorted(store.rglob("*")) if p.is_file()}
-
-
-def test_killed_run_resumes_missing_chunks_and_gives_the_same_store(tmp_path):
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    ref, killed = tmp_path / "ref.zarr", tmp_path / "killed.zarr"
-    r = subprocess.run(_cli(ref), capture_output=True, text=True, env=env, timeout=600)
-    assert r.returncode == 0, r.stderr
-    full = json.loads(r.stdout)
-    total = 24 * 2  # 16-point chunks of 1 x 16 on the 24 x 24 grid
-    proc = subprocess.Popen(_cli(killed), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-    t0 = time.time()
-    while _done_chunks(killed) < 3 and proc.poll() is None and time.time() - t0 < 600:
-        time.sleep(0.02)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    n_before = _done_chunks(killed)
-    assert 3 <= n_before < total, "the run was not killed partway"
-    r = subprocess.run(_cli(killed), capture_output=True, text=True, env=env, timeout=600)
-    assert r.returncode == 0, r.stderr
-    resumed = json.loads(r.stdout)
-    assert resumed["chunks_computed"] == total - n_before  # only the missing chunks
-    assert resumed["counts"] == full["counts"] and resumed["gaits"] == full["gaits"]
-    assert _store_files(killed) == _store_files(ref)  # byte for byte
-    a, b = open_basin(ref).load(), open_basin(killed).load()
-    assert a.identical(b)
-    # a rerun of a finished store computes nothing and changes nothing
-    r = subprocess.run(_cli(killed), capture_output=True, text=True, env=env, timeout=600)
-    assert json.loads(r.stdout)["chunks_computed"] == 0
-    assert _store_files(killed) == _store_files(ref)
+# Kill-and-resume (SIGKILL at random moments, 3 kills here, 20 in the slow tier): tests/test_basin_resume.py
 
 
 def test_store_opens_as_xarray_and_refuses_other_parameters(tmp_path):

@@ -12,8 +12,15 @@ Layout (Zarr v3, a local directory), readable with ``xarray.open_zarr(path)``:
   integrator, label codes, the gaits of the legend), ``fingerprint`` (JSON of every
   argument that changes the result), ``legend`` and ``model``.
 
+* ``chunk_done/chunks.log``: one line ``I,J,... PID`` per chunk, appended once its done flag is set
+  (the chunk's index and the process that computed it): a record of the work done, not
+  part of the result (a kill between the flag and the line loses the line, never the chunk).
+
 Zarr's local store writes each file to a temporary name and renames it, so a SIGKILL
-leaves at worst a ``*.partial`` file (removed on reopening) and never a torn chunk.
+leaves at worst a ``*.partial`` file (removed on reopening) and never a torn chunk. A
+chunk's arrays are written (and their files renamed into place) before its done flag,
+so a kill mid-chunk leaves it not done, to be computed again on resume; a chunk marked
+done is never computed again.
 
     >>> from gaitcycle.io.basin_store import load_basin, open_basin   # doctest: +SKIP
     >>> ds = open_basin("basin.zarr"); ds.label.shape                   # doctest: +SKIP
@@ -28,7 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BasinStore", "BasinStoreMismatch", "load_basin", "open_basin"]
+__all__ = ["BasinStore", "BasinStoreMismatch", "chunk_log", "load_basin", "open_basin"]
+
+LOG_NAME = "chunks.log"
 
 _FORMAT = 1
 _VARS = {  # name: (dtype, fill value, has the section axis)
@@ -153,8 +162,9 @@ class BasinStore:
         idx = tuple(res["idx"])
         sl = tuple(slice(i * b, i * b + e) for i, b, e in zip(idx, self.block, res["label"].shape))
         for name, arr in self.arrays.items():
-            arr[sl] = res[name]
+            arr[sl] = res[name]  # returns once the chunk's file is renamed into place
         self._done[tuple(slice(i, i + 1) for i in idx)] = 1
+        _append_log(self.path, idx)
 
     def read(self) -> dict:
         return {name: np.asarray(arr[...]) for name, arr in self.arrays.items()}
@@ -179,6 +189,27 @@ class BasinStore:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             zarr.consolidate_metadata(str(self.path))
+
+
+def _append_log(path: Path, idx) -> None:
+    line = f"{','.join(str(int(i)) for i in idx)} {os.getpid()}\n".encode()
+    fd = os.open(path / "chunk_done" / LOG_NAME, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, line)  # one short O_APPEND write: whole lines, in order
+    finally:
+        os.close(fd)
+
+
+def chunk_log(path) -> list[tuple[tuple[int, ...], int]]:
+    """The store's completion record: ``(chunk index, pid)`` for every chunk written, in order."""
+    f = Path(path) / "chunk_done" / LOG_NAME  # inside an array: not a member Zarr lists
+    if not f.exists():
+        return []
+    out = []
+    for line in f.read_text().splitlines():
+        idx, pid = line.split()
+        out.append((tuple(int(i) for i in idx.split(",")), int(pid)))
+    return out
 
 
 def _remove_partials(path: Path) -> None:

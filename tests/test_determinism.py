@@ -1,0 +1,125 @@
+"""Same inputs, same bits: ``stride_batch`` gives a state the same result in any batch, on any device count, in any process.
+
+A driver runs in fresh processes with ``GAITCYCLE_CPU_DEVICES=1`` and ``=2`` (the device
+count is fixed when JAX starts) and computes the strides of one seeded set of starts
+(strikes and falls) in batches of 1, 5, 1024 (and 10^4 in the slow tier), on 1024, 5
+and 1 lanes (lanes refilled from the queue), eagerly and under a caller's jit that
+captures the parameters, on one device and split over all of them. Every result
+(x_plus, x_minus, time, status) must equal the others to the last bit, and the two
+processes must agree.
+
+``stride`` on one state is the exception, bounded below: XLA compiles it as another
+program (its loop has real conditionals, where under vmap both branches run and are
+selected), and XLA on CPU lets LLVM contract a*b + c into one FMA inside a fusion, so
+where the two programs fuse differently they round differently, by an ulp or so per
+step. Such an ulp can tip a step-size decision, which moves later steps by far less
+than the tolerance: measured at most 1e-16 in x and 9e-16 in t on the simplest walker
+(1.1e-14 in x on the compass gait); bounded here at 1e-12.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+DRIVER = r"""
+import json, sys, numpy as np, jax, jax.numpy as jnp
+import gaitcycle as gc
+out, n_max = sys.argv[1], int(sys.argv[2])
+M = gc.models.simplest
+P = M.make_params({"slope": 0.009})
+LEAN = gc.LeanDOP853()
+rng = np.random.default_rng(7)
+zs = np.array([0.2003109005, -0.1998324730]) * (1 + 0.05 * rng.standard_normal((n_max, 2)))
+xs = np.asarray(jax.jit(jax.vmap(M.section.lift, in_axes=(0, None)))(jnp.asarray(zs), P))
+def pack(s): return [np.asarray(a) for a in (s.x_plus, s.x_minus, s.time, s.status)]
+def batches(n, size, **kw):
+    parts = [pack(gc.stride_batch(M.system, xs[i:i + size], P, LEAN, **kw)) for i in range(0, n, size)]
+    return [np.concatenate(p) for p in zip(*parts)]
+r = {}
+r["N%d" % n_max] = pack(gc.stride_batch(M.system, xs, P, LEAN))
+if n_max > 1024:
+    r["N1024"] = batches(1024, 1024)
+r["N5"] = batches(100, 5)
+r["N1"] = batches(8, 1)
+r["L5"] = batches(200, 200, lanes=5)
+r["L1"] = batches(30, 30, lanes=1)
+r["devices"] = pack(gc.stride_batch(M.system, xs, P, LEAN, devices=None))
+r["devices_N5"] = batches(50, 5, devices=None)
+r["caller_jit"] = pack(jax.jit(lambda x: gc.stride_batch(M.system, x, P, LEAN, lanes=64))(xs[:200]))
+one = jax.jit(lambda x, p: gc.stride(M.system, x, p, LEAN))
+r["single"] = [np.stack(a) for a in zip(*(pack(one(x, P)) for x in xs[:100]))]
+np.savez(out, **{k + "." + str(i): a for k, v in r.items() for i, a in enumerate(v)})
+print(json.dumps({"devices": len(jax.devices("cpu")), "keys": list(r)}))
+"""
+
+FIELDS = ("x_plus", "x_minus", "time", "status")
+
+
+def _run(tmp_path, devices: int, n_max: int, tag: str):
+    out = tmp_path / f"{tag}.npz"
+    env = {**os.environ, "GAITCYCLE_CPU_DEVICES": str(devices)}
+    return subprocess.Popen([sys.executable, "-c", DRIVER, str(out), str(n_max)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), out
+
+
+def _collect(runs):
+    got = []
+    for proc, out in runs:
+        stdout, stderr = proc.communicate(timeout=900)
+        assert proc.returncode == 0, stderr[-3000:]
+        info = json.loads(stdout.strip().splitlines()[-1])
+        z = np.load(out)
+        got.append((info, {k: [z[f"{k}.{i}"] for i in range(4)] for k in info["keys"]}))
+    return got
+
+
+def _bits(a):
+    return a.view(np.uint64) if a.dtype == np.float64 else a
+
+
+def _same_bits(a, b, what):
+    for name, u, v in zip(FIELDS, a, b):
+        n = len(u)
+        assert np.array_equal(_bits(u), _bits(v[:n])), f"{what}: {name} differs in {int(np.sum(np.any((_bits(u) != _bits(v[:n])).reshape(n, -1), axis=1)))} of {n} states"
+
+
+def _check(got, n_max):
+    ref_key = f"N{n_max}"
+    (info1, one), (info2, two) = got[:2]
+    assert info1["devices"] == 1 and info2["devices"] == 2
+    ref = one[ref_key]
+    status = ref[3]
+    assert 0 < np.sum(status == 0) < len(status)  # strikes and falls in the set
+    for info, r in got:
+        for key, val in r.items():
+            if key != "single":
+                _same_bits(val, ref, f"{info['devices']} device(s), {key} against one batch of {n_max}")
+    for key in one:  # the two processes, key by key (the single strides included)
+        _same_bits(two[key], one[key], f"{key}: 2 devices against 1")
+    # a lone stride: the same statuses, and the last bits bounded (module docstring)
+    s = one["single"]
+    n = len(s[2])
+    np.testing.assert_array_equal(s[3], status[:n])
+    strike = status[:n] == 0
+    np.testing.assert_allclose(s[0][strike], ref[0][:n][strike], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s[1], ref[1][:n], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s[2], ref[2][:n], rtol=0, atol=1e-12)
+    assert np.all(np.isnan(s[0][~strike])) and np.all(np.isnan(ref[0][:n][~strike]))
+
+
+def test_stride_batch_same_bits_any_batch_lanes_devices_and_process(tmp_path):
+    runs = [_run(tmp_path, 1, 1024, "one"), _run(tmp_path, 2, 1024, "two")]
+    _check(_collect(runs), 1024)
+
+
+@pytest.mark.slow
+def test_stride_batch_same_bits_at_ten_thousand_and_across_runs(tmp_path):
+    runs = [_run(tmp_path, 1, 10_000, "one"), _run(tmp_path, 2, 10_000, "two"), _run(tmp_path, 1, 10_000, "again")]
+    got = _collect(runs)
+    _check(got, 10_000)
+    for key in got[0][1]:  # a second run of the same process gives the same bits
+        _same_bits(got[2][1][key], got[0][1][key], f"{key}: second run against first")
