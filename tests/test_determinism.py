@@ -123,3 +123,34 @@ def test_stride_batch_same_bits_at_ten_thousand_and_across_runs(tmp_path):
     _check(got, 10_000)
     for key in got[0][1]:  # a second run of the same process gives the same bits
         _same_bits(got[2][1][key], got[0][1][key], f"{key}: second run against first")
+
+
+def _basin_cli(store, workers):
+    return [
+        sys.executable, "-m", "gaitcycle", "basin", "simplest", "--set", "slope=0.009",
+        "--axes", "theta,theta_dot", "--range", "0.16,0.26,-0.26,-0.16", "--shape", "12,12",
+        "--steps", "40", "--chunk", "24", "--workers", str(workers), "--store", str(store), "--json",
+    ]
+
+
+@pytest.mark.slow
+def test_basin_store_same_bytes_on_one_and_two_dask_workers_and_in_process(tmp_path):
+    """``gaitcycle basin`` on 1 and 2 Dask workers and in the calling process (three
+    separate runs): every chunk is computed by the same compiled kernel at the same lane
+    positions, so the stores are the same file for file (the completion log aside: its
+    order and pids are the workers')."""
+    from gaitcycle.io.basin_store import LOG_NAME
+
+    env = {**os.environ, "GAITCYCLE_CPU_DEVICES": "1"}
+    stores, outs = [], []
+    for workers in (0, 1, 2):
+        store = tmp_path / f"w{workers}.zarr"
+        r = subprocess.run(_basin_cli(store, workers), capture_output=True, text=True, env=env, timeout=900)
+        assert r.returncode == 0, r.stderr[-3000:]
+        stores.append({str(p.relative_to(store)): p.read_bytes() for p in sorted(store.rglob("*"))
+                       if p.is_file() and p.name != LOG_NAME})
+        outs.append(json.loads(r.stdout))
+    assert stores[0] == stores[1] == stores[2]
+    for o in outs[1:]:
+        for key in ("counts", "label_counts", "gaits", "strides", "chunks_computed"):
+            assert o[key] == outs[0][key], key
