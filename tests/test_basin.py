@@ -1,12 +1,6 @@
 """Basins of attraction: label rules on closed-form cases, the Zarr store, Dask = one process (kill-and-resume: test_basin_resume.py)."""
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +10,7 @@ import gaitcycle as gc
 from gaitcycle.cli.main import app
 from gaitcycle.families.basin import FELL, UNDECIDED, BasinGrid, compute_basin
 from gaitcycle.hybrid import StrideStatus
-from gaitcycle.io.basin_store import BasinStoreMismatch, load_basin, open_basin
+from gaitcycle.io.basin_store import BasinStoreMismatch, load_basin
 
 SLOPE = 0.009
 Z_LONG = (0.2003108998, -0.1998324723)  # the long gait at slope 0.009 (test_simplest)
