@@ -28,12 +28,18 @@ import pytest
 DRIVER = r"""
 import json, sys, numpy as np, jax, jax.numpy as jnp
 import gaitcycle as gc
-out, n_max = sys.argv[1], int(sys.argv[2])
-M = gc.models.simplest
-P = M.make_params({"slope": 0.009})
-LEAN = gc.LeanDOP853()
+out, n_max, model = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 rng = np.random.default_rng(7)
-zs = np.array([0.2003109005, -0.1998324730]) * (1 + 0.05 * rng.standard_normal((n_max, 2)))
+if model == "simplest":
+    M = gc.models.simplest
+    P = M.make_params({"slope": 0.009})
+    zs = np.array([0.2003109005, -0.1998324730]) * (1 + 0.05 * rng.standard_normal((n_max, 2)))
+else:  # the compass gait: derived mechanics (reductions inside the vector field), a linear solve in the reset
+    from gaitcycle.models import get_model
+    M = get_model("compass")
+    P = M.make_params()
+    zs = np.array([0.21689, -1.08428, -0.39728]) * (1 + 0.05 * rng.standard_normal((n_max, 3)))
+LEAN = gc.LeanDOP853()
 xs = np.asarray(jax.jit(jax.vmap(M.section.lift, in_axes=(0, None)))(jnp.asarray(zs), P))
 def pack(s): return [np.asarray(a) for a in (s.x_plus, s.x_minus, s.time, s.status)]
 def batches(n, size, **kw):
@@ -59,10 +65,10 @@ print(json.dumps({"devices": len(jax.devices("cpu")), "keys": list(r)}))
 FIELDS = ("x_plus", "x_minus", "time", "status")
 
 
-def _run(tmp_path, devices: int, n_max: int, tag: str):
+def _run(tmp_path, devices: int, n_max: int, tag: str, model: str = "simplest"):
     out = tmp_path / f"{tag}.npz"
     env = {**os.environ, "GAITCYCLE_CPU_DEVICES": str(devices)}
-    return subprocess.Popen([sys.executable, "-c", DRIVER, str(out), str(n_max)], env=env,
+    return subprocess.Popen([sys.executable, "-c", DRIVER, str(out), str(n_max), model], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), out
 
 
@@ -123,6 +129,12 @@ def test_stride_batch_same_bits_at_ten_thousand_and_across_runs(tmp_path):
     _check(got, 10_000)
     for key in got[0][1]:  # a second run of the same process gives the same bits
         _same_bits(got[2][1][key], got[0][1][key], f"{key}: second run against first")
+
+
+@pytest.mark.slow
+def test_stride_batch_same_bits_compass_gait(tmp_path):
+    runs = [_run(tmp_path, 1, 1024, "one", "compass"), _run(tmp_path, 2, 1024, "two", "compass")]
+    _check(_collect(runs), 1024)
 
 
 def _basin_cli(store, workers):

@@ -77,8 +77,10 @@ def _batch(system, integ, lanes, k, xs, p):
     # (captured parameters would be folded, arguments not), and its CPU backend lets LLVM
     # contract a*b + c into one FMA inside a fusion, so two programs that fuse differently
     # round differently. Every lane runs the same vmapped loop body (lanes only widen it),
-    # and the lean stepper has no reduction whose order depends on the batch's shape, so
-    # a state's bits do not depend on N, lanes or k. A lone ``stride`` differs: its loop
+    # and the lean stepper has no reduction whose order depends on the batch's shape (for
+    # states of up to 32 components; its looped stages, for large vector fields, do a dot per
+    # stage, and a model's own reductions are the model's), so a state's bits do not depend
+    # on N, lanes or k (measured on the simplest walker and the compass gait). A lone ``stride`` differs: its loop
     # has real conditionals (under vmap both branches run and are selected), so its fusions,
     # and with them the last bits, are its own. The barrier keeps a caller's jit with
     # captured (constant) states or parameters from folding them into the loop.
