@@ -12,6 +12,8 @@ with f and hₓ at the pre-impact state, as an independent check.
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -95,6 +97,11 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
     that a few long strides (falls, slow gaits) do not hold the whole batch; otherwise
     this is ``vmap(stride)``. ``devices``: split the batch over that many JAX CPU devices
     (None: all of them; gaitcycle makes one per core, ``_config``), each on its own thread.
+
+    Deterministic: with ``LeanDOP853`` a state's result is the same to the last bit in any
+    batch, for any ``lanes``, on 1 or 2 devices and in any process (``tests/test_determinism.py``).
+    It can differ in the last bits from ``stride`` on that state alone, which XLA compiles
+    as another program (see ``_batch``).
     """
     integ = integrator or Integrator()
     xs = _states(system, xs, 2, "stride_batch")
@@ -107,18 +114,35 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
     k = len(avail) if devices is None else devices
     if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= len(avail)):
         raise UsageError(f"stride_batch: devices must be None or an int in 1..{len(avail)} (the CPU devices), got {devices!r}")
-    k = min(k, xs.shape[0])
+    try:
+        return _batch(system, integ, lanes, min(k, xs.shape[0]), xs, p)
+    except KeyError as e:
+        raise _missing_key(e, "stride_batch") from None
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _batch(system, integ, lanes, k, xs, p):
+    # Same inputs, same bits. One compiled program per (N, lanes, devices) whether or not the
+    # caller jits, with the parameters always traced: XLA folds constants at compile time
+    # (captured parameters would be folded, arguments not), and its CPU backend lets LLVM
+    # contract a*b + c into one FMA inside a fusion, so two programs that fuse differently
+    # round differently. Every lane runs the same vmapped loop body (lanes only widen it),
+    # and the lean stepper has no reduction whose order depends on the batch's shape (for
+    # states of up to 32 components; its looped stages, for large vector fields, do a dot per
+    # stage, and a model's own reductions are the model's), so a state's bits do not depend
+    # on N, lanes or k (measured on the simplest walker and the compass gait). A lone ``stride`` differs: its loop
+    # has real conditionals (under vmap both branches run and are selected), so its fusions,
+    # and with them the last bits, are its own. The barrier keeps a caller's jit with
+    # captured (constant) states or parameters from folding them into the loop.
+    xs, p = jax.lax.optimization_barrier((xs, p))
     if k == 1:
-        try:
-            return _stride_batch(system, xs, p, integ, lanes)
-        except KeyError as e:
-            raise _missing_key(e, "stride_batch") from None
+        return _stride_batch(system, xs, p, integ, lanes)
     from jax.sharding import Mesh, PartitionSpec
 
     N = xs.shape[0]
     pad = -N % k  # equal shards: repeat the last state, drop its copies after
     xp = jnp.concatenate([xs, jnp.repeat(xs[-1:], pad, axis=0)]) if pad else xs
-    mesh = Mesh(np.array(avail[:k]), ("batch",))
+    mesh = Mesh(np.array(jax.devices("cpu")[:k]), ("batch",))
     run = jax.shard_map(
         lambda x, q: _stride_batch(system, x, q, integ, lanes),
         mesh=mesh,
@@ -126,10 +150,7 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
         out_specs=PartitionSpec("batch"),
         check_vma=False,
     )
-    try:
-        out = run(xp, p)
-    except KeyError as e:
-        raise _missing_key(e, "stride_batch") from None
+    out = run(xp, p)
     return jax.tree.map(lambda a: a[:N], out) if pad else out
 
 
