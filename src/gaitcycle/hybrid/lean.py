@@ -43,6 +43,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from .crossing import _root, first_crossing, screen  # noqa: F401  (_root: tests use it from here)
 from .integrate import StrideStatus
 from .system import UP, HybridSystem
 
@@ -77,8 +78,6 @@ _D = (
 
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR, _BETA = 0.9, 0.2, 10.0, 0.04
 _EXPO = 1.0 / 8.0 - 0.2 * _BETA  # PI exponents of Hairer's dop853 (beta = 0.04)
-_ROOT_ITERS = 16  # safeguarded Newton on the interpolant, at most this many iterations
-_ROOT_TOL = 1e-8  # ... stopping after a Newton step in theta below this
 _RUNNING = -1
 _UNROLL_EQNS = 60  # vector fields up to this many jaxpr equations get their 12 stages unrolled
 _sg = lax.stop_gradient
@@ -112,39 +111,6 @@ def _interp(x0, F, th):
     for i in (5, 4, 3, 2, 1, 0):
         y = (F[i] + y) * (th if i % 2 == 0 else 1.0 - th)
     return x0 + y
-
-
-def _root(u, live=True, ends=None, through=None):
-    """theta in [0, 1] with u(theta) = 0, given u(0) <= 0 < u(1): Newton kept inside the bracket.
-
-    Stops after a Newton step below _ROOT_TOL (quadratic convergence: the error left is of
-    order its square; 3-4 steps from the secant start) or at _ROOT_ITERS. ``live`` False
-    marks a lane with nothing to locate: under vmap, a step on which no lane locates
-    costs no iterations (a fixed count would be paid by every lane on every step).
-    ``ends``: (u(0), u(1)) if known. ``through`` is returned as the loop passed it on: its
-    consumers then read one buffer (XLA on CPU would otherwise recompute a fused producer,
-    such as the dense output, inside each of them). Returns (theta, through).
-    """
-    u0, u1 = ends if ends is not None else (u(0.0), u(1.0))
-    th0 = jnp.clip(u0 / (u0 - u1), 0.0, 1.0)
-    zero = jnp.zeros_like(th0)
-
-    def it(c):
-        th, a, b, _, i, thr = c
-        v, dv = jax.jvp(u, (th,), (jnp.ones_like(th),))
-        a = jnp.where(v <= 0, th, a)
-        b = jnp.where(v > 0, th, b)
-        tn = th - v / dv
-        ok = jnp.isfinite(tn) & (tn >= a) & (tn <= b)
-        tn = jnp.where(v == 0, th, jnp.where(ok, tn, 0.5 * (a + b)))
-        # a Newton step below _ROOT_TOL leaves an error of order its square: take it and stop
-        done = (v == 0) | (ok & (jnp.abs(tn - th) <= _ROOT_TOL)) | (b - a <= 1e-15)
-        thr = jax.tree.map(lambda v: v + 0.0 * tn, thr)  # not provably invariant: XLA keeps it a buffer
-        return tn, a, b, done, i + 1, thr
-
-    c = (th0, zero, jnp.ones_like(th0), ~jnp.asarray(live), jnp.asarray(0, jnp.int32), through)
-    c = lax.while_loop(lambda c: ~c[3] & (c[4] < _ROOT_ITERS), it, c)
-    return c[0], c[5]
 
 
 def _sum(v):
@@ -247,6 +213,15 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
     def fall_value(x):
         return jnp.asarray(fall(x, p), dt)
 
+    def signed(y, phase):
+        """The watched surfaces at y, signed so that their crossing's after side is > 0: (phase[, fall])."""
+        v = _select([1.0 if d == UP else -1.0 for d in dirs], phase) * phase_value(y, phase)
+        return jnp.stack([v, fall_value(y)]) if fall is not None else v[None]
+
+    def surfaces(y, dy, phase):
+        """(value, slope along dy) of the signed surfaces at y."""
+        return jax.jvp(lambda z: signed(z, phase), (y,), (dy,))
+
     unroll = integ.unroll
     if unroll is None:  # unroll small vector fields (fast loop bodies), loop over large ones (compile time)
         unroll = len(jax.make_jaxpr(f)(x0).jaxpr.eqns) <= _UNROLL_EQNS
@@ -343,7 +318,13 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         xs, y1s = _sg(x), _sg(y1)
         cross_p = crossed(phase_value(xs, phase), phase_value(y1s, phase), phase)
         cross_f = (fall_value(xs) <= 0) & (fall_value(y1s) > 0) if fall is not None else jnp.asarray(False)
-        go_locate = accept & (cross_p | cross_f | record)
+        # grazing: a crossing inside the step, through and back, shows at neither end. The
+        # screen looks at the ends' values and slopes (K[11], the stage at c = 1, stands in
+        # for f(y1)); a step it flags is examined on the dense output (``crossing``).
+        hs = _sg(h)
+        ends = surfaces(xs, Ks[0] * hs, phase) + surfaces(y1s, Ks[11] * hs, phase)
+        graze = screen(*ends)
+        go_locate = accept & (cross_p | cross_f | jnp.any(graze) | record)
         advance = accept & ~go_locate
         t_adv, x_adv, h_adv, at_end = step_end(c, t + h, y1, h_prop)
         steps = c["steps"] + 1
@@ -365,8 +346,8 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
             status=status.astype(jnp.int32),
             steps=steps,
             locate=go_locate,
-            cross_p=cross_p & go_locate,
-            cross_f=cross_f & go_locate,
+            cross_p=(cross_p | graze[0]) & go_locate,
+            cross_f=((cross_f | graze[-1]) & go_locate) if fall is not None else jnp.asarray(False),
             K=pack(K),
             x1=jnp.where(go_locate, y1, c["x1"]),
         )
@@ -375,30 +356,31 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
     def locate(c, K):
         x, h, t, phase = c["x"], c["h"], c["t"], c["phase"]
         F = _dense(x, c["x1"], K, h)
-        Fs, xs = [_sg(v) for v in F], _sg(x)
-        cp, cf = c["cross_p"], c["cross_f"]
-        sign_p = _select([1.0 if d == UP else -1.0 for d in dirs], phase)
-        # One root find per lane (under vmap every branch runs): the fall if it crossed,
-        # else the phase's surface. Both in one step is rare; if the phase's crossing came
-        # first, the step is retried, halved up to the fall, so that the two separate.
-        use_fall = cf if fall is not None else jnp.asarray(False)
+        Fs, xs, x1s, hs = [_sg(v) for v in F], _sg(x), _sg(c["x1"]), _sg(h)
+        # The first crossing in the step of the phase's surface and of the fall surface, each
+        # by the rule of ``crossing`` (a dip through and back, a phase starting on its own
+        # surface); one loop for both (under vmap every lane runs it), the earlier one is the event.
+        live = jnp.stack([c["cross_p"], c["cross_f"]]) if fall is not None else c["cross_p"][None]
+        u0, d0 = surfaces(xs, _sg(K[0]) * hs, phase)
+        u1, d1 = surfaces(x1s, _sg(K[12]) * hs, phase)  # K[12] = f(x1): exact end slopes
+
+        def u(th):
+            X = _interp(xs, Fs, th[:, None])
+            return jnp.stack([signed(X[i], phase)[i] for i in range(th.shape[0])])
+
+        found, th_r, F = first_crossing(u, u0, d0, u1, d1, live, F)
+        if fall is not None:
+            fell = found[1] & (~found[0] | (th_r[1] <= th_r[0]))
+            th_r = jnp.where(fell, th_r[1], th_r[0])
+        else:
+            fell, th_r = jnp.asarray(False), th_r[0]
+        hit = found[0] & ~fell
+        event = hit | fell
 
         def value(y):
             v = phase_value(y, phase)
-            return jnp.where(use_fall, fall_value(y), v) if fall is not None else v
+            return jnp.where(fell, fall_value(y), v) if fall is not None else v
 
-        def u(th):
-            return u_at(_interp(xs, Fs, th))
-
-        def u_at(y):
-            v = value(y)
-            return jnp.where(use_fall, v, sign_p * v)
-
-        th_r, F = _root(u, cp | cf, (u_at(xs), u_at(_sg(c["x1"]))), F)
-        Fs = [_sg(v) for v in F]
-        retry = cf & cp & crossed(phase_value(xs, phase), phase_value(_interp(xs, Fs, th_r), phase), phase)
-        fell = cf & ~retry
-        event = (cp | cf) & ~retry
         # th carries the implicit-function tangent -(s_x . dX + s_p . dp) / (s_x . X')
         th_sg = _sg(th_r)
         v, dv = jax.jvp(lambda a: value(_interp(x, F, a)), (th_sg,), (jnp.ones_like(th_sg),))
@@ -407,25 +389,19 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         t_new = jnp.where(event, t_ev, t + h)
         x_new = jnp.where(event, x_ev, c["x1"])
         t_new, x_new, h_new, at_end = step_end(c, t_new, x_new, c["h_next"])
-        t_new = jnp.where(retry, t, t_new)
-        x_new = jnp.where(retry, x, x_new)
-        h_new = jnp.where(retry, _sg(0.5 * th_r * h), h_new)
+        Fs = [_sg(v) for v in F]
         last = phase == n_ph - 1
         status = jnp.where(
             fell,
             StrideStatus.FELL,
-            jnp.where(
-                cp & ~retry & last,
-                StrideStatus.STRIKE,
-                jnp.where(~event & ~retry & at_end, StrideStatus.NO_STRIKE, _RUNNING),
-            ),
+            jnp.where(hit & last, StrideStatus.STRIKE, jnp.where(~event & at_end, StrideStatus.NO_STRIKE, _RUNNING)),
         )
         out = dict(c)
         out.update(
             t=t_new,
             x=x_new,
             h=h_new,
-            phase=jnp.where(event & ~fell & ~last, phase + 1, phase).astype(jnp.int32),
+            phase=jnp.where(hit & ~last, phase + 1, phase).astype(jnp.int32),
             status=status.astype(jnp.int32),
             locate=jnp.asarray(False),
             cross_p=jnp.asarray(False),
@@ -434,14 +410,13 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         )
         if record:
             i = c["n_rec"]
-            keep = lambda new, old: jnp.where(retry, old, new)  # noqa: E731
             out.update(
-                rec_t0=keep(c["rec_t0"].at[i].set(_sg(t)), c["rec_t0"]),
-                rec_h=keep(c["rec_h"].at[i].set(_sg(h)), c["rec_h"]),
-                rec_x0=keep(c["rec_x0"].at[i].set(xs), c["rec_x0"]),
-                rec_F=keep(c["rec_F"].at[i].set(jnp.stack(Fs)), c["rec_F"]),
-                n_rec=jnp.where(retry, i, i + 1),
-                phase_end=keep(c["phase_end"].at[phase].set(_sg(t_new)), c["phase_end"]),
+                rec_t0=c["rec_t0"].at[i].set(_sg(t)),
+                rec_h=c["rec_h"].at[i].set(hs),
+                rec_x0=c["rec_x0"].at[i].set(xs),
+                rec_F=c["rec_F"].at[i].set(jnp.stack(Fs)),
+                n_rec=i + 1,
+                phase_end=c["phase_end"].at[phase].set(_sg(t_new)),
             )
         return out
 
