@@ -31,29 +31,35 @@ from jax import lax
 
 _ROOT_ITERS = 16  # safeguarded Newton on the interpolant, at most this many iterations
 _ROOT_TOL = 1e-8  # ... stopping after a Newton step in theta below this
+_CUBIC_ITERS = 4  # Newton steps on the cubic Hermite for the root's first iterate
 _SCREEN_MARGIN = 0.1  # a step is examined if the cubic comes within this fraction of its variation of u = 0
 
 
-def _root(u, live=True, ends=None, through=None, bracket=None):
+def _root(u, live=True, ends=None, through=None, bracket=None, start=None, with_through=False):
     """theta in [a, b] with u(theta) = 0, given u(a) <= 0 < u(b): Newton kept inside the bracket.
+
+    ``u(theta)``, or with ``with_through`` ``u(theta, through)``, evaluated on the buffer the loop carries.
 
     ``bracket`` = (a, b), default (0, 1). Stops after a Newton step below _ROOT_TOL (quadratic
     convergence: the error left is of order its square; 3-4 steps from the secant start) or at
     _ROOT_ITERS. ``live`` False marks a lane with nothing to locate: under vmap, a step on
     which no lane locates costs no iterations (a fixed count would be paid by every lane on
-    every step). ``ends``: (u(a), u(b)) if known. ``through`` is returned as the loop passed
+    every step). ``ends``: (u(a), u(b)) if known; ``start``: the first iterate (default: the secant). ``through`` is returned as the loop passed
     it on: its consumers then read one buffer (XLA on CPU would otherwise recompute a fused
     producer, such as the dense output, inside each of them). Returns (theta, through).
     """
     lo, hi = bracket if bracket is not None else (0.0, 1.0)
-    u0, u1 = ends if ends is not None else (u(lo), u(hi))
+    if not with_through:
+        u = (lambda f: lambda th, thr: f(th))(u)
+    u0, u1 = ends if ends is not None else (u(lo, through), u(hi, through))
     lo, hi = jnp.asarray(lo) + jnp.zeros_like(u0), jnp.asarray(hi) + jnp.zeros_like(u0)
     frac = u0 / (u0 - u1)
-    th0 = jnp.clip(lo + jnp.where(jnp.isfinite(frac), frac, 0.5) * (hi - lo), lo, hi)
+    th0 = lo + jnp.where(jnp.isfinite(frac), frac, 0.5) * (hi - lo) if start is None else start
+    th0 = jnp.clip(th0, lo, hi)
 
     def it(c):
         th, a, b, done0, i, thr = c
-        v, dv = jax.jvp(u, (th,), (jnp.ones_like(th),))
+        v, dv = jax.jvp(lambda a: u(a, thr), (th,), (jnp.ones_like(th),))
         a = jnp.where(v <= 0, th, a)
         b = jnp.where(v > 0, th, b)
         tn = th - v / dv
@@ -70,56 +76,81 @@ def _root(u, live=True, ends=None, through=None, bracket=None):
     return c[0], c[5]
 
 
+def _tangents(u0, d0, u1, d1):
+    """Where the tangent lines at the step's ends meet: (theta_x, value). Where u' changes sign
+    and u is concave (a maximum inside) the value bounds max u from above; convex (a minimum
+    inside), min u from below."""
+    den = d0 - d1
+    th = (u1 - u0 - d1) / jnp.where(den != 0, den, 1.0)
+    th = jnp.clip(jnp.where(jnp.isfinite(th), th, 0.5), 0.0, 1.0)
+    return th, u0 + d0 * th
+
+
 def screen(u0, d0, u1, d1):
     """May u pass from <= 0 to > 0 on [0, 1]? From its end values u0, u1 and slopes d0, d1 (per unit theta).
 
-    The cubic Hermite H of u is compared with 0 at its ends and its critical points in
-    (0, 1); the margin, a tenth of the step's variation |d0| + |d1| + |u1 - u0|, is far above
-    the cubic's error on an accepted step (of relative order h^4), so that a step this
-    answers False for holds no crossing. Conservative: True is only a request to look.
+    Where u' changes sign the extremum is bounded by the meeting point of the end tangents;
+    the margin, ``_SCREEN_MARGIN`` of the step's variation |d0| + |d1| + |u1 - u0|, covers a
+    step's departure from a quadratic (of relative order h^2 and less on an accepted step),
+    so that a step this answers False for holds no crossing. Conservative: True is only a
+    request to look. The start counts on the before side only: a phase that starts on its
+    surface and leaves it to the before side (u0 = 0, d0 < 0) is not examined.
     """
-    D = u1 - u0
-    c2 = 3.0 * D - 2.0 * d0 - d1
-    c3 = d0 + d1 - 2.0 * D
-    # H'(theta) = d0 + 2 c2 theta + 3 c3 theta^2 = 0, solved without cancellation
-    disc = c2 * c2 - 3.0 * c3 * d0
-    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-    q = -(c2 + jnp.where(c2 >= 0, sq, -sq))
-    crit = []
-    for th in (q / (3.0 * c3), d0 / q):
-        th = jnp.where(jnp.isfinite(th) & (disc >= 0) & (th > 0) & (th < 1), th, 0.0)  # 0: the start, already counted
-        crit.append(u0 + th * (d0 + th * (c2 + th * c3)))
-    hi = jnp.maximum(jnp.maximum(u1, crit[0]), crit[1])
-    lo = jnp.minimum(jnp.minimum(u0, crit[0]), crit[1])
-    # the start counts for lo only: a phase that starts on its surface and leaves it to the
-    # before side (u0 = 0, d0 < 0) is not examined
-    margin = _SCREEN_MARGIN * (jnp.abs(d0) + jnp.abs(d1) + jnp.abs(D))
+    _, v = _tangents(u0, d0, u1, d1)
+    hi = jnp.where((d0 > 0) & (d1 < 0), jnp.maximum(u1, v), u1)
+    lo = jnp.where((d0 < 0) & (d1 > 0), jnp.minimum(u0, v), u0)
+    margin = _SCREEN_MARGIN * (jnp.abs(d0) + jnp.abs(d1) + jnp.abs(u1 - u0))
     return (hi > -margin) & (lo <= margin)
 
 
 def first_crossing(u, u0, d0, u1, d1, live, through=None):
     """The first passage of u from <= 0 to > 0 on [0, 1] (the rule above).
 
-    ``u(theta)`` the signed surface on the interpolant, elementwise in theta (a vector of
-    surfaces is handled at once, each with its own theta); u0, u1 its end values, d0, d1 its
-    end slopes (per unit theta), all without tangents. ``live`` False: nothing to locate.
-    Returns (found, theta, through); theta is meaningless where found is False.
+    ``u(theta, through)`` the signed surface on the interpolant (``through``: the buffer passed
+    on by ``_root``, the dense output, so that each evaluation reads it rather than
+    recomputing it); u0, u1 its end values, d0, d1 its end slopes (per unit theta), all
+    without tangents. ``live`` False: nothing to locate. Returns (found, theta, through);
+    theta is meaningless where found is False.
+
+    Where the sign of u at a critical point decides -- a dip towards the after side with both
+    ends before it, or a minimum after a start on or beyond the surface (a phase that starts
+    on its own surface) -- the critical point is found by Newton on u', from the cubic
+    tangents' meeting point, and splits the step into monotone pieces. Everywhere else [0, 1] holds one
+    sign change from <= 0 to > 0 at most, and no extra loop runs.
     """
-    has_crit = live & (((d0 < 0) & (d1 > 0)) | ((d0 > 0) & (d1 < 0)))
+    top = (d0 > 0) & (d1 < 0)  # a maximum inside
+    bottom = (d0 < 0) & (d1 > 0)  # a minimum inside
+    need = live & ((top & (u0 <= 0) & (u1 <= 0)) | (bottom & (u0 >= 0) & (u1 > 0)))
+    th_e, _ = _tangents(u0, d0, u1, d1)
     sig = jnp.where(d1 > 0, 1.0, -1.0)
 
-    def du(th):
-        return sig * jax.jvp(u, (th,), (jnp.ones_like(th),))[1]
+    def du(th, thr):
+        return sig * jax.jvp(lambda a: u(a, thr), (th,), (jnp.ones_like(th),))[1]
 
-    th_c, through = _root(du, has_crit, (sig * d0, sig * d1), through)
-    u_c = jnp.where(has_crit, u(th_c), u1)
-    th_c = jnp.where(has_crit, th_c, 1.0)
+    def refine(thr):
+        th_n, thr = _root(du, need, (sig * d0, sig * d1), thr, start=th_e, with_through=True)
+        return th_n, u(th_n, thr), thr
+
+    th_n, u_n, through = refine(through)
+    th_c = jnp.where(need, th_n, 1.0)
+    u_c = jnp.where(need, u_n, u1)
     first = (u0 <= 0) & (u_c > 0)  # piece [0, theta_c] (all of [0, 1] without a critical point)
-    second = has_crit & (u_c <= 0) & (u1 > 0)  # piece [theta_c, 1]
+    second = need & (u_c <= 0) & (u1 > 0)  # piece [theta_c, 1]
     found = live & (first | second)
     a = jnp.where(first, 0.0, th_c)
     b = jnp.where(first, th_c, 1.0)
     ua = jnp.where(first, u0, u_c)
     ub = jnp.where(first, u_c, u1)
-    th, through = _root(u, found, (ua, ub), through, (a, b))
+    # start Newton at the root of the cubic Hermite (a few Newton steps on the cubic, no
+    # loop): two steps on u from there, against four from the secant
+    D = u1 - u0
+    c2, c3 = 3.0 * D - 2.0 * d0 - d1, d0 + d1 - 2.0 * D
+    frac = ua / (ua - ub)
+    th = jnp.clip(a + jnp.where(jnp.isfinite(frac), frac, 0.5) * (b - a), a, b)
+    for _ in range(_CUBIC_ITERS):
+        H = u0 + th * (d0 + th * (c2 + th * c3))
+        dH = d0 + th * (2.0 * c2 + 3.0 * th * c3)
+        tn = th - H / dH
+        th = jnp.where(jnp.isfinite(tn), jnp.clip(tn, a, b), th)
+    th, through = _root(u, found, (ua, ub), through, (a, b), start=th, with_through=True)
     return found, th, through

@@ -213,14 +213,9 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
     def fall_value(x):
         return jnp.asarray(fall(x, p), dt)
 
-    def signed(y, phase):
-        """The watched surfaces at y, signed so that their crossing's after side is > 0: (phase[, fall])."""
-        v = _select([1.0 if d == UP else -1.0 for d in dirs], phase) * phase_value(y, phase)
-        return jnp.stack([v, fall_value(y)]) if fall is not None else v[None]
-
-    def surfaces(y, dy, phase):
-        """(value, slope along dy) of the signed surfaces at y."""
-        return jax.jvp(lambda z: signed(z, phase), (y,), (dy,))
+    def signed_phase(y, phase):
+        """The phase's surface at y, signed so that its crossing's after side is > 0."""
+        return _select([1.0 if d == UP else -1.0 for d in dirs], phase) * phase_value(y, phase)
 
     unroll = integ.unroll
     if unroll is None:  # unroll small vector fields (fast loop bodies), loop over large ones (compile time)
@@ -316,15 +311,20 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         fac_rej = jnp.where(finite, jnp.clip(_SAFETY * e ** (-1.0 / 8.0), _MIN_FACTOR, 1.0), _MIN_FACTOR)
         h_prop = _sg(h * jnp.where(accept, fac_acc, fac_rej))
         xs, y1s = _sg(x), _sg(y1)
-        cross_p = crossed(phase_value(xs, phase), phase_value(y1s, phase), phase)
-        cross_f = (fall_value(xs) <= 0) & (fall_value(y1s) > 0) if fall is not None else jnp.asarray(False)
-        # grazing: a crossing inside the step, through and back, shows at neither end. The
-        # screen looks at the ends' values and slopes (K[11], the stage at c = 1, stands in
-        # for f(y1)); a step it flags is examined on the dense output (``crossing``).
         hs = _sg(h)
-        ends = surfaces(xs, Ks[0] * hs, phase) + surfaces(y1s, Ks[11] * hs, phase)
-        graze = screen(*ends)
-        go_locate = accept & (cross_p | cross_f | jnp.any(graze) | record)
+        # the phase's surface, signed (after side > 0), and its slopes at the ends; K[11], the
+        # stage at c = 1, stands in for f(y1)
+        u0, d0 = jax.jvp(lambda y: signed_phase(y, phase), (xs,), (Ks[0] * hs,))
+        u1, d1 = jax.jvp(lambda y: signed_phase(y, phase), (y1s,), (Ks[11] * hs,))
+        cross_p = (u0 <= 0) & (u1 > 0)
+        cross_f = (fall_value(xs) <= 0) & (fall_value(y1s) > 0) if fall is not None else jnp.asarray(False)
+        # grazing: a crossing inside the step, through and back, shows at neither end; the
+        # screen flags the steps that may hold one, to be examined on the dense output. The
+        # fall is watched at the step ends (a walker's fall surface is not touched from below:
+        # there gravity pulls the hip on through it); its root obeys the same rule.
+        graze_p = screen(u0, d0, u1, d1)
+        graze_f = False
+        go_locate = accept & (cross_p | cross_f | graze_p | graze_f | record)
         advance = accept & ~go_locate
         t_adv, x_adv, h_adv, at_end = step_end(c, t + h, y1, h_prop)
         steps = c["steps"] + 1
@@ -346,8 +346,8 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
             status=status.astype(jnp.int32),
             steps=steps,
             locate=go_locate,
-            cross_p=(cross_p | graze[0]) & go_locate,
-            cross_f=((cross_f | graze[-1]) & go_locate) if fall is not None else jnp.asarray(False),
+            cross_p=(cross_p | graze_p) & go_locate,
+            cross_f=((cross_f | graze_f) & go_locate) if fall is not None else jnp.asarray(False),
             K=pack(K),
             x1=jnp.where(go_locate, y1, c["x1"]),
         )
@@ -357,24 +357,34 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         x, h, t, phase = c["x"], c["h"], c["t"], c["phase"]
         F = _dense(x, c["x1"], K, h)
         Fs, xs, x1s, hs = [_sg(v) for v in F], _sg(x), _sg(c["x1"]), _sg(h)
-        # The first crossing in the step of the phase's surface and of the fall surface, each
-        # by the rule of ``crossing`` (a dip through and back, a phase starting on its own
-        # surface); one loop for both (under vmap every lane runs it), the earlier one is the event.
-        live = jnp.stack([c["cross_p"], c["cross_f"]]) if fall is not None else c["cross_p"][None]
-        u0, d0 = surfaces(xs, _sg(K[0]) * hs, phase)
-        u1, d1 = surfaces(x1s, _sg(K[12]) * hs, phase)  # K[12] = f(x1): exact end slopes
+        # The first crossing in the step (``crossing``: a dip through and back, a phase that
+        # starts on its own surface) of one surface per lane, so that under vmap one loop
+        # serves all lanes: the fall's if it may cross, else the phase's. If both may, and the
+        # phase's surface may cross before the fall's root, the step is retried, halved up
+        # to that root, so that the two separate.
+        live_p, live_f = c["cross_p"], c["cross_f"]
+        use_fall = live_f if fall is not None else jnp.asarray(False)
+        K0, K12 = _sg(K[0]) * hs, _sg(K[12]) * hs  # K[12] = f(x1): exact end slopes
 
-        def u(th):
-            X = _interp(xs, Fs, th[:, None])
-            return jnp.stack([signed(X[i], phase)[i] for i in range(th.shape[0])])
+        def chosen(y):
+            v = signed_phase(y, phase)
+            return jnp.where(use_fall, fall_value(y), v) if fall is not None else v
 
-        found, th_r, F = first_crossing(u, u0, d0, u1, d1, live, F)
+        u0, d0 = jax.jvp(chosen, (xs,), (K0,))
+        u1, d1 = jax.jvp(chosen, (x1s,), (K12,))
+        found, th_r, F = first_crossing(
+            lambda a, G: chosen(_interp(xs, [_sg(v) for v in G], a)), u0, d0, u1, d1, live_p | live_f, F
+        )
+        Fs = [_sg(v) for v in F]
         if fall is not None:
-            fell = found[1] & (~found[0] | (th_r[1] <= th_r[0]))
-            th_r = jnp.where(fell, th_r[1], th_r[0])
+            th_end = jnp.where(found, th_r, 1.0)
+            p0, pd0 = jax.jvp(lambda y: signed_phase(y, phase), (xs,), (K0,))
+            pe, pde = jax.jvp(lambda a: signed_phase(_interp(xs, Fs, a), phase), (th_end,), (jnp.ones_like(th_end),))
+            retry = live_p & live_f & screen(p0, pd0 * th_end, pe, pde * th_end)
+            fell = use_fall & found & ~retry
         else:
-            fell, th_r = jnp.asarray(False), th_r[0]
-        hit = found[0] & ~fell
+            th_end, retry, fell = th_r, jnp.asarray(False), jnp.asarray(False)
+        hit = ~use_fall & found
         event = hit | fell
 
         def value(y):
@@ -389,12 +399,18 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         t_new = jnp.where(event, t_ev, t + h)
         x_new = jnp.where(event, x_ev, c["x1"])
         t_new, x_new, h_new, at_end = step_end(c, t_new, x_new, c["h_next"])
-        Fs = [_sg(v) for v in F]
+        t_new = jnp.where(retry, t, t_new)
+        x_new = jnp.where(retry, x, x_new)
+        h_new = jnp.where(retry, 0.5 * th_end * hs, h_new)
         last = phase == n_ph - 1
         status = jnp.where(
             fell,
             StrideStatus.FELL,
-            jnp.where(hit & last, StrideStatus.STRIKE, jnp.where(~event & at_end, StrideStatus.NO_STRIKE, _RUNNING)),
+            jnp.where(
+                hit & last,
+                StrideStatus.STRIKE,
+                jnp.where(~event & ~retry & at_end, StrideStatus.NO_STRIKE, _RUNNING),
+            ),
         )
         out = dict(c)
         out.update(
@@ -410,13 +426,14 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         )
         if record:
             i = c["n_rec"]
+            keep = lambda new, old: jnp.where(retry, old, new)  # noqa: E731
             out.update(
-                rec_t0=c["rec_t0"].at[i].set(_sg(t)),
-                rec_h=c["rec_h"].at[i].set(hs),
-                rec_x0=c["rec_x0"].at[i].set(xs),
-                rec_F=c["rec_F"].at[i].set(jnp.stack(Fs)),
-                n_rec=i + 1,
-                phase_end=c["phase_end"].at[phase].set(_sg(t_new)),
+                rec_t0=keep(c["rec_t0"].at[i].set(_sg(t)), c["rec_t0"]),
+                rec_h=keep(c["rec_h"].at[i].set(hs), c["rec_h"]),
+                rec_x0=keep(c["rec_x0"].at[i].set(xs), c["rec_x0"]),
+                rec_F=keep(c["rec_F"].at[i].set(jnp.stack(Fs)), c["rec_F"]),
+                n_rec=jnp.where(retry, i, i + 1),
+                phase_end=keep(c["phase_end"].at[phase].set(_sg(t_new)), c["phase_end"]),
             )
         return out
 
