@@ -1,9 +1,12 @@
-"""Integration of the flow up to the armed guard, with diffrax and event root finding.
+"""Integration of the flow up to the armed guard, with a diffrax solver and grazing-aware events.
 
-Each arming crossing and the guard itself is one diffrax solve that stops at a
-directed event; the event time is located by Newton's method on the solver's dense
-interpolant (optimistix), so derivatives of the strike time and state follow by
-forward-mode autodiff (``diffrax.ForwardMode``) through the steps and the root find.
+The stride is one loop over diffrax solver steps (``solver.step``, diffrax's PID
+controller) through all the arming phases and the guard. Each accepted step is examined
+on the solver's dense interpolant for the first crossing by the rule of
+``hybrid.crossing`` (diffrax's ``Event`` sees the sign only at step ends, and would miss a
+dip through the guard and back within one step); the event time is located by Newton's
+method on the interpolant and carries its implicit-function tangent, so derivatives of
+the strike time and state follow by forward-mode autodiff through the steps.
 """
 
 from __future__ import annotations
@@ -40,6 +43,10 @@ class StrideStatus(enum.IntEnum):
         }[int(self)]
 
 
+_RUNNING = -1
+_DT0 = 0.01
+
+
 def _dopri8():
     import diffrax  # imported on first use: a warm process that loads disk kernels never needs it
 
@@ -69,52 +76,169 @@ class Integrator(eqx.Module):
             raise ValueError(f"Integrator: max_steps must be a positive int, got {self.max_steps!r}")
 
 
-def _phase(system: HybridSystem, integ: Integrator, x0, t0, p, crossing, dense: int):
-    """Integrate from (t0, x0) until ``crossing`` or a fall; return (t, x, status, samples)."""
-    import diffrax
-    import optimistix as optx
+def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
+    """Flow from (0, x0) to the armed guard or a fall, stepping diffrax's solver ourselves.
 
+    One loop over all phases. Each accepted step is examined for crossings on the solver's
+    dense interpolant by the rule of ``hybrid.crossing`` (a dip through the surface and back
+    within a step counts; the first crossing in time is the event), the phase's surface
+    screened from its end values and slopes, the fall surface watched at the step's ends.
+    diffrax's ``Event`` sees the sign only at step ends, hence this loop. Step sizes come
+    from diffrax's PID controller, under ``stop_gradient``; the event time carries the
+    implicit-function tangent, so jacfwd through a stride is exact for the frozen steps.
+    Returns (t, x, status, phase, phase_starts).
+    """
+    import diffrax
+
+    from .crossing import first_crossing, screen
+
+    sg = jax.lax.stop_gradient
     term = diffrax.ODETerm(lambda t, x, args: system.flow(x, args))
-    surface = crossing.surface
-    conds = [lambda t, y, args, **kw: surface(y, args)]
-    dirs = [crossing.direction == UP]
-    if system.fall is not None:
-        fall = system.fall
-        conds.append(lambda t, y, args, **kw: fall(y, args))
-        dirs.append(True)
-    root = optx.Newton(rtol=1e-14, atol=1e-14)
-    event = diffrax.Event(tuple(conds), root_finder=root, direction=tuple(dirs))
-    saveat = diffrax.SaveAt(t1=True, dense=bool(dense))
-    sol = diffrax.diffeqsolve(
-        term,
-        integ.solver,
-        t0,
-        integ.t_max,
-        None,
-        x0,
-        args=p,
-        saveat=saveat,
-        stepsize_controller=diffrax.PIDController(rtol=integ.rtol, atol=integ.atol),
-        event=event,
-        adjoint=diffrax.ForwardMode(),
-        max_steps=integ.max_steps,
-        throw=False,
+    solver = integ.solver
+    if getattr(solver, "scan_kind", "lax") is None:  # its default stage loop is reverse-mode only
+        solver = eqx.tree_at(lambda s: s.scan_kind, solver, "lax", is_leaf=lambda v: v is None)
+    ctrl = diffrax.PIDController(rtol=integ.rtol, atol=integ.atol)
+    phases = system.guard.phases
+    n_ph = len(phases)
+    fall = system.fall
+    dt = x0.dtype
+    order = solver.error_order(term)
+    t0 = jnp.zeros((), dt)
+    # the first step is 0.01, as diffeqsolve takes it (its wrapped terms skip the controller's
+    # starting-step heuristic): the step sequence, and so the error, of the former Event path
+    t_first, cstate = ctrl.init(term, t0, integ.t_max, sg(x0), _DT0, sg(p), solver.func, order)
+
+    def signed_phase(y, k):
+        vals = [(1.0 if c.direction == UP else -1.0) * jnp.asarray(c.surface(y, p), dt) for c in phases]
+        out = vals[0]
+        for j in range(1, n_ph):
+            out = jnp.where(k == j, vals[j], out)
+        return out
+
+    def surfaces(y, k):
+        v = signed_phase(y, k)
+        return jnp.stack([v, jnp.asarray(fall(y, p), dt)]) if fall is not None else v[None]
+
+    carry = dict(
+        t=t0,
+        x=x0,
+        dt=sg(jnp.asarray(t_first, dt) - t0),
+        cstate=cstate,
+        sstate=solver.init(term, t0, t_first, x0, p),
+        jump=jnp.asarray(False),
+        phase=jnp.asarray(0, jnp.int32),
+        status=jnp.asarray(_RUNNING, jnp.int32),
+        steps=jnp.asarray(0, jnp.int32),
+        starts=jnp.zeros((n_ph,), dt),
     )
-    t_end, x_end = sol.ts[-1], sol.ys[-1]
-    hit = sol.event_mask[0]
-    fell = sol.event_mask[1] if system.fall is not None else jnp.asarray(False)
-    ok_run = (sol.result == diffrax.RESULTS.successful) | (sol.result == diffrax.RESULTS.event_occurred)
-    finite = jnp.all(jnp.isfinite(x_end))
-    status = jnp.where(
-        ~finite | ~ok_run,
-        StrideStatus.SOLVER_FAILED,
-        jnp.where(hit, StrideStatus.STRIKE, jnp.where(fell, StrideStatus.FELL, StrideStatus.NO_STRIKE)),
-    )
-    samples = None
-    if dense:
-        ts = t0 + (t_end - t0) * jnp.linspace(0.0, 1.0, dense)
-        samples = (ts, jax.vmap(sol.evaluate)(ts))
-    return t_end, x_end, status.astype(jnp.int32), samples
+
+    def body(c):
+        t, x, k = c["t"], c["x"], c["phase"]
+        h = sg(jnp.minimum(c["dt"], integ.t_max - sg(t)))
+        t1 = t + h
+        y1, y_err, info, sstate, s_res = solver.step(term, t, t1, x, p, c["sstate"], c["jump"])
+        y_err = jnp.where(jnp.isfinite(y_err), y_err, jnp.inf)
+        keep, n0, n1, _, cstate, c_res = ctrl.adapt_step_size(
+            sg(t), sg(t1), sg(x), sg(y1), sg(p), sg(y_err), order, c["cstate"]
+        )
+        finite = jnp.all(jnp.isfinite(sg(y1)))
+        keep = keep & finite
+        dt_next = sg(n1 - n0)
+        # the step's interpolant, without tangents for the search, with them for the event
+        ts, hs = sg(t), h
+        interp_s = solver.interpolation_cls(t0=ts, t1=ts + hs, **sg(info))
+        interp = solver.interpolation_cls(t0=t, t1=t1, **info)
+
+        def at(a):
+            return interp_s.evaluate(ts + a * hs)
+
+        def ends(a):
+            return jax.jvp(lambda b: surfaces(at(b), k), (a,), (jnp.ones_like(a),))
+
+        u0, d0 = ends(jnp.zeros((), dt))
+        u1, d1 = ends(jnp.ones((), dt))
+        live_p = keep & screen(u0[0], d0[0], u1[0], d1[0])
+        live = jnp.stack([live_p, keep & (u0[1] <= 0) & (u1[1] > 0)]) if fall is not None else live_p[None]
+
+        def u(a, _):
+            return jnp.stack([surfaces(at(a[i]), k)[i] for i in range(a.shape[0])])
+
+        found, th_r, _ = first_crossing(u, u0, d0, u1, d1, live)
+        if fall is not None:
+            fell = found[1] & (~found[0] | (th_r[1] <= th_r[0]))
+            th_r = jnp.where(fell, th_r[1], th_r[0])
+        else:
+            fell, th_r = jnp.asarray(False), th_r[0]
+        hit = found[0] & ~fell
+        event = hit | fell
+
+        def value(y):
+            v = signed_phase(y, k)
+            return jnp.where(fell, jnp.asarray(fall(y, p), dt), v) if fall is not None else v
+
+        th_sg = sg(th_r)
+        v, dv = jax.jvp(lambda a: value(interp.evaluate(t + a * hs)), (th_sg,), (jnp.ones_like(th_sg),))
+        th = th_sg - (v - sg(v)) / sg(dv)  # the implicit-function tangent of the event time
+        t_ev, x_ev = t + th * hs, interp.evaluate(t + th * hs)
+        last = k == n_ph - 1
+        t_new = jnp.where(event, t_ev, jnp.where(keep, t1, t))
+        x_new = jnp.where(event, x_ev, jnp.where(keep, y1, x))
+        at_end = keep & ~event & (sg(t1) >= integ.t_max * (1.0 - 1e-15))
+        steps = c["steps"] + 1
+        ok = (s_res == diffrax.RESULTS.successful) & (c_res == diffrax.RESULTS.successful)
+        tiny = ~keep & (dt_next <= 1e-14 * jnp.maximum(1.0, jnp.abs(ts)))
+        status = jnp.where(
+            fell,
+            StrideStatus.FELL,
+            jnp.where(
+                hit & last,
+                StrideStatus.STRIKE,
+                jnp.where(
+                    at_end,
+                    StrideStatus.NO_STRIKE,
+                    jnp.where(~ok | tiny | (steps >= integ.max_steps), StrideStatus.SOLVER_FAILED, _RUNNING),
+                ),
+            ),
+        )
+        nxt = jnp.where(hit & ~last, k + 1, k).astype(jnp.int32)
+        return dict(
+            t=t_new,
+            x=x_new,
+            dt=dt_next,
+            cstate=cstate,
+            sstate=jax.tree.map(lambda a, b: jnp.where(keep & ~event, a, b), sstate, c["sstate"]),
+            jump=event | (c["jump"] & ~keep),  # after an event the solver re-evaluates its first stage
+            phase=nxt,
+            status=status.astype(jnp.int32),
+            steps=steps,
+            starts=jnp.where((jnp.arange(n_ph) == nxt) & (nxt != k), sg(t_new), c["starts"]),
+        )
+
+    c = jax.lax.while_loop(lambda c: c["status"] == _RUNNING, body, carry)
+    return c["t"], c["x"], c["status"], c["phase"], c["starts"]
+
+
+def _samples(system, integ, x0, p, t, x_end, phase, starts, n):
+    """n equally spaced points of each phase, from a diffrax solve over the phase (no events)."""
+    import diffrax
+
+    n_ph = len(system.guard.phases)
+    term = diffrax.ODETerm(lambda s, y, args: system.flow(y, args))
+    ends = jnp.where(jnp.arange(n_ph) < phase, jnp.concatenate([starts[1:], starts[-1:]]), jax.lax.stop_gradient(t))
+    begin = jnp.where(jnp.arange(n_ph) <= phase, starts, jax.lax.stop_gradient(t))
+    all_ts, all_xs = [], []
+    y = x0
+    for j in range(n_ph):
+        ts = begin[j] + (ends[j] - begin[j]) * jnp.linspace(0.0, 1.0, n)
+        sol = diffrax.diffeqsolve(
+            term, integ.solver, begin[j], jnp.maximum(ends[j], begin[j] + 1e-9), None, y, args=p,
+            saveat=diffrax.SaveAt(ts=ts), stepsize_controller=diffrax.PIDController(rtol=integ.rtol, atol=integ.atol),
+            max_steps=integ.max_steps, throw=False,
+        )
+        all_ts.append(ts)
+        all_xs.append(sol.ys)
+        y = jnp.where(j < phase, sol.ys[-1], x_end)
+    return jnp.stack(all_ts), jnp.stack(all_xs), jnp.arange(n_ph) <= phase
 
 
 def flow_to_guard(system: HybridSystem, x0, p, integ: Integrator, dense: int = 0):
@@ -130,20 +254,7 @@ def flow_to_guard(system: HybridSystem, x0, p, integ: Integrator, dense: int = 0
     """
     if hasattr(integ, "flow_to_guard"):
         return integ.flow_to_guard(system, x0, p, dense)
-    t = jnp.asarray(0.0, dtype=jnp.result_type(float))
-    x = x0
-    status = jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32)
-    all_ts, all_xs, valid = [], [], []
-    for crossing in system.guard.phases:
-        ok = status == StrideStatus.STRIKE
-        valid.append(ok)
-        t_start = jnp.where(ok, t, 0.0)  # a failed phase ran to t_max: restart so t0 < t1
-        t_new, x_new, st, samples = _phase(system, integ, x, t_start, p, crossing, dense)
-        t = jnp.where(ok, t_new, t)
-        x = jnp.where(ok, x_new, x)
-        status = jnp.where(ok, st, status)
-        if dense:
-            all_ts.append(samples[0])
-            all_xs.append(samples[1])
-    samples = (jnp.stack(all_ts), jnp.stack(all_xs), jnp.stack(valid)) if dense else None
+    x0 = jnp.asarray(x0, dtype=jnp.result_type(float))
+    t, x, status, phase, starts = _stride_loop(system, integ, x0, p)
+    samples = _samples(system, integ, x0, p, t, x, phase, starts, dense) if dense else None
     return t, x, status, samples
