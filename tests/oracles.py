@@ -113,9 +113,7 @@ def dense_stride(rhs, x0, phases, fall=None, t_max=20.0, rtol=1e-12, atol=1e-13,
 
         keep = ts >= t_start
         ts, X = ts[keep], X[:, keep]
-        same = False
-        if ts[0] > t_start:  # the phase started inside the sampled span, at t_start
-            ts, X, same = np.concatenate([[t_start], ts]), np.column_stack([state(t_start), X]), True
+        same = ts[0] == t_start  # the phase's start (its previous root) is the first sample
         while True:
             surf, d = phases[k]
 
@@ -140,7 +138,8 @@ def dense_stride(rhs, x0, phases, fall=None, t_max=20.0, rtol=1e-12, atol=1e-13,
             ts, X, same = np.concatenate([[tc], ts[keep]]), np.column_stack([state(tc), X[:, keep]]), True
         if solver.status == "finished":
             return 2, solver.t, solver.y
-        prev = (ts[-2], X[:, -2], sol) if len(ts) >= 2 else None
+        i = -2 if len(ts) >= 2 else -1  # a phase's start, if it is the last sample before t1, among them
+        prev = (ts[i], X[:, i], sol)
 
 
 def simplest_phases(gamma):

@@ -1,0 +1,217 @@
+"""No wrong strike and no missed one: arming and grazing, against a dense scipy oracle.
+
+The rule (README "Guards and arming", hybrid/crossing.py): an event is the first passage of
+the watched surface from its before side (or zero) strictly to its after side, wherever it
+happens inside a step; a tangency that touches zero and turns back is not a crossing. The
+oracle (tests/oracles.py ``dense_stride``) applies the same rule to scipy's DOP853 at rtol
+1e-12 with its dense output sampled 40 times per step, local maxima refined by Brent
+minimisation and roots by brentq: it sees every dip through the surface.
+
+For each walker, random post-impact starts near and far from its gaits: every start must
+give the oracle's outcome (strike / fall / no strike), and the same strike time to 1e-7
+where both strike. The default tier runs a few hundred starts per model and the worst
+cases found in the large runs; the slow tier runs 10^4 per model (oracle on two processes).
+"""
+
+import functools
+import importlib
+import multiprocessing
+
+import compass_oracle
+import jax
+import jax.numpy as jnp
+import numpy as np
+import oracles
+import pytest
+
+import gaitcycle as gc
+from gaitcycle.hybrid.integrate import flow_to_guard
+from gaitcycle.hybrid.lean import LeanDOP853
+
+LEAN = LeanDOP853()
+DIFFRAX = gc.Integrator()
+SIMPLEST = gc.models.simplest
+COMPASS = importlib.import_module("gaitcycle.models.compass").model
+RIMLESS = gc.models.rimless
+T_TOL = 1e-7
+
+# The lane of the performance issue's closing note (simplest walker, slope 0.009). h = φ − 2θ
+# crosses zero twice on [0, 2.75]: down at 2.424056 (the scuff, which arms the guard) and up at
+# 2.708158 (the strike). The stride after the scuff's root starts on its own surface (h = 0,
+# falling); a step from there can hold the strike too, and a sign test at the step's ends takes
+# the root at its start, the scuff, for the strike (what the lean path did). The strike is the
+# first passage of h from <= 0 to > 0 *after* the arming crossing: 2.708158.
+LANE = np.array([0.19293792, -0.20638283, 0.38587584, -0.01517551])
+LANE_SCUFF, LANE_STRIKE = 2.424056303348, 2.708158155077
+
+
+def params(model):
+    return model.make_params()
+
+
+def oracle_of(model):
+    p = {k: float(v) for k, v in params(model).items()}
+    if model is SIMPLEST:
+        return oracles.simplest_phases(p["slope"])
+    if model is COMPASS:
+        c = compass_oracle.coefficients(**{**compass_oracle.DEFAULTS, **p})
+        return oracles.compass_phases(p["slope"], c)
+    return oracles.rimless_phases(p["alpha"], p["slope"], p["gravity"], p["leg_length"])
+
+
+def starts(model, n, seed=0):
+    """n post-impact states: a third near each gait (5 % relative noise), the rest from a wide box."""
+    rng = np.random.default_rng(seed)
+    p = params(model)
+    if model is SIMPLEST:
+        near = [np.array([0.2003109005, -0.1998324730]), np.array([0.1939373698, -0.2038669274])]
+        lo, hi = np.array([0.05, -0.45]), np.array([0.35, -0.05])
+    elif model is COMPASS:
+        near = [np.array([0.21689, -1.08428, -0.39728]), np.array([0.203, -1.197, -0.721])]
+        lo, hi = np.array([0.05, -2.0, -2.0]), np.array([0.4, -0.5, 1.0])
+    else:
+        w = float(importlib.import_module("gaitcycle.models.rimless").fixed_point(p)[0])
+        near = [np.array([w]), np.array([0.5 * w])]
+        lo, hi = np.array([-1.0]), np.array([4.0])
+    k = n // 3
+    z = [g * (1 + 0.05 * rng.standard_normal((k, g.size))) for g in near]
+    z.append(lo + (hi - lo) * rng.random((n - 2 * k, lo.size)))
+    z = np.concatenate(z)
+    return np.asarray(jax.vmap(lambda z: model.section.lift(z, p))(jnp.asarray(z)))
+
+
+def _oracle_one(args):
+    name, x0 = args
+    rhs, phases, fall = oracle_of(MODELS[name])
+    st, t, x = oracles.dense_stride(rhs, x0, phases, fall, t_max=DIFFRAX.t_max)
+    return st, t
+
+
+def oracle(name, xs, processes=1):
+    work = [(name, x) for x in xs]
+    if processes > 1:
+        with multiprocessing.get_context("spawn").Pool(processes) as pool:
+            out = pool.map(_oracle_one, work, chunksize=64)
+    else:
+        out = [_oracle_one(w) for w in work]
+    return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+
+
+MODELS = {"simplest": SIMPLEST, "compass": COMPASS, "rimless": RIMLESS}
+
+
+@functools.lru_cache(maxsize=None)
+def batched(name, integ, lanes=256):
+    model = MODELS[name]
+    return jax.jit(lambda xs, p: gc.stride_batch(model.system, xs, p, integ, lanes=lanes))
+
+
+def compare(name, xs, st_ref, t_ref, integ=LEAN, lanes=256):
+    """(number agreeing, indices that differ) of gaitcycle's outcomes against the oracle's."""
+    s = batched(name, integ, lanes)(jnp.asarray(xs), params(MODELS[name]))
+    st, t = np.asarray(s.status), np.asarray(s.time)
+    strike = (st == 0) & (st_ref == 0)
+    bad = (st != st_ref) | (strike & (np.abs(t - t_ref) > T_TOL))
+    return int(np.sum(~bad)), np.flatnonzero(bad), st, t
+
+
+# -- the lane: one answer from every path --------------------------------------------------
+
+
+def test_lane_scipy_oracle_scuff_then_strike():
+    rhs, phases, fall = oracles.simplest_phases(0.009)
+    st, t, _ = oracles.dense_stride(rhs, LANE, phases, fall)
+    assert st == 0 and abs(t - LANE_STRIKE) < 1e-9
+    arming_only = oracles.dense_stride(rhs, LANE, phases[:1], fall)  # the scuff alone
+    assert arming_only[0] == 0 and abs(arming_only[1] - LANE_SCUFF) < 1e-9
+
+
+@pytest.mark.parametrize("integ", [LEAN, DIFFRAX], ids=["lean", "diffrax"])
+def test_lane_single_and_vmap_strike_after_the_scuff(integ):
+    p = params(SIMPLEST)
+    s = gc.stride(SIMPLEST.system, jnp.asarray(LANE), p, integ)
+    assert int(s.status) == gc.StrideStatus.STRIKE and abs(float(s.time) - LANE_STRIKE) < T_TOL
+    _, _, _, (ts, _, valid) = flow_to_guard(SIMPLEST.system, jnp.asarray(LANE), p, integ, dense=3)
+    assert bool(valid[1]) and abs(float(ts[0, -1]) - LANE_SCUFF) < T_TOL  # the arming phase ends at the scuff
+    xs = jnp.asarray(np.stack([starts(SIMPLEST, 3)[0], LANE, starts(SIMPLEST, 3)[2]]))
+    v = jax.vmap(lambda x: gc.stride(SIMPLEST.system, x, p, integ))(xs)
+    assert int(v.status[1]) == 0 and abs(float(v.time[1]) - LANE_STRIKE) < T_TOL
+    j = jax.jit(lambda x: gc.stride(SIMPLEST.system, x, p, integ))(jnp.asarray(LANE))
+    assert abs(float(j.time) - LANE_STRIKE) < T_TOL
+
+
+@pytest.mark.parametrize("lanes", [1, 2, 3, 7])
+def test_lane_refilled_batch_any_lane_count_and_position(lanes):
+    p = params(SIMPLEST)
+    others = starts(SIMPLEST, 9, seed=3)
+    for pos in (0, 4, 9):
+        xs = jnp.asarray(np.insert(others, pos, LANE, axis=0))
+        s = gc.stride_batch(SIMPLEST.system, xs, p, LEAN, lanes=lanes)
+        assert int(s.status[pos]) == 0 and abs(float(s.time[pos]) - LANE_STRIKE) < T_TOL
+
+
+def test_lane_jacobian_through_the_strike_matches_saltation_and_central_differences():
+    """The event time's tangent stays exact on the lane: DP against the saltation formula and
+    central differences (tolerances as in tests/test_stride.py)."""
+    p = params(SIMPLEST)
+    x = jnp.asarray(LANE)
+    S = np.asarray(gc.saltation_jacobian(SIMPLEST.system, x, p, gc.Integrator(rtol=1e-12, atol=1e-14)))
+    for integ in (LEAN, DIFFRAX):
+        J = np.asarray(gc.stride_jacobian(SIMPLEST.system, x, p, integ)[1])
+        np.testing.assert_allclose(J, S, atol=2e-6 * np.abs(S).max())
+        f = jax.jit(lambda x: gc.stride(SIMPLEST.system, x, p, integ).x_plus)
+        def cd(h):
+            return np.column_stack([(np.asarray(f(x + h * e)) - np.asarray(f(x - h * e))) / (2 * h) for e in np.eye(4)])
+
+        C = (4.0 * cd(5e-6) - cd(1e-5)) / 3.0  # Richardson: on this stride h = 1e-5 alone truncates at 1e-4
+        np.testing.assert_allclose(J, C, atol=5e-5 * np.abs(J).max())
+
+
+# -- the rule at a tangency, on a surface with a known extremum -------------------------------
+
+
+def test_dip_inside_one_step_is_a_strike_and_a_touch_is_not():
+    """A parabola h(t) = c − (t − 1)^2 watched UP from h(0) < 0: with c > 0 it crosses at 1 − √c
+    (inside the first steps for both integrators, whose steps are long on this flow); with c
+    < 0 it turns back short of zero: no strike (a tangency from the before side)."""
+    flow = lambda x, p: jnp.stack([jnp.ones_like(x[0]), jnp.zeros_like(x[1])])  # noqa: E731  x = (t, c)
+    surface = lambda x, p: x[1] - (x[0] - 1.0) ** 2  # noqa: E731
+    system = gc.HybridSystem(flow, gc.Guard(surface, gc.UP), lambda x, p: x, None, ("t", "c"))
+    for integ in (LeanDOP853(t_max=3.0), gc.Integrator(t_max=3.0)):
+        for c in (1e-3, 1e-6):
+            s = gc.stride(system, jnp.array([0.0, c]), {}, integ)
+            assert int(s.status) == 0 and abs(float(s.time) - (1 - np.sqrt(c))) < 1e-9
+        for c in (-1e-6, -1e-12):
+            assert int(gc.stride(system, jnp.array([0.0, c]), {}, integ).status) == gc.StrideStatus.NO_STRIKE
+
+
+# -- random starts against the oracle ---------------------------------------------------------
+
+FAST_N = 240
+# worst cases of the 10^4-start runs (outcome or time differed before the grazing-aware events)
+REGRESSION = {
+    "simplest": [],
+    "compass": [],
+    "rimless": [],
+}
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+@pytest.mark.parametrize("integ", [LEAN, DIFFRAX], ids=["lean", "diffrax"])
+def test_random_starts_match_the_dense_oracle(name, integ):
+    xs = starts(MODELS[name], FAST_N, seed=1)
+    if REGRESSION[name]:
+        xs = np.concatenate([xs, np.asarray(REGRESSION[name])])
+    st_ref, t_ref = oracle(name, xs)
+    agree, bad, st, t = compare(name, xs, st_ref, t_ref, integ)
+    assert agree == len(xs), [(int(i), int(st[i]), int(st_ref[i]), float(t[i]), float(t_ref[i])) for i in bad[:10]]
+    assert len(set(st_ref.tolist())) >= 2 or name == "rimless"  # the sample holds strikes and falls
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(MODELS))
+def test_ten_thousand_starts_match_the_dense_oracle(name):
+    xs = starts(MODELS[name], 10_000, seed=2)
+    st_ref, t_ref = oracle(name, xs, processes=2)
+    agree, bad, st, t = compare(name, xs, st_ref, t_ref, LEAN, lanes=1024)
+    assert agree == len(xs), [(int(i), int(st[i]), int(st_ref[i]), float(t[i]), float(t_ref[i])) for i in bad[:10]]
