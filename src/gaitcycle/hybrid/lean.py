@@ -20,14 +20,17 @@ Hairer's ``dop853.f``, as in scipy):
   decisions are under ``stop_gradient``: jacfwd differentiates the discrete map with
   the step sequence frozen.
 - **One loop per stride.** The carry holds the phase index (the arming crossings, then
-  the guard, as in ``hybrid.system``); a crossing of the phase's surface is counted when
-  its value goes from the before-side or zero at the step's start strictly to the
-  after-side at its end; the fall surface (UP) is watched in every phase.
-- **Events on the dense output.** On a step whose endpoints show a crossing, the loop
-  spends one more iteration on the three extra stages of the degree-7 dense output
+  the guard, as in ``hybrid.system``); the fall surface (UP) is watched in every phase.
+- **Events on the dense output, grazing-aware** (the rule of ``hybrid.crossing``: the
+  first passage from <= 0 to > 0 inside the step, not only a sign change between its ends).
+  Each accepted step screens the phase's surface from its end values and slopes (K[11],
+  the stage at c = 1, standing in for f(y1)); a step the screen flags, or whose ends show
+  a fall, spends one more iteration on the three extra stages of the degree-7 dense output
   X(theta), using the slots of the ordinary stages (so under vmap no lane pays for them on
-  ordinary steps), and locates theta* by safeguarded Newton on s(X(theta)) -- a polynomial,
-  no vector-field evaluations. The step is truncated at theta*; the next phase starts there.
+  ordinary steps), and locates theta* on s(X(theta)) -- a polynomial, no vector-field
+  evaluations: the extremum by Newton on ds/dtheta where its sign decides, the root by
+  safeguarded Newton started at the cubic Hermite's root. The step is truncated at
+  theta*; the next phase starts there.
 - **Batches.** ``flow_to_guard_batch`` (``gc.stride_batch``) runs a fixed number of lanes
   and starts the next queued state in a lane as soon as its stride ends, so that the loop
   runs about N mean(steps) / lanes iterations, not max(steps) for all N as under vmap.

@@ -12,7 +12,9 @@ crossings, each a surface and a direction, that must happen in order before the 
 itself is watched. The stride is integrated phase by phase, one phase for each arming
 crossing and one for the guard, so a crossing at t = 0 or during scuffing can never be
 taken for the strike. A crossing is counted only when the surface value goes from the
-"before" side (or zero) strictly to the "after" side, as in diffrax's directed events.
+"before" side (or zero) strictly to the "after" side, and the first such passage in time
+is the event, inside an integration step too (a dip through and back); a tangency that
+touches zero and turns back is not a crossing (``hybrid.crossing``).
 
 **Falls.** ``fall(x, p)`` is a scalar that is negative while the walker is upright;
 the stride stops with status FELL when it crosses zero upward, in any phase.
