@@ -106,7 +106,7 @@ def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
     t0 = jnp.zeros((), dt)
     # the first step is 0.01, as diffeqsolve takes it (its wrapped terms skip the controller's
     # starting-step heuristic): the step sequence, and so the error, of the former Event path
-    t_first, cstate = ctrl.init(term, t0, integ.t_max, sg(x0), _DT0, sg(p), solver.func, order)
+    t_first, cstate0 = ctrl.init(term, t0, integ.t_max, sg(x0), _DT0, sg(p), solver.func, order)
 
     def signed_phase(y, k):
         vals = [(1.0 if c.direction == UP else -1.0) * jnp.asarray(c.surface(y, p), dt) for c in phases]
@@ -123,7 +123,7 @@ def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
         t=t0,
         x=x0,
         dt=sg(jnp.asarray(t_first, dt) - t0),
-        cstate=cstate,
+        cstate=cstate0,
         sstate=solver.init(term, t0, t_first, x0, p),
         jump=jnp.asarray(False),
         phase=jnp.asarray(0, jnp.int32),
@@ -204,8 +204,9 @@ def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
         return dict(
             t=t_new,
             x=x_new,
-            dt=dt_next,
-            cstate=cstate,
+            # a phase starts afresh, as its own diffeqsolve did: first step 0.01, fresh controller
+            dt=jnp.where(event, _DT0, dt_next),
+            cstate=jax.tree.map(lambda a, b: jnp.where(event, a, b), cstate0, cstate),
             sstate=jax.tree.map(lambda a, b: jnp.where(keep & ~event, a, b), sstate, c["sstate"]),
             jump=event | (c["jump"] & ~keep),  # after an event the solver re-evaluates its first stage
             phase=nxt,

@@ -208,11 +208,6 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
     def phase_value(x, phase):
         return _select([jnp.asarray(c.surface(x, p), dt) for c in phases], phase)
 
-    def crossed(v0, v1, phase):
-        up = (v0 <= 0) & (v1 > 0)
-        down = (v0 >= 0) & (v1 < 0)
-        return _select([up if d == UP else down for d in dirs], phase)
-
     def fall_value(x):
         return jnp.asarray(fall(x, p), dt)
 
