@@ -234,7 +234,20 @@ def test_random_starts_match_the_dense_oracle(name, integ):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(MODELS))
 def test_ten_thousand_starts_match_the_dense_oracle(name):
-    xs = starts(MODELS[name], 10_000, seed=2)
+    """10^4 starts: the lean refilled batch to the letter; the diffrax path (vmap) with the same
+    outcomes, its strike times within 1e-7 or, at slow crossings, within its state error over
+    the crossing speed (Dopri8 at rtol 1e-10 leaves ~2e-9 in the state: 1.5e-7 in time at |h'| = 0.013)."""
+    model = MODELS[name]
+    xs = starts(model, 10_000, seed=2)
     st_ref, t_ref = oracle(name, xs, processes=2)
     agree, bad, st, t = compare(name, xs, st_ref, t_ref, LEAN, lanes=1024)
     assert agree == len(xs), [(int(i), int(st[i]), int(st_ref[i]), float(t[i]), float(t_ref[i])) for i in bad[:10]]
+    p = params(model)
+    s = jax.jit(jax.vmap(lambda x: gc.stride(model.system, x, p, DIFFRAX)))(jnp.asarray(xs))
+    st, t = np.asarray(s.status), np.asarray(s.time)
+    assert np.array_equal(st, st_ref), np.flatnonzero(st != st_ref)[:10]
+    guard = model.system.guard.surface
+    speed = jax.vmap(lambda x: jax.jvp(lambda y: guard(y, p), (x,), (model.system.flow(x, p),))[1])(s.x_minus)
+    tol = np.maximum(T_TOL, 2e-9 / np.abs(np.asarray(speed)))
+    strike = st == 0
+    assert np.all(np.abs(t - t_ref)[strike] <= tol[strike])
