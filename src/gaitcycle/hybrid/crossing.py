@@ -32,7 +32,7 @@ from jax import lax
 _ROOT_ITERS = 16  # safeguarded Newton on the interpolant, at most this many iterations
 _ROOT_TOL = 1e-8  # ... stopping after a Newton step in theta below this
 _CUBIC_ITERS = 4  # Newton steps on the cubic Hermite for the root's first iterate
-_SCREEN_MARGIN = 0.1  # a step is examined if the cubic comes within this fraction of its variation of u = 0
+_SCREEN_MARGIN = 0.05  # ... of the end slopes: the screen's allowance (see ``screen``)
 
 
 def _root(u, live=True, ends=None, through=None, bracket=None, start=None, with_through=False):
@@ -87,20 +87,23 @@ def _tangents(u0, d0, u1, d1):
 
 
 def screen(u0, d0, u1, d1):
-    """May u pass from <= 0 to > 0 on [0, 1]? From its end values u0, u1 and slopes d0, d1 (per unit theta).
+    """May u pass from <= 0 to > 0 on [0, 1] where its ends do not show it? From its end values
+    u0, u1 and slopes d0, d1 (per unit theta; d1 may be approximate).
 
-    Where u' changes sign the extremum is bounded by the meeting point of the end tangents;
-    the margin, ``_SCREEN_MARGIN`` of the step's variation |d0| + |d1| + |u1 - u0|, covers a
-    step's departure from a quadratic (of relative order h^2 and less on an accepted step),
-    so that a step this answers False for holds no crossing. Conservative: True is only a
-    request to look. The start counts on the before side only: a phase that starts on its
-    surface and leaves it to the before side (u0 = 0, d0 < 0) is not examined.
+    Only an extremum inside the step can hide a crossing (a step that ends short of the
+    surface, still rising, leaves the crossing to the next step, whose ends show it): a
+    maximum (u' from + to -) that may reach the after side, or a minimum that may reach the
+    before side after a start beyond it (a phase starting on its own surface). The extremum
+    is bounded by the meeting point of the end tangents (exactly, for a concave or convex u);
+    the margin, ``_SCREEN_MARGIN`` of the end slopes, covers the step's departure from that
+    shape and an approximate d1, and slopes near zero count as either sign. Conservative:
+    True is only a request to look.
     """
     _, v = _tangents(u0, d0, u1, d1)
-    hi = jnp.where((d0 > 0) & (d1 < 0), jnp.maximum(u1, v), u1)
-    lo = jnp.where((d0 < 0) & (d1 > 0), jnp.minimum(u0, v), u0)
-    margin = _SCREEN_MARGIN * (jnp.abs(d0) + jnp.abs(d1) + jnp.abs(u1 - u0))
-    return (hi > -margin) & (lo <= margin)
+    m = _SCREEN_MARGIN * (jnp.abs(d0) + jnp.abs(d1))
+    top = (d0 > -m) & (d1 < m) & (u1 <= 0) & (jnp.maximum(v, jnp.maximum(u0, u1)) > -m)
+    bottom = (d0 < m) & (d1 > -m) & (u1 > 0) & (jnp.minimum(v, jnp.minimum(u0, u1)) <= m)
+    return top | bottom
 
 
 def first_crossing(u, u0, d0, u1, d1, live, through=None):

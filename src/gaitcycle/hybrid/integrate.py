@@ -157,7 +157,7 @@ def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
 
         u0, d0 = ends(jnp.zeros((), dt))
         u1, d1 = ends(jnp.ones((), dt))
-        live_p = keep & screen(u0[0], d0[0], u1[0], d1[0])
+        live_p = keep & (((u0[0] <= 0) & (u1[0] > 0)) | screen(u0[0], d0[0], u1[0], d1[0]))
         live = jnp.stack([live_p, keep & (u0[1] <= 0) & (u1[1] > 0)]) if fall is not None else live_p[None]
 
         def u(a, _):
