@@ -13,13 +13,14 @@ from the before side without passing, is not a crossing (the foot touches the gr
 zero approach speed and leaves it: no impact); u must reach the after side strictly.
 
 **Method.** Within one accepted step u is taken to have at most one critical point (a step
-is far shorter than the surface's oscillations: the error controller sees to that). If
-u' changes sign between the ends, the critical point theta_c is found by safeguarded Newton
-on u'; the step is then two monotone pieces, [0, theta_c] and [theta_c, 1], and the first
-piece whose start has u <= 0 and whose end has u > 0 brackets the root, which is refined by
-safeguarded Newton on u. Ordinary steps do not pay for this: ``screen`` decides from the
-ends alone (values and slopes, a cubic Hermite of u with a margin far above the cubic's
-error) whether a step may hold a crossing, and only those steps are examined on the
+is far shorter than the surface's oscillations: the error controller sees to that). Where
+the sign of u at that point decides -- a maximum with both ends on the before side, or a
+minimum after a start on or beyond the surface -- it is found by safeguarded Newton on u';
+the step is then two monotone pieces, [0, theta_c] and [theta_c, 1], and the first piece
+whose start has u <= 0 and whose end has u > 0 brackets the root, refined by safeguarded
+Newton on u from the cubic Hermite's root. Ordinary steps do not pay for this: ``screen``
+decides from the ends alone (values and slopes) whether an extremum inside the step can
+hide a crossing, and only those steps, and those whose ends show one, are examined on the
 dense output.
 """
 
