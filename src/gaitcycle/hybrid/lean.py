@@ -20,14 +20,17 @@ Hairer's ``dop853.f``, as in scipy):
   decisions are under ``stop_gradient``: jacfwd differentiates the discrete map with
   the step sequence frozen.
 - **One loop per stride.** The carry holds the phase index (the arming crossings, then
-  the guard, as in ``hybrid.system``); a crossing of the phase's surface is counted when
-  its value goes from the before-side or zero at the step's start strictly to the
-  after-side at its end; the fall surface (UP) is watched in every phase.
-- **Events on the dense output.** On a step whose endpoints show a crossing, the loop
-  spends one more iteration on the three extra stages of the degree-7 dense output
+  the guard, as in ``hybrid.system``); the fall surface (UP) is watched in every phase.
+- **Events on the dense output, grazing-aware** (the rule of ``hybrid.crossing``: the
+  first passage from <= 0 to > 0 inside the step, not only a sign change between its ends).
+  Each accepted step screens the phase's surface from its end values and slopes (K[11],
+  the stage at c = 1, standing in for f(y1)); a step the screen flags, or whose ends show
+  a fall, spends one more iteration on the three extra stages of the degree-7 dense output
   X(theta), using the slots of the ordinary stages (so under vmap no lane pays for them on
-  ordinary steps), and locates theta* by safeguarded Newton on s(X(theta)) -- a polynomial,
-  no vector-field evaluations. The step is truncated at theta*; the next phase starts there.
+  ordinary steps), and locates theta* on s(X(theta)) -- a polynomial, no vector-field
+  evaluations: the extremum by Newton on ds/dtheta where its sign decides, the root by
+  safeguarded Newton started at the cubic Hermite's root. The step is truncated at
+  theta*; the next phase starts there.
 - **Batches.** ``flow_to_guard_batch`` (``gc.stride_batch``) runs a fixed number of lanes
   and starts the next queued state in a lane as soon as its stride ends, so that the loop
   runs about N mean(steps) / lanes iterations, not max(steps) for all N as under vmap.
@@ -43,6 +46,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from .crossing import _root, first_crossing, screen  # noqa: F401  (_root: tests use it from here)
 from .integrate import StrideStatus
 from .system import UP, HybridSystem
 
@@ -77,8 +81,6 @@ _D = (
 
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR, _BETA = 0.9, 0.2, 10.0, 0.04
 _EXPO = 1.0 / 8.0 - 0.2 * _BETA  # PI exponents of Hairer's dop853 (beta = 0.04)
-_ROOT_ITERS = 16  # safeguarded Newton on the interpolant, at most this many iterations
-_ROOT_TOL = 1e-8  # ... stopping after a Newton step in theta below this
 _RUNNING = -1
 _UNROLL_EQNS = 60  # vector fields up to this many jaxpr equations get their 12 stages unrolled
 _sg = lax.stop_gradient
@@ -112,39 +114,6 @@ def _interp(x0, F, th):
     for i in (5, 4, 3, 2, 1, 0):
         y = (F[i] + y) * (th if i % 2 == 0 else 1.0 - th)
     return x0 + y
-
-
-def _root(u, live=True, ends=None, through=None):
-    """theta in [0, 1] with u(theta) = 0, given u(0) <= 0 < u(1): Newton kept inside the bracket.
-
-    Stops after a Newton step below _ROOT_TOL (quadratic convergence: the error left is of
-    order its square; 3-4 steps from the secant start) or at _ROOT_ITERS. ``live`` False
-    marks a lane with nothing to locate: under vmap, a step on which no lane locates
-    costs no iterations (a fixed count would be paid by every lane on every step).
-    ``ends``: (u(0), u(1)) if known. ``through`` is returned as the loop passed it on: its
-    consumers then read one buffer (XLA on CPU would otherwise recompute a fused producer,
-    such as the dense output, inside each of them). Returns (theta, through).
-    """
-    u0, u1 = ends if ends is not None else (u(0.0), u(1.0))
-    th0 = jnp.clip(u0 / (u0 - u1), 0.0, 1.0)
-    zero = jnp.zeros_like(th0)
-
-    def it(c):
-        th, a, b, _, i, thr = c
-        v, dv = jax.jvp(u, (th,), (jnp.ones_like(th),))
-        a = jnp.where(v <= 0, th, a)
-        b = jnp.where(v > 0, th, b)
-        tn = th - v / dv
-        ok = jnp.isfinite(tn) & (tn >= a) & (tn <= b)
-        tn = jnp.where(v == 0, th, jnp.where(ok, tn, 0.5 * (a + b)))
-        # a Newton step below _ROOT_TOL leaves an error of order its square: take it and stop
-        done = (v == 0) | (ok & (jnp.abs(tn - th) <= _ROOT_TOL)) | (b - a <= 1e-15)
-        thr = jax.tree.map(lambda v: v + 0.0 * tn, thr)  # not provably invariant: XLA keeps it a buffer
-        return tn, a, b, done, i + 1, thr
-
-    c = (th0, zero, jnp.ones_like(th0), ~jnp.asarray(live), jnp.asarray(0, jnp.int32), through)
-    c = lax.while_loop(lambda c: ~c[3] & (c[4] < _ROOT_ITERS), it, c)
-    return c[0], c[5]
 
 
 def _sum(v):
@@ -242,13 +211,12 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
     def phase_value(x, phase):
         return _select([jnp.asarray(c.surface(x, p), dt) for c in phases], phase)
 
-    def crossed(v0, v1, phase):
-        up = (v0 <= 0) & (v1 > 0)
-        down = (v0 >= 0) & (v1 < 0)
-        return _select([up if d == UP else down for d in dirs], phase)
-
     def fall_value(x):
         return jnp.asarray(fall(x, p), dt)
+
+    def signed_phase(y, phase):
+        """The phase's surface at y, signed so that its crossing's after side is > 0."""
+        return _select([1.0 if d == UP else -1.0 for d in dirs], phase) * phase_value(y, phase)
 
     unroll = integ.unroll
     if unroll is None:  # unroll small vector fields (fast loop bodies), loop over large ones (compile time)
@@ -344,9 +312,20 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         fac_rej = jnp.where(finite, jnp.clip(_SAFETY * e ** (-1.0 / 8.0), _MIN_FACTOR, 1.0), _MIN_FACTOR)
         h_prop = _sg(h * jnp.where(accept, fac_acc, fac_rej))
         xs, y1s = _sg(x), _sg(y1)
-        cross_p = crossed(phase_value(xs, phase), phase_value(y1s, phase), phase)
+        hs = _sg(h)
+        # the phase's surface, signed (after side > 0), and its slopes at the ends; K[11], the
+        # stage at c = 1, stands in for f(y1)
+        u0, d0 = jax.jvp(lambda y: signed_phase(y, phase), (xs,), (Ks[0] * hs,))
+        u1, d1 = jax.jvp(lambda y: signed_phase(y, phase), (y1s,), (Ks[11] * hs,))
+        cross_p = (u0 <= 0) & (u1 > 0)
         cross_f = (fall_value(xs) <= 0) & (fall_value(y1s) > 0) if fall is not None else jnp.asarray(False)
-        go_locate = accept & (cross_p | cross_f | record)
+        # grazing: a crossing inside the step, through and back, shows at neither end; the
+        # screen flags the steps that may hold one, to be examined on the dense output. The
+        # fall is watched at the step ends (a walker's fall surface is not touched from below:
+        # there gravity pulls the hip on through it); its root obeys the same rule.
+        graze_p = screen(u0, d0, u1, d1)
+        graze_f = False
+        go_locate = accept & (cross_p | cross_f | graze_p | graze_f | record)
         advance = accept & ~go_locate
         t_adv, x_adv, h_adv, at_end = step_end(c, t + h, y1, h_prop)
         steps = c["steps"] + 1
@@ -368,8 +347,8 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
             status=status.astype(jnp.int32),
             steps=steps,
             locate=go_locate,
-            cross_p=cross_p & go_locate,
-            cross_f=cross_f & go_locate,
+            cross_p=(cross_p | graze_p) & go_locate,
+            cross_f=((cross_f | graze_f) & go_locate) if fall is not None else jnp.asarray(False),
             K=pack(K),
             x1=jnp.where(go_locate, y1, c["x1"]),
         )
@@ -378,30 +357,41 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
     def locate(c, K):
         x, h, t, phase = c["x"], c["h"], c["t"], c["phase"]
         F = _dense(x, c["x1"], K, h)
-        Fs, xs = [_sg(v) for v in F], _sg(x)
-        cp, cf = c["cross_p"], c["cross_f"]
-        sign_p = _select([1.0 if d == UP else -1.0 for d in dirs], phase)
-        # One root find per lane (under vmap every branch runs): the fall if it crossed,
-        # else the phase's surface. Both in one step is rare; if the phase's crossing came
-        # first, the step is retried, halved up to the fall, so that the two separate.
-        use_fall = cf if fall is not None else jnp.asarray(False)
+        Fs, xs, x1s, hs = [_sg(v) for v in F], _sg(x), _sg(c["x1"]), _sg(h)
+        # The first crossing in the step (``crossing``: a dip through and back, a phase that
+        # starts on its own surface) of one surface per lane, so that under vmap one loop
+        # serves all lanes: the fall's if it may cross, else the phase's. If both may, and the
+        # phase's surface may cross before the fall's root, the step is retried, halved up
+        # to that root, so that the two separate.
+        live_p, live_f = c["cross_p"], c["cross_f"]
+        use_fall = live_f if fall is not None else jnp.asarray(False)
+        K0, K12 = _sg(K[0]) * hs, _sg(K[12]) * hs  # K[12] = f(x1): exact end slopes
+
+        def chosen(y):
+            v = signed_phase(y, phase)
+            return jnp.where(use_fall, fall_value(y), v) if fall is not None else v
+
+        u0, d0 = jax.jvp(chosen, (xs,), (K0,))
+        u1, d1 = jax.jvp(chosen, (x1s,), (K12,))
+        found, th_r, F = first_crossing(
+            lambda a, G: chosen(_interp(xs, [_sg(v) for v in G], a)), u0, d0, u1, d1, live_p | live_f, F
+        )
+        Fs = [_sg(v) for v in F]
+        if fall is not None:
+            th_end = jnp.where(found, th_r, 1.0)
+            p0, pd0 = jax.jvp(lambda y: signed_phase(y, phase), (xs,), (K0,))
+            pe, pde = jax.jvp(lambda a: signed_phase(_interp(xs, Fs, a), phase), (th_end,), (jnp.ones_like(th_end),))
+            retry = live_p & live_f & screen(p0, pd0 * th_end, pe, pde * th_end)
+            fell = use_fall & found & ~retry
+        else:
+            th_end, retry, fell = th_r, jnp.asarray(False), jnp.asarray(False)
+        hit = ~use_fall & found
+        event = hit | fell
 
         def value(y):
             v = phase_value(y, phase)
-            return jnp.where(use_fall, fall_value(y), v) if fall is not None else v
+            return jnp.where(fell, fall_value(y), v) if fall is not None else v
 
-        def u(th):
-            return u_at(_interp(xs, Fs, th))
-
-        def u_at(y):
-            v = value(y)
-            return jnp.where(use_fall, v, sign_p * v)
-
-        th_r, F = _root(u, cp | cf, (u_at(xs), u_at(_sg(c["x1"]))), F)
-        Fs = [_sg(v) for v in F]
-        retry = cf & cp & crossed(phase_value(xs, phase), phase_value(_interp(xs, Fs, th_r), phase), phase)
-        fell = cf & ~retry
-        event = (cp | cf) & ~retry
         # th carries the implicit-function tangent -(s_x . dX + s_p . dp) / (s_x . X')
         th_sg = _sg(th_r)
         v, dv = jax.jvp(lambda a: value(_interp(x, F, a)), (th_sg,), (jnp.ones_like(th_sg),))
@@ -412,13 +402,13 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         t_new, x_new, h_new, at_end = step_end(c, t_new, x_new, c["h_next"])
         t_new = jnp.where(retry, t, t_new)
         x_new = jnp.where(retry, x, x_new)
-        h_new = jnp.where(retry, _sg(0.5 * th_r * h), h_new)
+        h_new = jnp.where(retry, 0.5 * th_end * hs, h_new)
         last = phase == n_ph - 1
         status = jnp.where(
             fell,
             StrideStatus.FELL,
             jnp.where(
-                cp & ~retry & last,
+                hit & last,
                 StrideStatus.STRIKE,
                 jnp.where(~event & ~retry & at_end, StrideStatus.NO_STRIKE, _RUNNING),
             ),
@@ -428,7 +418,7 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
             t=t_new,
             x=x_new,
             h=h_new,
-            phase=jnp.where(event & ~fell & ~last, phase + 1, phase).astype(jnp.int32),
+            phase=jnp.where(hit & ~last, phase + 1, phase).astype(jnp.int32),
             status=status.astype(jnp.int32),
             locate=jnp.asarray(False),
             cross_p=jnp.asarray(False),
@@ -440,7 +430,7 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
             keep = lambda new, old: jnp.where(retry, old, new)  # noqa: E731
             out.update(
                 rec_t0=keep(c["rec_t0"].at[i].set(_sg(t)), c["rec_t0"]),
-                rec_h=keep(c["rec_h"].at[i].set(_sg(h)), c["rec_h"]),
+                rec_h=keep(c["rec_h"].at[i].set(hs), c["rec_h"]),
                 rec_x0=keep(c["rec_x0"].at[i].set(xs), c["rec_x0"]),
                 rec_F=keep(c["rec_F"].at[i].set(jnp.stack(Fs)), c["rec_F"]),
                 n_rec=jnp.where(retry, i, i + 1),
