@@ -166,3 +166,26 @@ def test_basin_store_same_bytes_on_one_and_two_dask_workers_and_in_process(tmp_p
     for o in outs[1:]:
         for key in ("counts", "label_counts", "gaits", "strides", "chunks_computed"):
             assert o[key] == outs[0][key], key
+
+
+HANG_DRIVER = r"""
+import numpy as np, jax, gaitcycle as gc
+m = gc.get_model("compass")
+g = gc.find_gait(m, gait="stable")
+xs = g.state * (1 + 0.02 * np.random.default_rng(7).standard_normal((2000, 4)))
+two = gc.stride_batch(m.system, xs, g.params, gc.LeanDOP853(), devices=None)
+one = gc.stride_batch(m.system, xs, g.params, gc.LeanDOP853(), devices=1)
+same = all(np.array_equal(np.asarray(a).view(np.uint8), np.asarray(b).view(np.uint8)) for a, b in zip(jax.tree.leaves(two), jax.tree.leaves(one)))
+print(len(jax.devices("cpu")), same, int(np.sum(np.asarray(one.status) == 0)))
+"""
+
+
+@pytest.mark.slow
+def test_two_devices_return_on_the_batch_that_deadlocked_a_shard_map():
+    """2000 compass starts on 2 CPU devices: a shard_map over the devices never returned here
+    (XLA's CPU runtime, idle); one program per device returns, with the bits of one device."""
+    env = {**os.environ, "GAITCYCLE_CPU_DEVICES": "2"}
+    r = subprocess.run([sys.executable, "-c", HANG_DRIVER], env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    devices, same, strikes = r.stdout.split()
+    assert devices == "2" and same == "True" and 0 < int(strikes) <= 2000

@@ -129,7 +129,7 @@ def test_batch_split_over_cpu_devices_matches_one_device():
     zs = Z["long"] * (1 + 0.03 * rng.standard_normal((37, 2)))
     xs = jax.vmap(lambda z: M.section.lift(z, P))(jnp.asarray(zs))
     one = jax.jit(lambda xs: gc.stride_batch(M.system, xs, P, LEAN, lanes=8))(xs)
-    split = jax.jit(lambda xs: gc.stride_batch(M.system, xs, P, LEAN, lanes=8, devices=None))(xs)
+    split = gc.stride_batch(M.system, xs, P, LEAN, lanes=8, devices=None)
     assert split.x_plus.shape == (37, 4)
     np.testing.assert_array_equal(split.status, one.status)
     np.testing.assert_allclose(split.x_plus, one.x_plus, rtol=0, atol=1e-10)  # NaN where both fell

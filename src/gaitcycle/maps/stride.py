@@ -96,7 +96,8 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
     run at a time and a lane takes the next queued state as soon as its stride ends, so
     that a few long strides (falls, slow gaits) do not hold the whole batch; otherwise
     this is ``vmap(stride)``. ``devices``: split the batch over that many JAX CPU devices
-    (None: all of them; gaitcycle makes one per core, ``_config``), each on its own thread.
+    (None: all of them; gaitcycle makes one per core, ``_config``), each on its own thread;
+    inside a caller's ``jit`` the batch runs as one program on the caller's device.
 
     Deterministic: with ``LeanDOP853`` a state's result is the same to the last bit in any
     batch, for any ``lanes``, on 1 or 2 devices and in any process (``tests/test_determinism.py``).
@@ -114,15 +115,30 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
     k = len(avail) if devices is None else devices
     if not (isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= len(avail)):
         raise UsageError(f"stride_batch: devices must be None or an int in 1..{len(avail)} (the CPU devices), got {devices!r}")
+    k = min(k, xs.shape[0])
+    if k > 1 and any(isinstance(a, jax.core.Tracer) for a in jax.tree.leaves((xs, p))):
+        k = 1  # inside a caller's jit: one program, on the caller's device
     try:
-        return _batch(system, integ, lanes, min(k, xs.shape[0]), xs, p)
+        if k == 1:
+            return _batch(system, integ, lanes, xs, p)
+        # One program per device, dispatched asynchronously so the shards run at the same
+        # time, each exactly the one-device program on its shard. (A shard_map over the CPU
+        # devices, the first way this was built, deadlocked in XLA's CPU runtime on some
+        # batches: the compass gait, 2000 states on 2 devices, never returned.)
+        N, devs = xs.shape[0], jax.devices("cpu")[:k]
+        pad = -N % k  # equal shards: repeat the last state, drop its copies after
+        xp = jnp.concatenate([xs, jnp.repeat(xs[-1:], pad, axis=0)]) if pad else jnp.asarray(xs)
+        shards = jnp.split(xp, k)
+        outs = [_batch(system, integ, lanes, jax.device_put(x, d), jax.device_put(p, d)) for x, d in zip(shards, devs)]
     except KeyError as e:
         raise _missing_key(e, "stride_batch") from None
+    out = jax.tree.map(lambda *a: jnp.concatenate([jax.device_put(v, devs[0]) for v in a]), *outs)
+    return jax.tree.map(lambda a: a[:N], out) if pad else out
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
-def _batch(system, integ, lanes, k, xs, p):
-    # Same inputs, same bits. One compiled program per (N, lanes, devices) whether or not the
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _batch(system, integ, lanes, xs, p):
+    # Same inputs, same bits. One compiled program per (N, lanes) whether or not the
     # caller jits, with the parameters always traced: XLA folds constants at compile time
     # (captured parameters would be folded, arguments not), and its CPU backend lets LLVM
     # contract a*b + c into one FMA inside a fusion, so two programs that fuse differently
@@ -130,28 +146,12 @@ def _batch(system, integ, lanes, k, xs, p):
     # and the lean stepper has no reduction whose order depends on the batch's shape (for
     # states of up to 32 components; its looped stages, for large vector fields, do a dot per
     # stage, and a model's own reductions are the model's), so a state's bits do not depend
-    # on N, lanes or k (measured on the simplest walker and the compass gait). A lone ``stride`` differs: its loop
-    # has real conditionals (under vmap both branches run and are selected), so its fusions,
-    # and with them the last bits, are its own. The barrier keeps a caller's jit with
-    # captured (constant) states or parameters from folding them into the loop.
+    # on N, lanes or the device (measured on the simplest walker and the compass gait). A lone
+    # ``stride`` differs: its loop has real conditionals (under vmap both branches run and are
+    # selected), so its fusions, and with them the last bits, are its own. The barrier keeps a
+    # caller's jit with captured (constant) states or parameters from folding them into the loop.
     xs, p = jax.lax.optimization_barrier((xs, p))
-    if k == 1:
-        return _stride_batch(system, xs, p, integ, lanes)
-    from jax.sharding import Mesh, PartitionSpec
-
-    N = xs.shape[0]
-    pad = -N % k  # equal shards: repeat the last state, drop its copies after
-    xp = jnp.concatenate([xs, jnp.repeat(xs[-1:], pad, axis=0)]) if pad else xs
-    mesh = Mesh(np.array(jax.devices("cpu")[:k]), ("batch",))
-    run = jax.shard_map(
-        lambda x, q: _stride_batch(system, x, q, integ, lanes),
-        mesh=mesh,
-        in_specs=(PartitionSpec("batch"), PartitionSpec()),
-        out_specs=PartitionSpec("batch"),
-        check_vma=False,
-    )
-    out = run(xp, p)
-    return jax.tree.map(lambda a: a[:N], out) if pad else out
+    return _stride_batch(system, xs, p, integ, lanes)
 
 
 def _stride_batch(system, xs, p, integ, lanes):
