@@ -118,5 +118,9 @@ def test_tolerance_study_state_and_multipliers_converge():
         g = gc.find_gait(M, gait="long", params={"slope": 0.009}, integrator=gc.Integrator(rtol=rtol, atol=rtol * 1e-2))
         errs_z.append(np.abs(g.state - ref.state).max())
         errs_mu.append(np.abs(g.multipliers - ref.multipliers).max())
-    assert errs_z[0] > errs_z[1] > errs_z[2] and errs_z[2] < 1e-10
+    # converges: the tightest tolerance is the most accurate, and every error is bounded in units of
+    # its tolerance (errors need not be monotone in between: since events are located on the dense
+    # output, rtol 1e-7 happens to give 1.5e-9 in the state, rtol 1e-9 1.8e-9)
+    assert errs_z[2] < min(errs_z[0], errs_z[1]) and errs_z[2] < 1e-10
+    assert all(e <= 100 * r for e, r in zip(errs_z, (1e-7, 1e-9, 1e-11)))
     assert errs_mu[0] > errs_mu[2] and errs_mu[2] < 1e-7
