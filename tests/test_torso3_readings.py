@@ -50,7 +50,9 @@ def _random_models(n, seed):
 
 def _check_random(n, seed):
     P = _random_models(n, seed)
-    d = np.asarray(_delta_batch(P))
+    # in chunks of 2000: one vmapped program over 5000 or more models never returned here (XLA CPU,
+    # idle, with 1 or 2 CPU devices); 2000 at a time returns in about a second
+    d = np.concatenate([np.asarray(_delta_batch({k: v[i:i + 2000] for k, v in P.items()})) for i in range(0, n, 2000)])
     b = th.delta_bound(th.params())
     assert np.all(np.isfinite(d))
     assert d.min() >= b["delta_min"] - 1e-12  # no physical model goes below the bound
