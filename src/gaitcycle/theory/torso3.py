@@ -575,5 +575,11 @@ def _diagnostics(walk, p):
     y, G, R = (np.asarray(a) for a in _samples(jnp.asarray(walk.x), p))
     idx = walk.stride_index
     steps = range(int(idx.max()) + 1)
-    return (np.array([np.abs(y[idx == i]).max() for i in steps]), np.array([np.abs(G[idx == i]).max() for i in steps]),
-            np.array([R[idx == i].min() for i in steps]))
+    # over the finite samples of each step, by an explicit mask (a non-finite dense sample, seen on
+    # the first closed-loop step after the grazing-aware Integrator landed, must not decide the minimum)
+    ok = np.isfinite(y).all(axis=tuple(range(1, y.ndim))) & np.isfinite(G).all(axis=tuple(range(1, G.ndim))) & np.isfinite(R)
+
+    def per_step(a, fn):
+        return np.array([fn(a[(idx == i) & ok]) if np.any((idx == i) & ok) else np.nan for i in steps])
+
+    return per_step(np.abs(y), np.max), per_step(np.abs(G), np.max), per_step(R, np.min)
