@@ -124,3 +124,63 @@ def test_tolerance_study_state_and_multipliers_converge():
     assert errs_z[2] < min(errs_z[0], errs_z[1]) and errs_z[2] < 1e-10
     assert all(e <= 100 * r for e, r in zip(errs_z, (1e-7, 1e-9, 1e-11)))
     assert errs_mu[0] > errs_mu[2] and errs_mu[2] < 1e-7
+
+
+def test_event_time_carries_second_derivatives_through_a_loop():
+    # the root of a th² + b th - c found by stop-gradient Newton in a while loop; its first and
+    # second derivatives against the closed form (a single Newton correction gets the second wrong)
+    from gaitcycle.hybrid.crossing import event_time
+
+    def root(q):
+        a, b, c = q
+
+        def body(s):
+            th, k = s
+            th_n = jax.lax.stop_gradient(th - (a * th**2 + b * th - c) / (2 * a * th + b))
+            return event_time(lambda x: jnp.where(k >= 0, a * x**2 + b * x - c, 0.0), th_n), k + 1
+
+        return jax.lax.while_loop(lambda s: s[1] < 30, body, (jnp.asarray(1.0), jnp.asarray(0)))[0]
+
+    def exact(q):
+        a, b, c = q
+        return (-b + jnp.sqrt(b * b + 4 * a * c)) / (2 * a)
+
+    q = jnp.array([1.3, 0.7, 2.1])
+    assert float(root(q)) == pytest.approx(float(exact(q)), abs=1e-15)
+    np.testing.assert_allclose(jax.jacfwd(root)(q), jax.jacfwd(exact)(q), atol=1e-14)
+    np.testing.assert_allclose(jax.jacfwd(jax.jacfwd(root))(q), jax.jacfwd(jax.jacfwd(exact))(q), atol=1e-13)
+
+
+@pytest.mark.parametrize("integ", [gc.Integrator(rtol=1e-12, atol=1e-13), gc.LeanDOP853(rtol=1e-12, atol=1e-13)],
+                         ids=["diffrax", "lean"])
+def test_second_derivatives_of_the_stride_match_differences_of_the_jacobian(integ):
+    # d/dx (dP/dslope) by jacfwd of jacfwd against central differences of the exact jacfwd
+    m = gc.models.compass
+    p = m.make_params()
+    x0 = jnp.array([0.2168948, -0.3170767, -1.0842765, -0.3972773])
+    slope = p["slope"]
+
+    def P(x, g):
+        return gc.stride(m.system, x, {**p, "slope": g}, integ).x_plus
+
+    dP = jax.jit(jax.jacfwd(P, 1))
+    H = jax.jit(jax.jacfwd(jax.jacfwd(P, 1), 0))(x0, slope)
+    h = 1e-5
+    fd = np.column_stack([(dP(x0 + h * e, slope) - dP(x0 - h * e, slope)) / (2 * h) for e in np.eye(4)])
+    np.testing.assert_allclose(H, fd, atol=1e-5 * np.abs(H).max())
+
+
+@pytest.mark.parametrize("name", ["simplest", "compass", "torso3", "rimless"])
+@pytest.mark.parametrize("integ", [gc.Integrator(), gc.LeanDOP853()], ids=["diffrax", "lean"])
+def test_dense_samples_are_finite_and_end_where_each_phase_ends(name, integ):
+    # regression: begin + (end - begin) * 1.0 rounded one ulp past the phase's end, and diffrax
+    # returned inf for every sample of torso3's second phase
+    m = gc.get_model(name)
+    p = m.make_params()
+    g = gc.find_gait(m, params=p)
+    walk = gc.simulate(m.system, g.state, p, 2, integrator=integ)
+    assert walk.steps == 2 and np.all(np.isfinite(walk.x))
+    for i in range(2):
+        xi = walk.x[walk.stride_index == i]
+        np.testing.assert_allclose(xi[0], walk.post_impact[i], atol=1e-12)
+        np.testing.assert_allclose(xi[-1], walk.pre_impact[i], atol=1e-6 * (1 + np.abs(xi).max()))

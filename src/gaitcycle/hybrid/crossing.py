@@ -26,6 +26,8 @@ dense output.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 from jax import lax
@@ -158,3 +160,44 @@ def first_crossing(u, u0, d0, u1, d1, live, through=None):
         th = jnp.where(jnp.isfinite(tn), jnp.clip(tn, a, b), th)
     th, through = _root(u, found, (ua, ub), through, (a, b), start=th, with_through=True)
     return found, th, through
+
+
+
+def event_time(value, theta):
+    """theta*, a root of ``value(theta)`` located without tangents, with its implicit derivatives.
+
+    The search (``first_crossing``) runs on values under ``stop_gradient``; this attaches the
+    implicit-function derivatives of the root, v(theta*(q), q) = 0, to every order:
+
+        d theta* = -(dv/dq . dq) / (dv/dtheta),
+
+    evaluated at (theta*, q) with both differentiable, so that jacfwd of jacfwd (the second
+    derivatives of a stride map, as the Melnikov analysis needs) is exact for the frozen steps,
+    not only the first. A single Newton correction from the root, theta - (v - sg(v)) / sg(v'),
+    gets the first derivative right and the second wrong (it forgets that theta* moves).
+    The primal value is ``theta`` unchanged: nothing is evaluated outside differentiation.
+    q is everything ``value`` closes over (the step's state and interpolant, the parameters);
+    it is hoisted from the traced function, integer and boolean values included.
+    """
+    theta = lax.stop_gradient(theta)
+    closed = jax.make_jaxpr(value)(theta)
+    return _implicit_root(functools.partial(_evaluate, closed.jaxpr), theta, tuple(closed.consts))
+
+
+def _evaluate(jaxpr, theta, q):
+    return jax.core.eval_jaxpr(jaxpr, list(q), theta)[0]
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _implicit_root(fn, theta, q):
+    return theta
+
+
+@_implicit_root.defjvp
+def _implicit_root_jvp(fn, primals, tangents):
+    theta, q = primals
+    _, dq = tangents
+    th = _implicit_root(fn, theta, q)  # differentiable again: higher derivatives go through this rule
+    _, v_th = jax.jvp(lambda a: fn(a, q), (th,), (jnp.ones_like(th),))
+    _, v_q = jax.jvp(lambda r: fn(th, r), (q,), (dq,))
+    return th, -v_q / v_th

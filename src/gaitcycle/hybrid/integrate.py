@@ -88,12 +88,13 @@ def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
     screened from its end values and slopes, the fall surface watched at the step's ends.
     diffrax's ``Event`` sees the sign only at step ends, hence this loop. Step sizes come
     from diffrax's PID controller, under ``stop_gradient``; the event time carries the
-    implicit-function tangent, so jacfwd through a stride is exact for the frozen steps.
+    implicit-function derivatives (``crossing.event_time``), so jacfwd through a stride, and
+    jacfwd of it, is exact for the frozen steps.
     Returns (t, x, status, phase, phase_starts).
     """
     import diffrax
 
-    from .crossing import first_crossing, screen
+    from .crossing import event_time, first_crossing, screen
 
     sg = jax.lax.stop_gradient
     term = diffrax.ODETerm(lambda t, x, args: system.flow(x, args))
@@ -179,9 +180,7 @@ def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
             v = signed_phase(y, k)
             return jnp.where(fell, jnp.asarray(fall(y, p), dt), v) if fall is not None else v
 
-        th_sg = sg(th_r)
-        v, dv = jax.jvp(lambda a: value(interp.evaluate(t + a * hs)), (th_sg,), (jnp.ones_like(th_sg),))
-        th = th_sg - (v - sg(v)) / sg(dv)  # the implicit-function tangent of the event time
+        th = event_time(lambda a: value(interp.evaluate(t + a * hs)), th_r)  # its implicit derivatives
         t_ev, x_ev = t + th * hs, interp.evaluate(t + th * hs)
         last = k == n_ph - 1
         t_new = jnp.where(event, t_ev, jnp.where(keep, t1, t))
@@ -233,9 +232,12 @@ def _samples(system, integ, x0, p, t, x_end, phase, starts, n):
     all_ts, all_xs = [], []
     y = x0
     for j in range(n_ph):
-        ts = begin[j] + (ends[j] - begin[j]) * jnp.linspace(0.0, 1.0, n)
+        t_stop = jnp.maximum(ends[j], begin[j] + 1e-9)
+        # clipped: begin + (end - begin) * 1.0 can round one ulp past the end, and diffrax then
+        # returns inf for every sample of the phase
+        ts = jnp.clip(begin[j] + (ends[j] - begin[j]) * jnp.linspace(0.0, 1.0, n), begin[j], t_stop)
         sol = diffrax.diffeqsolve(
-            term, integ.solver, begin[j], jnp.maximum(ends[j], begin[j] + 1e-9), None, y, args=p,
+            term, integ.solver, begin[j], t_stop, None, y, args=p,
             saveat=diffrax.SaveAt(ts=ts), stepsize_controller=diffrax.PIDController(rtol=integ.rtol, atol=integ.atol),
             max_steps=integ.max_steps, throw=False,
         )

@@ -36,7 +36,8 @@ Hairer's ``dop853.f``, as in scipy):
   runs about N mean(steps) / lanes iterations, not max(steps) for all N as under vmap.
 - **Derivative of the event time.** theta* carries the implicit-function tangent
   d theta* = -(s_x . dX + s_p . dp) / (s_x . X'(theta*)), i.e. dt* = -(h_x . dx)/(h_x . f) on the
-  interpolant; the state at the event carries dX + X' d theta*.
+  interpolant; the state at the event carries dX + X' d theta*. ``crossing.event_time``
+  attaches it as a rule that differentiates again, so second derivatives are exact too.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-from .crossing import _root, first_crossing, screen  # noqa: F401  (_root: tests use it from here)
+from .crossing import _root, event_time, first_crossing, screen  # noqa: F401  (_root: tests use it from here)
 from .integrate import StrideStatus
 from .system import UP, HybridSystem
 
@@ -392,10 +393,8 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
             v = phase_value(y, phase)
             return jnp.where(fell, fall_value(y), v) if fall is not None else v
 
-        # th carries the implicit-function tangent -(s_x . dX + s_p . dp) / (s_x . X')
-        th_sg = _sg(th_r)
-        v, dv = jax.jvp(lambda a: value(_interp(x, F, a)), (th_sg,), (jnp.ones_like(th_sg),))
-        th = th_sg - (v - _sg(v)) / _sg(dv)
+        # th carries the implicit-function derivatives, -(s_x . dX + s_p . dp) / (s_x . X') and higher
+        th = event_time(lambda a: value(_interp(x, F, a)), th_r)
         t_ev, x_ev = t + th * h, _interp(x, F, th)
         t_new = jnp.where(event, t_ev, t + h)
         x_new = jnp.where(event, x_ev, c["x1"])

@@ -8,7 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ..errors import UsageError
+from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import Integrator, StrideStatus, flow_to_guard
 from ..hybrid.system import HybridSystem
 
@@ -86,6 +86,11 @@ def simulate(
             raise _missing_key(e, "simulate") from None
         status = StrideStatus(int(status))
         valid = np.asarray(valid)
+        if status == StrideStatus.STRIKE and not np.all(np.isfinite(np.asarray(sx)[valid])):
+            raise ComputationError(
+                f"simulate: stride {i} struck, but its dense samples are not all finite",
+                "this is a defect of the dense output; report it with the start state",
+            )
         for j in range(valid.shape[0]):
             if valid[j]:
                 ts.append(t0 + np.asarray(st[j]))

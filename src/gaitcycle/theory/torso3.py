@@ -575,11 +575,8 @@ def _diagnostics(walk, p):
     y, G, R = (np.asarray(a) for a in _samples(jnp.asarray(walk.x), p))
     idx = walk.stride_index
     steps = range(int(idx.max()) + 1)
-    # over the finite samples of each step, by an explicit mask (a non-finite dense sample, seen on
-    # the first closed-loop step after the grazing-aware Integrator landed, must not decide the minimum)
-    ok = np.isfinite(y).all(axis=tuple(range(1, y.ndim))) & np.isfinite(G).all(axis=tuple(range(1, G.ndim))) & np.isfinite(R)
 
-    def per_step(a, fn):
-        return np.array([fn(a[(idx == i) & ok]) if np.any((idx == i) & ok) else np.nan for i in steps])
+    def per_step(a, fn):  # NaN for a step with a non-finite sample (a failed last stride), said explicitly
+        return np.array([fn(a[idx == i]) if np.all(np.isfinite(a[idx == i])) else np.nan for i in steps])
 
     return per_step(np.abs(y), np.max), per_step(np.abs(G), np.max), per_step(R, np.min)
