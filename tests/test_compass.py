@@ -271,3 +271,25 @@ def test_cli_rejects_unphysical_parameters(setting, words):
     r = CliRunner().invoke(app, ["cycle", "compass", "--set", setting, "--json"])
     assert r.exit_code == 2 and "Traceback" not in r.output
     assert "error:" in r.output and words in r.output
+
+
+def test_newton_stops_at_the_noise_floor_of_the_stride_map(model):
+    # the unstable gait at 0.25°: at the default tolerances the residual's integration noise
+    # (~1e-10..1e-9) exceeds tol (1e-10 (1 + |z|)), so near the gait no damped step reduces it.
+    # Newton must stop there by its step criterion, not report a line-search failure (it did for
+    # 3 of these 40 guesses, and for the cross-validation march on one machine), and every
+    # answer must be the scipy oracle's gait
+    slope = math.radians(0.25)
+    p = model.make_params({"slope": slope})
+    guess = np.array([0.0986857, -0.10741235, -0.54322925, -0.53444228])  # the reduced (VHC) cycle, 8 digits
+    g0 = gc.find_gait(model, guess, params={"slope": slope})
+    z, _, _, _ = oracle.gait(g0.section_state * (1 + 1e-4), slope, oracle.coefficients(**oracle.DEFAULTS))
+    np.testing.assert_allclose(g0.section_state, z, rtol=1e-8, atol=1e-9)
+    assert C.branch(g0.state, p) == 1
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        d = rng.standard_normal(4)
+        g = gc.find_gait(model, g0.state + 10 ** rng.uniform(-9, -5) * d / np.linalg.norm(d), params={"slope": slope},
+                         throw=False)
+        assert g.converged, g.reason
+        np.testing.assert_allclose(g.section_state, z, rtol=1e-8, atol=1e-9)

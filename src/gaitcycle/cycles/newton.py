@@ -5,6 +5,10 @@ a trial point is accepted when the stride succeeds and ‖R‖ decreases by the 
 factor (1 − λ/4); otherwise λ is halved. Each evaluation gives the full-state
 Jacobian DPᵏ (n tangents through the integrator and the event time), from which
 DPᵏ_z = Dc · DPᵏ · Dℓ.
+
+Converged: ‖R‖ ≤ tol (1 + ‖z‖∞); or, at the map's noise floor (the integration error
+dominates R, so no step reduces it), when the full Newton step from z fails while ‖dz‖,
+the distance to the fixed point to first order, is ≤ 10 tol (1 + ‖z‖∞) and ‖R‖ ≤ 10³ tol.
 """
 
 from __future__ import annotations
@@ -117,6 +121,12 @@ def newton_kernel(system, section, z0, p, k: int, integ: Integrator, opts: Newto
         lam_n = jnp.where(good, 1.0, 0.5 * lam)
         tiny_step = jnp.linalg.norm(lam * dz) <= 1e-13 * scale(zt)
         converged = good & ((rnt <= opts.tol * scale(zt)) | (tiny_step & (rnt <= 1e3 * opts.tol * scale(zt))))
+        # at the map's noise floor: the full Newton step from z fails to reduce a residual that the
+        # integration error already dominates, while the step itself, the distance to the fixed
+        # point to first order, is within ten tolerances; z is the answer (an xtol criterion)
+        floor = (~good & (lam == 1.0) & (jnp.linalg.norm(dz) <= 10.0 * opts.tol * scale(z))
+                 & (rn <= 1e3 * opts.tol * scale(z)))
+        converged = converged | floor
         status = jnp.where(
             converged,
             NewtonStatus.CONVERGED,
