@@ -1,6 +1,7 @@
 """The reproduction tables: verdict rules, and one paper end to end through the CLI."""
 
 import json
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -66,3 +67,57 @@ def test_reproduce_freidovich_same_table_on_1_and_2_cpu_devices(tmp_path):
         rows[n] = table["rows"]
     assert rows["1"] == rows["2"]
     assert any("reduced search" in row["quantity"] and row["verdict"] == MATCH for row in rows["1"])
+
+
+def _numbers(text: str) -> list[float] | None:
+    """The values of an ``ours``/``printed`` cell ("1.5", "[1, 2]"); None for a cell without one."""
+    t = text.strip().strip("[]").replace("−", "-")
+    try:
+        return [float(v) for v in t.split(",")] if t and t.lower() != "none" else None
+    except ValueError:
+        return None
+
+
+def _same_at_printed_digits(printed: str, old: str, new: str) -> bool:
+    p, a, b = _numbers(printed), _numbers(old), _numbers(new)
+    if a is None or b is None:
+        return a is None and b is None
+    if p is None or len(a) != len(b):
+        return a == b
+    units = [last_unit(v) for v in printed.strip().strip("[]").split(",")]
+    units = units if len(units) == len(a) else [min(units)] * len(a)
+    # the same at the paper's digits, and within a unit of the 7th significant digit we print
+    return all(abs(x - y) <= min(0.5 * u, 2e-6 * max(abs(x), 1e-300) + 1e-12) for x, y, u in zip(a, b, units))
+
+
+@pytest.mark.slow
+def test_reproduction_tables_match_their_snapshot(tmp_path):
+    """`reproduce all` against tests/data/reproduce_snapshot.json, taken from the code before the
+    architecture redesign (issue 15): the same rows, the same verdicts, and every value the same at
+    the paper's printed digits (and to a unit in the 7th significant digit we print)."""
+    snap = json.loads((Path(__file__).parent / "data" / "reproduce_snapshot.json").read_text())
+    r = CliRunner().invoke(app, ["reproduce", "all", "--out", str(tmp_path), "--json"])
+    assert r.exit_code == 0, r.output
+    now = json.loads(r.stdout)
+    assert set(now) == set(snap)
+    for paper, table in snap.items():
+        rows = now[paper]["rows"]
+        assert [(x["quantity"], x["location"], x["printed"]) for x in rows] == \
+            [(x["quantity"], x["location"], x["printed"]) for x in table["rows"]], paper
+        for old, new in zip(table["rows"], rows):
+            where = f"{paper}: {old['quantity']} {old['location']}"
+            assert new["verdict"] == old["verdict"], where
+            assert _same_at_printed_digits(old["printed"], old["ours"], new["ours"]), (where, old["ours"], new["ours"])
+            assert set(new["readings"]) == set(old["readings"]), where
+            for k, v in old["readings"].items():
+                assert new["readings"][k]["verdict"] == v["verdict"], (where, k)
+                assert _same_at_printed_digits(old["printed"], v["ours"], new["readings"][k]["ours"]), (where, k)
+
+
+def test_snapshot_comparison_rule():
+    assert _same_at_printed_digits("0.2310", "0.231", "0.2310001")
+    assert not _same_at_printed_digits("0.2310", "0.231", "0.23105")  # half a printed unit off
+    assert not _same_at_printed_digits("3.14159", "3.141593", "3.141603")  # beyond the 7th digit
+    assert _same_at_printed_digits("[1.0, 2.0]", "[1.000001, 2]", "[1.000001, 2.000001]")
+    assert not _same_at_printed_digits("[1.0, 2.0]", "[1, 2]", "[1, 2, 3]")
+    assert _same_at_printed_digits("0.84", "none", "none") and not _same_at_printed_digits("0.84", "none", "0.84")
