@@ -23,6 +23,7 @@ import numpy as np
 
 import gaitcycle as gc
 from gaitcycle.families import ContinuationOptions, GaitProblem, PseudoArclength, cascade, continuation, orbit_diagram
+from gaitcycle.io import save_branch
 from gaitcycle.plot.branch import figure, plot_branch, plot_multipliers, plot_orbit_diagram, save
 
 GARCIA = {"first_pd": 0.0151, "ratios": [5.9, 5.2, 4.6], "cannot_walk": 0.019}
@@ -151,7 +152,7 @@ def main():
     save(fig, out / "simplest_multipliers.png")
 
     for b in branches[:2]:  # the deeper branches are large tables; rerun to get them
-        b.save(out / f"simplest_branch_k{b.k}.csv")
+        save_branch(b, out / f"simplest_branch_k{b.k}.csv")
     (out / "simplest_cascade.json").write_text(json.dumps(report, indent=1))
     print(json.dumps({k: report[k] for k in ("period_doublings", "feigenbaum_ratios", "timings")}, indent=1))
     print("orbit diagram:", {k: v for k, v in report["orbit_diagram"].items() if k != "periods"})

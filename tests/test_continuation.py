@@ -27,6 +27,7 @@ from gaitcycle.families import (
     orbit_diagram,
 )
 from gaitcycle.families.discrete import discrete_map_model
+from gaitcycle.io import branch_to_frame, load_branch, save_branch
 from gaitcycle.models import Param
 
 QUAD = discrete_map_model(
@@ -193,21 +194,35 @@ def test_long_step_is_a_loss_of_gait(walker_cascade):
 def test_branch_save_load_round_trip(tmp_path, walker_cascade):
     for br in walker_cascade:
         path = tmp_path / f"b{br.k}.csv"
-        br.save(path)
-        back = Branch.load(path)
+        save_branch(br, path)
+        back = load_branch(path)
         for name in ("param", "orbit", "section_state", "period", "step_times", "multipliers", "stable", "arclength"):
             assert np.array_equal(getattr(back, name), getattr(br, name)), name
         assert [sp.to_dict() for sp in back.special_points] == [sp.to_dict() for sp in br.special_points]
         assert (back.k, back.param_name, back.origin, back.stop_reason) == (br.k, br.param_name, br.origin, br.stop_reason)
     with pytest.raises(ValueError, match="extension"):
-        walker_cascade[0].save(tmp_path / "b.txt")
+        save_branch(walker_cascade[0], tmp_path / "b.txt")
+
+
+def test_branch_file_methods_are_deprecated_aliases_of_io(tmp_path, walker_cascade):
+    """Branch.save/load/to_frame (the engine's old file methods) warn and give what io gives."""
+    br = walker_cascade[0]
+    with pytest.warns(DeprecationWarning, match="save_branch"):
+        br.save(tmp_path / "old.csv")
+    save_branch(br, tmp_path / "new.csv")
+    assert (tmp_path / "old.csv").read_text() == (tmp_path / "new.csv").read_text()
+    with pytest.warns(DeprecationWarning, match="load_branch"):
+        back = Branch.load(tmp_path / "new.csv")
+    assert np.array_equal(back.multipliers, br.multipliers)
+    with pytest.warns(DeprecationWarning, match="branch_to_frame"):
+        assert br.to_frame().equals(branch_to_frame(br))
 
 
 def test_branch_parquet_round_trip(tmp_path, walker_cascade):
     pytest.importorskip("pyarrow")
     br = walker_cascade[1]
-    br.save(tmp_path / "b.parquet")
-    back = Branch.load(tmp_path / "b.parquet")
+    save_branch(br, tmp_path / "b.parquet")
+    back = load_branch(tmp_path / "b.parquet")
     assert np.array_equal(back.multipliers, br.multipliers)
     assert [sp.to_dict() for sp in back.special_points] == [sp.to_dict() for sp in br.special_points]
 
@@ -244,7 +259,7 @@ def test_cli_continue_and_orbit_diagram(tmp_path, walker_cascade):
     (sp,) = data["special_points"]
     assert sp["kind"] == "period-doubling" and sp["bracket"][0] <= sp["param"] <= sp["bracket"][1]
     assert abs(sp["param"] - walker_cascade[0].special("period-doubling")[0].param) < 1e-8
-    assert Branch.load(out).special_points[0].kind == "period-doubling"
+    assert load_branch(out).special_points[0].kind == "period-doubling"
 
     res = runner.invoke(app, ["orbit-diagram", "simplest", "--param", "slope", "--range", "0.0145", "0.0165",
                               "--n", "2", "--transient", "400", "--keep", "8", "--json"])

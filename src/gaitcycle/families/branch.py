@@ -5,13 +5,15 @@ the m nontrivial multipliers (by decreasing modulus) and stability. Special poin
 carry the bracket [λ_lo, λ_hi] in which their test function changed sign, so that
 detection can be tested; ``index`` is the row after which the point lies.
 
-    >>> br.to_frame().columns[:4].tolist()        # doctest: +SKIP
+    >>> from gaitcycle.io import branch_to_frame, load_branch, save_branch
+    >>> branch_to_frame(br).columns[:4].tolist()        # doctest: +SKIP
     ['param', 'arclength', 'period', 'stable']
-    >>> br.save("branch.csv"); Branch.load("branch.csv")   # doctest: +SKIP
+    >>> save_branch(br, "branch.csv"); load_branch("branch.csv")   # doctest: +SKIP
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -143,19 +145,31 @@ class Branch:
             "origin": self.origin,
         }
 
+    # Files are the outer ring's business (``gaitcycle.io.branch``): the engine returns this
+    # table and never writes it. These three methods are deprecated aliases, kept one release;
+    # they are the only engine-to-io imports, each listed in pyproject's import contract.
     def to_frame(self):
+        """Deprecated: ``gaitcycle.io.branch_to_frame(branch)``."""
+        _deprecated("Branch.to_frame()", "gaitcycle.io.branch_to_frame(branch)")
         from ..io.branch import branch_to_frame
 
         return branch_to_frame(self)
 
     def save(self, path) -> None:
-        """Write CSV (``.csv``) or Parquet (``.parquet``); special points go in the metadata."""
+        """Deprecated: ``gaitcycle.io.save_branch(branch, path)`` (CSV or Parquet)."""
+        _deprecated("Branch.save(path)", "gaitcycle.io.save_branch(branch, path)")
         from ..io.branch import save_branch
 
         save_branch(self, path)
 
     @classmethod
     def load(cls, path) -> "Branch":
+        """Deprecated: ``gaitcycle.io.load_branch(path)``."""
+        _deprecated("Branch.load(path)", "gaitcycle.io.load_branch(path)")
         from ..io.branch import load_branch
 
         return load_branch(path)
+
+
+def _deprecated(old: str, new: str) -> None:
+    warnings.warn(f"{old} is deprecated and will be removed in the next release; use {new}", DeprecationWarning, stacklevel=3)

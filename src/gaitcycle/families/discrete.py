@@ -20,7 +20,7 @@ from collections.abc import Callable
 import jax.numpy as jnp
 
 from ..hybrid.system import UP, Guard, HybridSystem
-from ..maps.section import PostImpactSection
+from ..hybrid.section import PostImpactSection
 from ..models.base import GaitEntry, Model, Param
 
 __all__ = ["discrete_map_model"]

@@ -1,7 +1,20 @@
-"""Hybrid systems: flow, guard with arming rule, reset, fall predicate; and their integration."""
+"""Hybrid systems: flow, guard with arming rule, reset, fall predicate, sections; and their integration."""
 
 from .integrate import Integrator, StrideStatus
 from .lean import LeanDOP853
+from .section import FullState, PostImpactSection, Section
 from .system import DOWN, UP, Crossing, Guard, HybridSystem
 
-__all__ = ["Crossing", "DOWN", "Guard", "HybridSystem", "Integrator", "LeanDOP853", "StrideStatus", "UP"]
+__all__ = [
+    "Crossing",
+    "DOWN",
+    "FullState",
+    "Guard",
+    "HybridSystem",
+    "Integrator",
+    "LeanDOP853",
+    "PostImpactSection",
+    "Section",
+    "StrideStatus",
+    "UP",
+]

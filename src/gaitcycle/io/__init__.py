@@ -1,1 +1,6 @@
-"""Results as files: branches (CSV/Parquet)."""
+"""Results as files: branches (CSV/Parquet) and basins (Zarr). The outer ring: the engine
+returns data and never imports this package."""
+
+from .branch import branch_to_frame, load_branch, save_branch
+
+__all__ = ["branch_to_frame", "load_branch", "save_branch"]

@@ -1,70 +1,9 @@
-"""Section coordinates: charts z = c(x, p) and lifts x = ℓ(z, p) of the post-impact set.
+"""Deprecated location of the section types: they live in ``gaitcycle.hybrid.section``.
 
-The stride map P lands on the image of the guard under the reset, a set of dimension
-m ≤ n − 1. Newton's method and the multipliers work in m coordinates z on that set;
-the full-state Jacobian has n − m further eigenvalues that are zero by construction
-(the *trivial* multipliers), which are reported but not used for stability.
+A section is part of the problem's vocabulary (models and mechanics declare theirs), so it
+sits in the innermost ring; this module re-exports it for one release.
 """
 
-from __future__ import annotations
+from ..hybrid.section import FullState, PostImpactSection, Section
 
-from collections.abc import Callable
-
-import equinox as eqx
-
-__all__ = ["Section", "FullState", "PostImpactSection"]
-
-
-class Section(eqx.Module):
-    """Abstract section: ``chart(x, p) -> z``, ``lift(z, p) -> x``, ``names``."""
-
-    def chart(self, x, p):
-        raise NotImplementedError
-
-    def lift(self, z, p):
-        raise NotImplementedError
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        raise NotImplementedError
-
-    @property
-    def dim(self) -> int:
-        return len(self.names)
-
-
-class FullState(Section):
-    """All n state coordinates; the trivial multipliers then appear among the eigenvalues."""
-
-    state_names: tuple[str, ...] = eqx.field(static=True)
-
-    def chart(self, x, p):
-        return x
-
-    def lift(self, z, p):
-        return z
-
-    @property
-    def names(self):
-        return self.state_names
-
-
-class PostImpactSection(Section):
-    """The post-impact set parametrised by m of the state's coordinates.
-
-    ``lift(z, p)`` must return a state on the reset's image, and ``chart(lift(z)) = z``.
-    """
-
-    chart_fn: Callable = eqx.field(static=True)
-    lift_fn: Callable = eqx.field(static=True)
-    coord_names: tuple[str, ...] = eqx.field(static=True)
-
-    def chart(self, x, p):
-        return self.chart_fn(x, p)
-
-    def lift(self, z, p):
-        return self.lift_fn(z, p)
-
-    @property
-    def names(self):
-        return self.coord_names
+__all__ = ["FullState", "PostImpactSection", "Section"]

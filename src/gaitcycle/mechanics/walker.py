@@ -32,12 +32,24 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
+from ..hybrid.section import FullState, Section
 from ..hybrid.system import Guard, HybridSystem
-from ..maps.section import FullState, Section
 from .impact import contact_jacobian, plastic_impact
 from .lagrangian import Lagrangian
 
-__all__ = ["Reset", "Walker", "planar_walker"]
+__all__ = ["Reset", "Walker", "builds_models", "planar_walker"]
+
+# The class ``Walker.model`` instantiates (``gaitcycle.models.Model``). Mechanics is an inner
+# ring and never imports models; the models ring hands its class in with ``builds_models``
+# when it is imported, which ``import gaitcycle`` always does first.
+_MODEL_CLASS: type | None = None
+
+
+def builds_models(cls: type) -> type:
+    """Class decorator: ``cls(**walker.model_fields(...))`` is what ``Walker.model`` returns."""
+    global _MODEL_CLASS
+    _MODEL_CLASS = cls
+    return cls
 
 
 @dataclass(frozen=True)
@@ -140,7 +152,7 @@ class Walker:
             state_names=self.state_names,
         )
 
-    def model(
+    def model_fields(
         self,
         name: str,
         *,
@@ -156,15 +168,11 @@ class Walker:
         control: Callable | None = None,
         impulse: Callable | None = None,
         geometry: Callable | None = None,
-    ):
-        """A ``Model`` (registrable, usable by ``find_gait`` and the CLI) of this walker.
-
-        ``geometry(x, p)`` gives the links' polylines for drawing (see ``Model.geometry``).
-        """
-        from ..models.base import Model  # models/ imports this module for its built-in walkers
-
+    ) -> dict:
+        """The fields of this walker's ``Model``: its hybrid system (``system``), the section
+        (default: the full state), the parameters, catalogued gaits and descriptions."""
         system = self.system(guard, fall=fall, control=control, impulse=impulse)
-        return Model(
+        return dict(
             name=name,
             title=title or name,
             citation=citation,
@@ -176,6 +184,16 @@ class Walker:
             fall_text=fall_text,
             geometry=geometry,
         )
+
+    def model(self, name: str, **options):
+        """A ``Model`` (registrable, usable by ``find_gait`` and the CLI) of this walker.
+
+        ``options`` are those of ``model_fields``; ``geometry(x, p)`` gives the links'
+        polylines for drawing (see ``Model.geometry``).
+        """
+        if _MODEL_CLASS is None:  # only if gaitcycle.mechanics was loaded without gaitcycle
+            raise RuntimeError("Walker.model: gaitcycle.models is not imported; `import gaitcycle` first")
+        return _MODEL_CLASS(**self.model_fields(name, **options))
 
 
 def planar_walker(

@@ -11,7 +11,8 @@ import jax.numpy as jnp
 
 from ..errors import UsageError
 from ..hybrid.system import HybridSystem
-from ..maps.section import Section
+from ..hybrid.section import Section
+from ..mechanics.walker import builds_models
 
 __all__ = ["Param", "Model", "GaitEntry"]
 
@@ -74,6 +75,7 @@ class Param:
         return f"{lb}{self.low:g}, {self.high:g}{rb}"
 
 
+@builds_models  # Walker.model builds this class; mechanics does not import models
 @dataclass(frozen=True, eq=False)
 class Model:
     """A walker: hybrid system, post-impact section, parameters and catalogued gaits.

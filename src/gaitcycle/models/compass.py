@@ -54,7 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.system import DOWN, UP, Crossing, Guard
-from ..maps.section import PostImpactSection
+from ..hybrid.section import PostImpactSection
 from ..mechanics import Walker, point_masses
 from .base import GaitEntry, Param
 

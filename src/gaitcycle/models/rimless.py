@@ -17,7 +17,7 @@ import math
 import jax.numpy as jnp
 
 from ..hybrid.system import UP, Guard, HybridSystem
-from ..maps.section import PostImpactSection
+from ..hybrid.section import PostImpactSection
 from .base import GaitEntry, Model, Param
 
 

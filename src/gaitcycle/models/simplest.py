@@ -33,7 +33,7 @@ import math
 import jax.numpy as jnp
 
 from ..hybrid.system import DOWN, UP, Crossing, Guard, HybridSystem
-from ..maps.section import PostImpactSection
+from ..hybrid.section import PostImpactSection
 from .base import GaitEntry, Model, Param
 
 NAMES = ("theta", "theta_dot", "phi", "phi_dot")

@@ -28,7 +28,7 @@ q3 = q3_mid at q1 = 0; q̇1(T) = q̇2(T), q̇3(T) = 0 (slopes 1 and 0 at q1(T));
 slopes at q1(0) equal the velocity ratios after the strike from q̇⁻ ∝ (1, 1, 0), so
 the surface y = 0 is invariant under the impact (``reference_coefficients``). The
 hip torques zero y = (q2 − q2ref, q3 − q3ref) by input–output linearisation with
-ÿ = −k_p y − k_d ẏ (``theory.virtual_constraints``).
+ÿ = −k_p y − k_d ẏ (``mechanics.virtual_constraints``).
 
 **Guard rule.** The swing foot height is L (cos q1 − cos q2) = 2 L sin(s/2) sin(φ/2),
 s = q1 + q2, φ = q2 − q1. The reference passes q1 = q2 = 0 at mid-stance, where both
@@ -64,11 +64,11 @@ import math
 import jax
 import jax.numpy as jnp
 
+from ..hybrid.section import PostImpactSection
 from ..hybrid.system import DOWN, UP, Crossing, Guard
-from ..maps.section import PostImpactSection
 from ..mechanics import Walker, point_masses
-from ..theory.hzd import ZeroDynamics
-from ..theory.virtual_constraints import outputs, polynomial, polyval, tracking_control
+from ..mechanics.virtual_constraints import outputs, polynomial, polyval, tracking_control
+from ..mechanics.zero_dynamics import ZeroDynamics
 from .base import GaitEntry, Param
 
 NAMES = ("q1", "q2", "q3")
@@ -168,7 +168,7 @@ def _zero_dynamics() -> ZeroDynamics:
 
 
 def __getattr__(name):
-    if name == "zero_dynamics":  # the reduced model (31) of this biped, ``theory.hzd.ZeroDynamics``
+    if name == "zero_dynamics":  # the reduced model (31) of this biped, ``mechanics.zero_dynamics.ZeroDynamics``
         return _zero_dynamics()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 

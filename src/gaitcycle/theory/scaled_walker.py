@@ -37,7 +37,7 @@ import numpy as np
 
 from ..hybrid.integrate import Integrator
 from ..hybrid.system import DOWN, UP, Crossing, Guard, HybridSystem
-from ..maps.section import PostImpactSection
+from ..hybrid.section import PostImpactSection
 from ..maps.stride import flow_map, return_map
 from ..models.base import Model, Param
 
