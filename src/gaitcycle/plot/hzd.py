@@ -32,10 +32,9 @@ def plot_invariance(model, cycle, invariance, *, neighbours=(-0.1, 0.1), path=No
     """
     from ..maps.simulate import simulate
     from ..theory.hzd_invariance import gamma_minus, gamma_plus
-    from ..theory.vhc_search import _params
 
     plt = _plt()
-    p = _params(model, cycle.params)
+    p = model.make_params(cycle.params)
     b = cycle.state[2]
     fig = plt.figure(figsize=(13.0, 5.4))
     ax = fig.add_subplot(1, 2, 1, projection="3d")

@@ -161,9 +161,9 @@ def _figures(paper: str, outdir) -> list[str]:
 
 
 def _printed_text(p: float) -> str:
-    from ..theory.simplest_melnikov import _last_unit
+    from ..theory.simplest_melnikov import printed_unit
 
-    u = _last_unit(float(p))
+    u = printed_unit(float(p))
     dec = max(0, -int(round(math.log10(u))))
     return f"{p:.{dec}f}"
 

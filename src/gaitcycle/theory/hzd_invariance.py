@@ -31,7 +31,7 @@ from .._kernels import disk_jit
 from ..hybrid.integrate import Integrator
 from ..models.base import Model
 from ..errors import RefusedResult
-from .vhc_search import CONFIRM, Cycle, _params
+from .vhc_search import CONFIRM, Cycle
 
 __all__ = ["Invariance", "distance_curve", "gamma_minus", "gamma_plus", "lemma2", "line_distance"]
 
@@ -48,7 +48,7 @@ def gamma_minus(model: Model, cycle: Cycle):
     from .vhc_search import VHCProblem, reset_relations
 
     prob = VHCProblem.of(model)
-    p = _params(model, cycle.params)
+    p = model.make_params(cycle.params)
     a, _, b, _ = cycle.state
     _, q_minus, _, h, _ = reset_relations(prob, jnp.asarray(a), jnp.asarray(b), jnp.asarray(cycle.d), p)
     x = np.array([float(q_minus[0]), float(q_minus[1]), cycle.d, float(h)])
@@ -65,7 +65,7 @@ def line_distance(x, point, direction):
 
 def lemma2(model: Model, cycle: Cycle, speeds=None) -> float:
     """Largest distance of Δ(γ₋) from γ₊ over ``speeds`` (multiples of d): zero if Lemma 2 holds."""
-    p = _params(model, cycle.params)
+    p = model.make_params(cycle.params)
     x_m, u_m = gamma_minus(model, cycle)
     speeds = np.linspace(0.5, 1.5, 11) if speeds is None else np.asarray(speeds, dtype=float)
     pts = x_m[None, :] + (speeds * cycle.d - x_m[2])[:, None] * u_m[None, :]
@@ -127,7 +127,7 @@ def distance_curve(model: Model, cycle: Cycle, offsets=None, *, integrator: Inte
     if why:
         raise RefusedResult(f"the invariance test needs a cycle of the model, and this one is not: {why}",
                             "take a cycle from the reduced search (`gaitcycle vhc`) that passed its checks")
-    p = _params(model, cycle.params)
+    p = model.make_params(cycle.params)
     b = cycle.state[2]
     if offsets is None:
         small = np.geomspace(1e-6, 1e-2, 9) * abs(b)

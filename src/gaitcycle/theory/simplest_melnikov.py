@@ -29,7 +29,7 @@ from ..hybrid.integrate import Integrator
 from . import scaled_walker as sw
 from .melnikov import Bifurcation, MelnikovAnalysis, first_order, melnikov, observable_gradient
 
-__all__ = ["GARCIA", "INTEGRATOR", "NOTES", "PAPER", "WalkerMelnikov", "analyse", "paper_recipe_P_delta_z", "table_rows"]
+__all__ = ["GARCIA", "INTEGRATOR", "NOTES", "PAPER", "WalkerMelnikov", "analyse", "paper_recipe_P_delta_z", "printed_unit", "table_rows"]
 
 #: Tolerances for the scaled map: its fixed points and Jacobian agree with the closed
 #: form (4.2) to about 1e-10 (the δ = 0 flow grows like e^t, e^{T2} ≈ 45).
@@ -412,7 +412,7 @@ def table_rows(r: WalkerMelnikov) -> list[dict]:
             continue
         flat_p = np.atleast_1d(paper).ravel()
         flat_c = np.atleast_1d(comp).ravel()
-        units = np.array([abs(c - p) / _last_unit(p) for p, c in zip(flat_p, flat_c)])
+        units = np.array([abs(c - p) / printed_unit(p) for p, c in zip(flat_p, flat_c)])
         worst = float(np.max(units))
         status = "match" if worst <= 0.5 + 1e-9 else ("last digit" if worst <= 1.5 else "differs")
         rows.append(
@@ -429,7 +429,7 @@ def table_rows(r: WalkerMelnikov) -> list[dict]:
     return rows
 
 
-def _last_unit(p: float) -> float:
+def printed_unit(p: float) -> float:
     """One unit in the last printed decimal of ``p`` (as stored in PAPER)."""
     if p == 0.0:
         return 1e-9  # a printed exact zero: matched to 1e-9
