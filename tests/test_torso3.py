@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from gaitcycle.cli.main import app
 from gaitcycle.theory import torso3 as th
-from gaitcycle.theory.virtual_constraints import polyder, polyval
+from gaitcycle.mechanics.virtual_constraints import polyder, polyval
 
 m = importlib.import_module("gaitcycle.models.torso3")
 zd = m.zero_dynamics
