@@ -21,9 +21,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _lint_imports(cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).with_name("lint-imports")  # the venv's, beside this interpreter
-    if not exe.exists():
-        pytest.fail(f"lint-imports is not installed beside {sys.executable}: pip install -c constraints.txt -e '.[test]'")
-    return subprocess.run([str(exe), "--no-cache"], cwd=cwd, capture_output=True, text=True, env=env, timeout=120)
+    if exe.exists():
+        cmd = [str(exe)]
+    else:  # no script beside this interpreter: the same command from the module (import-linter
+        # is in the test extra; without it this fails, never skips: the ring must be checked)
+        cmd = [sys.executable, "-c", "from importlinter.cli import lint_imports_command; lint_imports_command()"]
+    return subprocess.run([*cmd, "--no-cache"], cwd=cwd, capture_output=True, text=True, env=env, timeout=120)
 
 
 def _contract() -> dict:
