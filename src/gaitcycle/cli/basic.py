@@ -7,9 +7,10 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import CliError, check_int, check_job, check_output, emit_json, parse_sets, parse_vector, write_output
+from .common import (CliError, check_int, check_job, check_output, emit_json, parse_sets, parse_vector, resolve_model,
+                     write_output)
 
-MAX_PERIOD = 1000  # strides in one period: --period beyond this is refused
+MAX_PERIOD = 1000  # strides in one period: --k beyond this is refused
 MAX_ITER = 10_000
 YesOpt = Annotated[bool, typer.Option("--yes", help="Run a job estimated to take over 10 minutes or 2 GB anyway.")]
 
@@ -20,16 +21,36 @@ SetOpt = Annotated[
 ]
 
 
+ModelArg = Annotated[Optional[str], typer.Argument(help="Model name (see `gaitcycle models`); leave out with --model-file.")]
+ModelFileOpt = Annotated[
+    Optional[str],
+    typer.Option("--model-file", help="A Python file defining a module-level `model` (your own walker; docs/user_walker.md)."),
+]
+KOpt = Annotated[Optional[int], typer.Option("--k", "--strides", help="Strides k in one period of the gait (default 1).")]
+PeriodOpt = Annotated[Optional[int], typer.Option("--period", hidden=True, help="Deprecated spelling of --k.")]
+
+
+def stride_count(k, period):
+    """(k, the spelling used) from ``--k`` and the deprecated ``--period`` (a note on stderr).
+
+    ``--period`` was a stride count, easily read as the JSON ``period`` (a time).
+    """
+    import sys
+
+    if period is None:
+        return k, "--k"
+    if k is not None:
+        raise CliError("give --k, not both --k and --period", "--period is the deprecated spelling of --k")
+    print("note: --period is deprecated: it counts strides; write --k (the JSON `period` is a time)", file=sys.stderr)
+    return period, "--period"
+
+
 SECONDS_PER_STRIDE = 5e-3  # one dense stride in `simulate`, on one CPU core (an upper estimate)
 
 
 def _model(name: str):
-    from ..models import get_model
-
-    try:
-        return get_model(name)
-    except ValueError as e:
-        raise CliError(str(e), "run `gaitcycle models` to list them") from None
+    """Deprecated: use ``cli.common.resolve_model``."""
+    return resolve_model(name)
 
 
 def _gait_text(g, model) -> str:
@@ -44,12 +65,16 @@ def _gait_text(g, model) -> str:
     return "\n".join(lines)
 
 
-def models_cmd(json: JsonOpt = False):
-    """List the models, their parameters (units, defaults, valid ranges) and catalogued gaits."""
+def models_cmd(model_file: ModelFileOpt = None, json: JsonOpt = False):
+    """List the models, their parameters (units, defaults, valid ranges) and catalogued gaits.
+
+    The registered models: built-in, and those that installed packages declare in the entry-point
+    group ``gaitcycle.models``; with --model-file, the model that file defines.
+    """
     from ..models import list_models
 
     out = []
-    for m in list_models():
+    for m in ([resolve_model(None, model_file)] if model_file is not None else list_models()):
         out.append(
             {
                 "name": m.name,
@@ -77,11 +102,13 @@ def models_cmd(json: JsonOpt = False):
 
 
 def cycle_cmd(
-    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    model: ModelArg = None,
     set_: SetOpt = None,
     guess: Annotated[Optional[str], typer.Option(help="Full-state guess V1,V2,... in the model's coordinates.")] = None,
     gait: Annotated[Optional[str], typer.Option(help="Catalogued gait to find (default: the model's first).")] = None,
-    period: Annotated[Optional[int], typer.Option("--period", help="Period k in strides (default 1).")] = None,
+    k: KOpt = None,
+    period: PeriodOpt = None,
+    model_file: ModelFileOpt = None,
     max_iter: Annotated[int, typer.Option("--max-iter", help="Newton iteration limit.")] = 30,
     tol: Annotated[float, typer.Option("--tol", help="Newton residual tolerance.")] = 1e-10,
     json: JsonOpt = False,
@@ -90,10 +117,11 @@ def cycle_cmd(
     from ..cycles.gait import find_gait
     from ..cycles.newton import Newton
 
-    m = _model(model)
+    k, spelling = stride_count(k, period)
+    m = resolve_model(model, model_file)
     params = parse_sets(m, set_)
-    if period is not None:
-        check_int(period, what="--period", low=1, high=MAX_PERIOD, example="2")
+    if k is not None:
+        check_int(k, what=spelling, low=1, high=MAX_PERIOD, example="2")
     x0 = None
     if guess is not None:
         if gait is not None:
@@ -102,7 +130,7 @@ def cycle_cmd(
     check_int(max_iter, what="--max-iter", low=1, high=MAX_ITER, example="30")
     if not (0 < tol < 1):
         raise CliError(f"--tol must be a number in (0, 1), got {tol!r}", "e.g. --tol 1e-10")
-    g = find_gait(m, x0, params=params, gait=gait, k=period, newton=Newton(tol=tol, max_iter=max_iter))
+    g = find_gait(m, x0, params=params, gait=gait, k=k, newton=Newton(tol=tol, max_iter=max_iter))
     g, note = _minimal(m, g, params, Newton(tol=tol, max_iter=max_iter))
     if json:
         out = {"model": m.name, **g.to_dict()}
@@ -128,20 +156,21 @@ def _minimal(m, g, params, newton):
             continue
         h = find_gait(m, g.state, params=params, k=d, newton=newton, throw=False)
         if h.converged and np.max(np.abs(h.state - g.state)) < 1e-7 * max(1.0, float(np.max(np.abs(g.state)))):
-            return h, (f"asked for --period {k}, but the orbit repeats after {d} stride{'s' if d > 1 else ''}: "
+            return h, (f"asked for --k {k}, but the orbit repeats after {d} stride{'s' if d > 1 else ''}: "
                        f"this is the period-{d} gait (its minimal period), reported as such")
     return g, ""
 
 
 def gaits_cmd(
-    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    model: ModelArg = None,
     set_: SetOpt = None,
+    model_file: ModelFileOpt = None,
     json: JsonOpt = False,
 ):
     """Find every catalogued gait of a model (the main job: `gaitcycle gaits simplest`)."""
     from ..cycles.gait import GaitNotFound, find_gait
 
-    m = _model(model)
+    m = resolve_model(model, model_file)
     params = parse_sets(m, set_)
     results = {}
     for name in m.gaits:
@@ -167,16 +196,17 @@ def gaits_cmd(
 
 
 def simulate_cmd(
-    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    model: ModelArg = None,
     steps: Annotated[int, typer.Option("--steps", help="Number of strides to walk.")] = 10,
     x0: Annotated[Optional[str], typer.Option("--x0", help="Post-impact start state V1,V2,... (default: the model's first gait guess).")] = None,
     set_: SetOpt = None,
     out: Annotated[Optional[str], typer.Option("--out", help="Write the dense trajectory to this CSV file.")] = None,
     yes: YesOpt = False,
+    model_file: ModelFileOpt = None,
     json: JsonOpt = False,
 ):
     """Walk N strides; report strike times and whether and when the walker fell."""
-    m = _model(model)
+    m = resolve_model(model, model_file)
     check_int(steps, what="--steps", low=1, example="20")
     if out is not None:
         check_output(out, suffixes=(".csv",))

@@ -14,7 +14,8 @@ from .common import CliError, check_int, check_job, check_output, console, emit_
 
 SECONDS_PER_POINT_STRIDE = 4e-5  # one stride of one lane in a batched chunk, on one core (lean stepper)
 
-from .basic import JsonOpt, SetOpt, _model
+from .basic import JsonOpt, SetOpt
+from .common import resolve_model as _model
 
 
 def _list(text: str, what: str, example: str) -> list[str]:

@@ -44,6 +44,8 @@ __all__ = [
     "parse_number",
     "parse_sets",
     "parse_vector",
+    "load_model_file",
+    "resolve_model",
     "run_command",
     "strict_json",
 ]
@@ -292,6 +294,99 @@ def parse_shape(text: str, n: int, *, what: str = "--shape", example: str = "100
     if len(shp) != n:
         raise CliError(f"{what} needs {n} integers, got {len(shp)}", f"e.g. {what} {example}")
     return shp
+
+
+# --------------------------------------------------------------------------- models
+
+
+_MODEL_FILES: dict = {}  # (resolved path, mtime_ns, size) -> Model, so a file runs once per process
+
+
+def load_model_file(path) -> "object":
+    """The ``Model`` that the Python file ``path`` defines as its module-level ``model``.
+
+    The file runs once per process (as a module named after its content's hash, so that
+    its functions have a stable identity and its kernels are cached on disk). Every way
+    of failing (no such file, not Python, an exception while it runs, no ``model``, not a
+    Model) is a ``UsageError`` that names the file.
+    """
+    import hashlib
+    import importlib.util
+
+    from ..models import Model
+
+    p = Path(path).expanduser()
+    hint = "the file must define a module-level `model`, a gaitcycle Model (see docs/user_walker.md)"
+    if str(path).strip() == "":
+        raise CliError("--model-file: empty path", "give a Python file, e.g. --model-file my_walker.py")
+    if not p.is_file():
+        what = "is a directory" if p.is_dir() else "does not exist"
+        raise CliError(f"--model-file {path} {what}", "give the path of a Python file that defines `model`")
+    if p.suffix != ".py":
+        raise CliError(f"--model-file {path} is not a Python file (.py)", hint)
+    try:
+        st = p.stat()
+        data = p.read_bytes()
+    except OSError as e:
+        raise CliError(f"--model-file {path} cannot be read: {e.strerror or e}", "check the path and its permissions") from None
+    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    if key in _MODEL_FILES:
+        return _MODEL_FILES[key]
+    mod_name = f"gaitcycle_model_file_{hashlib.sha256(data).hexdigest()[:16]}"
+    spec = importlib.util.spec_from_file_location(mod_name, p)
+    if spec is None or spec.loader is None:
+        raise CliError(f"--model-file {path} cannot be loaded as a Python module", hint)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = module  # dataclasses, pickling and inspect.getsource look it up there
+    try:
+        spec.loader.exec_module(module)
+    except KeyboardInterrupt:
+        sys.modules.pop(mod_name, None)
+        raise
+    except BaseException as e:  # SyntaxError, ImportError, SystemExit, the file's own errors
+        sys.modules.pop(mod_name, None)
+        where = ""
+        if isinstance(e, SyntaxError) and e.lineno:
+            where = f" (line {e.lineno})"
+        else:
+            tb = e.__traceback__
+            while tb is not None:
+                if Path(tb.tb_frame.f_code.co_filename).resolve() == p.resolve():
+                    where = f" (line {tb.tb_lineno})"
+                tb = tb.tb_next
+        detail = " ".join(f"{type(e).__name__}: {e}".split()).rstrip(": ")
+        raise CliError(f"--model-file {path} failed while running{where}: {detail}",
+                       "run it with `python` to see the traceback") from None
+    model = getattr(module, "model", None)
+    if model is None:
+        raise CliError(f"--model-file {path} defines no module-level `model`", hint)
+    if not isinstance(model, Model):
+        raise CliError(f"--model-file {path}: `model` is a {type(model).__name__}, not a gaitcycle Model",
+                       "build it with gaitcycle.mechanics.planar_walker or gaitcycle.models.Model")
+    _MODEL_FILES[key] = model
+    return model
+
+
+def resolve_model(name: str | None = None, model_file=None):
+    """The model a command works on: the registered model ``name``, or the one in ``model_file``.
+
+    With both, ``name`` must be the file's model's name. An unknown name or a broken file
+    is a ``CliError`` (exit 2).
+    """
+    from ..models import get_model
+
+    if model_file is not None:
+        m = load_model_file(model_file)
+        if name is not None and name != m.name:
+            raise CliError(f"--model-file {model_file} defines the model {m.name!r}, not {name!r}",
+                           "give either a model name or --model-file, or the file's model's name")
+        return m
+    if name is None:
+        raise CliError("no model given", "give a model name (see `gaitcycle models`) or --model-file my_walker.py")
+    try:
+        return get_model(name)
+    except ValueError as e:
+        raise CliError(str(e), "run `gaitcycle models` to list them") from None
 
 
 # --------------------------------------------------------------------------- output

@@ -15,7 +15,8 @@ BRANCH_SUFFIXES = (".csv", ".parquet", ".pq")
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 SECONDS_PER_POINT = 0.05  # one continuation point (predictor, Newton corrector, multipliers), period 1 (an upper estimate)
 
-from .basic import JsonOpt, SetOpt, _model
+from .basic import JsonOpt, SetOpt
+from .common import resolve_model as _model
 
 
 def _param(model, name: str):

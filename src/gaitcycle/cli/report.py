@@ -7,8 +7,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from .basic import JsonOpt, SetOpt, _model
-from .common import CliError, check_int, check_output, emit_json, parse_sets, parse_vector, write_output
+from .basic import JsonOpt, ModelArg, ModelFileOpt, SetOpt
+from .common import CliError, check_int, check_output, emit_json, parse_sets, parse_vector, resolve_model, write_output
 
 MAX_DRAWN_STEPS = 500  # strides in one animation or report
 
@@ -29,7 +29,9 @@ def gait_and_walk(m, params: dict, guess, x0, steps: int, gait_name=None):
     if guess is not None and gait_name is not None:
         raise CliError("give either --guess or --gait, not both", "--guess starts Newton at a state; --gait picks a catalogued gait")
     if m.geometry is None:
-        raise CliError(f"model {m.name!r} has no geometry to draw", "give the Model a geometry(x, params) function")
+        raise CliError(f"model {m.name!r} has no geometry to draw",
+                       "give the Model a geometry(x, params) function, or build it with gaitcycle.mechanics (point_masses) "
+                       "for a default stick figure")
     p = m.make_params(params)
     n = len(m.state_names)
     gait, note = None, ""
@@ -49,7 +51,7 @@ def gait_and_walk(m, params: dict, guess, x0, steps: int, gait_name=None):
 
 
 def animate_cmd(
-    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    model: ModelArg = None,
     out: Annotated[str, typer.Option("--out", help="GIF file to write.")] = "walk.gif",
     steps: StepsOpt = 6,
     set_: SetOpt = None,
@@ -57,13 +59,14 @@ def animate_cmd(
     x0: X0Opt = None,
     gait: Annotated[Optional[str], typer.Option(help="Catalogued gait (default: the model's first).")] = None,
     fps: Annotated[int, typer.Option(help="Frames per second of model time.")] = 25,
+    model_file: ModelFileOpt = None,
     json: JsonOpt = False,
 ):
     """Draw the walker on its slope stepping through N strides of a simulated gait (GIF)."""
     from ..plot.animate import animate_gif
     from ..plot.frames import walk_frames
 
-    m = _model(model)
+    m = resolve_model(model, model_file)
     check_int(fps, what="--fps", low=1, high=100, example="25")
     check_output(out, suffixes=(".gif",))
     g, walk, p, note = gait_and_walk(m, parse_sets(m, set_), guess, x0, steps, gait)
@@ -82,13 +85,14 @@ def animate_cmd(
 
 
 def report_cmd(
-    model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
+    model: ModelArg = None,
     out: Annotated[str, typer.Option("--out", help="HTML file to write.")] = "report.html",
     steps: StepsOpt = 6,
     set_: SetOpt = None,
     guess: GuessOpt = None,
     x0: X0Opt = None,
     gait: Annotated[Optional[str], typer.Option(help="Catalogued gait (default: the model's first).")] = None,
+    model_file: ModelFileOpt = None,
     json: JsonOpt = False,
 ):
     """Write one self-contained HTML page: parameters, gait, multipliers, figures, animated walker."""
@@ -96,7 +100,7 @@ def report_cmd(
     from ..plot.frames import walk_frames
     from ..report.html import figure_to_data_uri, render_report
 
-    m = _model(model)
+    m = resolve_model(model, model_file)
     check_output(out, suffixes=(".html", ".htm"))
     g, walk, p, note = gait_and_walk(m, parse_sets(m, set_), guess, x0, steps, gait)
     params = {k: float(v) for k, v in p.items()}

@@ -8,7 +8,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from .basic import JsonOpt, SetOpt, _model
+from .basic import JsonOpt, SetOpt
+from .common import resolve_model as _model
 from .common import CliError, check_output, emit_json, parse_sets, write_output
 
 
