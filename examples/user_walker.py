@@ -56,7 +56,7 @@ def relabel(q, p):
     return jnp.stack([q[1], q[0]])  # the legs swap names; the bisector, and so the torso, stays
 
 
-kinetic, potential = point_masses(positions, masses, lambda p: p["gravity"])
+kinetic, potential = point_masses(positions, masses, gravity="gravity")
 
 # -- guard: the compass gait's rule (see gaitcycle/models/compass.py) ---------------------------
 # armed once the swing leg passes the stance leg (q2 - q1 crosses up), strike when

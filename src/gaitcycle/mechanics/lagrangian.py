@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
-__all__ = ["Flow", "Lagrangian", "PointKinetic", "PointPotential", "point_masses", "spd_solve"]
+__all__ = ["Flow", "Lagrangian", "ParamValue", "PointKinetic", "PointPotential", "point_masses", "spd_solve"]
 
 _UNROLL = 6  # up to this size the Cholesky solve is unrolled into scalar operations
 
@@ -132,12 +132,14 @@ class Flow:
         return jnp.concatenate([qdot, self.lagrangian.accelerations(q, qdot, p, u)])
 
 
-def point_masses(positions: Callable, masses: Callable, gravity: Callable, *, angles=None, inertias=None):
+def point_masses(positions: Callable, masses: Callable, gravity: str | Callable, *, angles=None, inertias=None):
     """Kinetic and potential energy of planar point masses (and optional rigid-body inertias).
 
     ``positions(q, p) -> (k, 2)`` gives the (horizontal, vertical) position of each mass,
-    ``masses(p) -> (k,)`` their masses and ``gravity(p)`` the acceleration g (vertical
-    axis up). Optional ``angles(q, p) -> (j,)`` and ``inertias(p) -> (j,)`` add the
+    ``masses(p) -> (k,)`` their masses and ``gravity`` names the parameter that holds the
+    acceleration g (vertical axis up), e.g. ``gravity="gravity"`` reads ``p["gravity"]``.
+    A function ``gravity(p)`` is still accepted; a lambda there is deprecated (give the
+    parameter's name: a name is a stable identity, so the compiled kernels are cached on disk). Optional ``angles(q, p) -> (j,)`` and ``inertias(p) -> (j,)`` add the
     rotational energy ½ I ω² of rigid bodies about their centres of mass (at ``positions``).
 
         T = Σ ½ mᵢ |ṙᵢ|² + Σ ½ Iⱼ ωⱼ²,     V = g Σ mᵢ yᵢ,
@@ -147,10 +149,30 @@ def point_masses(positions: Callable, masses: Callable, gravity: Callable, *, an
     """
     if (angles is None) != (inertias is None):
         raise ValueError("point_masses: give both angles and inertias, or neither")
+    if isinstance(gravity, str):
+        if not gravity:
+            raise ValueError("point_masses: gravity must name a parameter, e.g. gravity=\"gravity\", got ''")
+        gravity = ParamValue(gravity)
+    elif callable(gravity) and getattr(gravity, "__name__", "") == "<lambda>":
+        import warnings
+
+        warnings.warn('point_masses(..., gravity=lambda p: p[NAME]) is deprecated: name the parameter, '
+                      'point_masses(..., gravity="NAME")', DeprecationWarning, stacklevel=2)
     for name, fn in (("positions", positions), ("masses", masses), ("gravity", gravity)):
         if not callable(fn):
-            raise ValueError(f"point_masses: {name} must be a function, got {fn!r}")
+            raise ValueError(f"point_masses: {name} must be a function, got {fn!r}"
+                             + ("; gravity may also name a parameter, e.g. gravity=\"gravity\"" if name == "gravity" else ""))
     return PointKinetic(positions, masses, angles, inertias), PointPotential(positions, masses, gravity)
+
+
+@dataclass(frozen=True)
+class ParamValue:
+    """``ParamValue(name)(p) = p[name]``: a parameter read by name (a stable, hashable function)."""
+
+    name: str
+
+    def __call__(self, p):
+        return p[self.name]
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ from ..maps.section import FullState, Section
 from .impact import contact_jacobian, plastic_impact
 from .lagrangian import Lagrangian
 
-__all__ = ["Reset", "Walker", "planar_walker"]
+__all__ = ["Reset", "StickFigure", "Walker", "planar_walker"]
 
 
 @dataclass(frozen=True)
@@ -159,8 +159,12 @@ class Walker:
     ):
         """A ``Model`` (registrable, usable by ``find_gait`` and the CLI) of this walker.
 
-        ``geometry(x, p)`` gives the links' polylines for drawing (see ``Model.geometry``).
+        ``geometry(x, p)`` gives the links' polylines for drawing (see ``Model.geometry``);
+        without one, a walker whose kinetic energy comes from ``point_masses`` is drawn as
+        the ``StickFigure`` through its point positions.
         """
+        if geometry is None and callable(getattr(self.kinetic, "positions", None)):
+            geometry = StickFigure(self)
         from ..models.base import Model  # models/ imports this module for its built-in walkers
 
         system = self.system(guard, fall=fall, control=control, impulse=impulse)
@@ -198,6 +202,30 @@ def planar_walker(
     """
     walker = Walker(kinetic, potential, swing_foot, relabel, tuple(coordinates), input_matrix=input_matrix)
     return walker, walker.model(name, guard=guard, params=params, **model_options)
+
+
+@dataclass(frozen=True)
+class StickFigure:
+    """The default drawing of a walker built by ``point_masses``: a ``geometry(x, p)``.
+
+    With the stance foot at the origin (q_e = (q, 0, 0)), the polyline ``links`` runs
+    from the stance foot through the point positions rᵢ(q_e, p) in the order
+    ``positions`` lists them, to the swing foot; each point is also drawn as a dot
+    ``point_i``; ``swing_foot`` (1, 2) is where the next stance foot lands. It shows the
+    motion of the masses, not the true shape of the links, which the energies do not know.
+    """
+
+    walker: Walker
+
+    def __call__(self, x, p):
+        w = self.walker
+        qe = w.extend(jnp.asarray(x)[: w.n])
+        pts = jnp.reshape(w.kinetic.positions(qe, p), (-1, 2))
+        foot = jnp.reshape(w.swing_foot(qe, p), (1, 2)).astype(pts.dtype)
+        lines = {"links": jnp.concatenate([jnp.zeros((1, 2), pts.dtype), pts, foot])}
+        lines.update({f"point_{i + 1}": pts[i : i + 1] for i in range(pts.shape[0])})
+        lines["swing_foot"] = foot
+        return lines
 
 
 @dataclass(frozen=True)
