@@ -10,9 +10,11 @@ reloads it in later processes. Any failure falls back to ordinary ``jax.jit``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import inspect
 import sys
+import warnings
 from pathlib import Path
 from collections.abc import Callable
 
@@ -20,7 +22,7 @@ import jax
 
 from ._config import cache_dir
 
-__all__ = ["Deferred", "disk_jit"]
+__all__ = ["Deferred", "KernelCacheWarning", "disk_jit"]
 
 _UNSTABLE_OK = tuple(
     "lapack_" + n + "_ffi"
@@ -59,7 +61,14 @@ def _engine_hash() -> str:
 
 
 class _NoKey(Exception):
-    pass
+    """No stable description; ``args[0]`` (if any) says which object and why."""
+
+
+class KernelCacheWarning(UserWarning):
+    """A compiled kernel cannot be kept on disk (it is compiled again in every process)."""
+
+
+_WARNED: set[str] = set()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,31 +84,105 @@ def _built(static: tuple) -> tuple:
     return tuple(s.build() if isinstance(s, Deferred) else s for s in static)
 
 
-def _describe(obj) -> str:
-    """Stable text for a static argument: dataclass fields recursively, functions by source."""
+def _name(obj) -> str:
+    return f"{getattr(obj, '__module__', '?')}.{getattr(obj, '__qualname__', type(obj).__qualname__)}"
+
+
+def _code_digest(code) -> str:
+    """Hash of a code object: its bytecode, constants (nested code included), names and place.
+
+    Two lambdas on one source line differ here; ``marshal`` writes all of it."""
+    import marshal
+
+    return hashlib.sha256(marshal.dumps(code)).hexdigest()[:16]
+
+
+def _describe_function(obj, depth: int) -> str:
+    """A module-level function by module, name and the module's source; a lambda or a closure
+    (``<locals>``) also by its code and the descriptions of its closure cells and defaults,
+    so that two closures of one factory over different values get different keys."""
+    h = _module_hash(obj.__module__)
+    if not h:
+        raise _NoKey(f"{_name(obj)}: the source of module {obj.__module__!r} is not available")
+    text = f"{obj.__module__}.{obj.__qualname__}:{h}"
+    if obj.__name__ != "<lambda>" and "<locals>" not in obj.__qualname__:
+        return text
+    code = obj.__code__
+    parts = [text, _code_digest(code)]
+    for name, cell in zip(code.co_freevars, obj.__closure__ or ()):
+        try:
+            value = cell.cell_contents
+        except ValueError:
+            raise _NoKey(f"{_name(obj)}: its closure variable {name!r} is not yet assigned") from None
+        try:
+            parts.append(f"{name}={_describe(value, depth + 1)}")
+        except _NoKey as e:
+            why = f" ({e.args[0]})" if e.args else ""
+            raise _NoKey(f"{_name(obj)}: its closure variable {name!r} = {type(value).__name__} has no stable "
+                         f"description{why}") from None
+    if obj.__defaults__:
+        parts.append("defaults=" + _describe(tuple(obj.__defaults__), depth + 1))
+    if obj.__kwdefaults__:
+        parts.append("kwdefaults=" + _describe(dict(obj.__kwdefaults__), depth + 1))
+    return "|".join(parts)
+
+
+def _describe_array(obj) -> str:
+    import numpy as np
+
+    try:
+        a = np.asarray(obj)
+    except Exception:  # a tracer, or an object numpy cannot read
+        raise _NoKey(f"an array-like {type(obj).__name__} that numpy cannot read") from None
+    if a.dtype == object:
+        raise _NoKey(f"an object array {type(obj).__name__}")
+    a = np.ascontiguousarray(a)
+    return f"array({a.dtype.str},{a.shape},{hashlib.sha256(a.tobytes()).hexdigest()[:16]})"
+
+
+def _describe(obj, depth: int = 0) -> str:
+    """Stable text for a static argument: dataclass fields recursively, functions by source
+    (closures also by their cells' values), arrays by dtype, shape and bytes."""
+    if depth > 50:
+        raise _NoKey("nested too deeply (a cycle?)")
     if isinstance(obj, Deferred):
         return f"Deferred({obj.key})"
-    if callable(obj) and hasattr(obj, "__code__"):
-        h = _module_hash(obj.__module__)
-        if not h or obj.__name__ == "<lambda>" or "<locals>" in obj.__qualname__:
-            raise _NoKey  # no stable identity across processes
-        return f"{obj.__module__}.{obj.__qualname__}:{h}"
+    if inspect.ismethod(obj):  # the function and the object it is bound to
+        return f"method({_describe(obj.__func__, depth + 1)},{_describe(obj.__self__, depth + 1)})"
+    if isinstance(obj, functools.partial):
+        return (f"partial({_describe(obj.func, depth + 1)},{_describe(tuple(obj.args), depth + 1)},"
+                f"{_describe(dict(obj.keywords), depth + 1)})")
+    if inspect.isfunction(obj):
+        return _describe_function(obj, depth)
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        inner = ",".join(f"{f.name}={_describe(getattr(obj, f.name))}" for f in dataclasses.fields(obj))
+        inner = ",".join(f"{f.name}={_describe(getattr(obj, f.name), depth + 1)}" for f in dataclasses.fields(obj))
         return f"{type(obj).__module__}.{type(obj).__qualname__}({inner})"
     if isinstance(obj, (tuple, list)):
-        return "(" + ",".join(_describe(o) for o in obj) + ")"
+        return "(" + ",".join(_describe(o, depth + 1) for o in obj) + ")"
     if isinstance(obj, dict):
-        return "{" + ",".join(f"{k!r}:{_describe(v)}" for k, v in sorted(obj.items())) + "}"
-    if isinstance(obj, (int, float, str, bool, type(None))):
+        return "{" + ",".join(f"{k!r}:{_describe(v, depth + 1)}" for k, v in sorted(obj.items())) + "}"
+    if isinstance(obj, (int, float, str, bool, complex, type(None))):
         return repr(obj)
-    raise _NoKey
+    if isinstance(obj, type):
+        return f"type({obj.__module__}.{obj.__qualname__})"
+    if hasattr(obj, "__array__") and hasattr(obj, "shape") and hasattr(obj, "dtype"):
+        return _describe_array(obj)
+    raise _NoKey(f"a {type(obj).__module__}.{type(obj).__qualname__} (not a function, dataclass, array or number)")
 
 
-def _static_key(static) -> str | None:
+def _static_key(static, fn=None) -> str | None:
+    """The description of ``static``, or None (with a one-time ``KernelCacheWarning``) when a
+    part of it has no stable identity across processes."""
     try:
         return _describe(tuple(static))
-    except _NoKey:
+    except _NoKey as e:
+        why = e.args[0] if e.args else "an argument has no stable description"
+        if why not in _WARNED:
+            _WARNED.add(why)
+            kernel = f"kernel {_name(fn)}" if fn is not None else "a kernel"
+            warnings.warn(f"gaitcycle: {kernel} cannot be cached on disk and is compiled again in each process: {why}. "
+                          "Use module-level functions, or closures over numbers, strings, tuples and arrays.",
+                          KernelCacheWarning, stacklevel=4)
         return None
 
 
@@ -110,7 +193,7 @@ def disk_jit(fn: Callable, static: tuple, args: tuple):
     """
     flat, tree = jax.tree.flatten(args)
     specs = [jax.ShapeDtypeStruct(a.shape, a.dtype) for a in map(jax.numpy.asarray, flat)]
-    skey = _static_key(static)
+    skey = _static_key(static, fn)
     key = None
     if skey is not None:
         raw = "\n".join(

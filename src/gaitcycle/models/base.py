@@ -13,7 +13,7 @@ from ..errors import UsageError
 from ..hybrid.system import HybridSystem
 from ..maps.section import Section
 
-__all__ = ["Param", "Model", "GaitEntry"]
+__all__ = ["Param", "Model", "GaitEntry", "SectionCheck"]
 
 
 @dataclass(frozen=True)
@@ -130,9 +130,117 @@ class Model:
             self.check(values)
         return {k: jnp.asarray(v, dtype=float) for k, v in values.items()}
 
+    def check_section(self, params: Mapping[str, float] | None = None, *, samples: int = 16, seed: int = 0,
+                      scale: float = 0.05, tol: float = 1e-9, raise_on_failure: bool = True) -> "SectionCheck":
+        """Check on random states that the section's ``lift`` and ``chart`` agree with the reset Δ.
+
+        Two identities, each on ``samples`` random states near the catalogued gaits' guesses
+        (or near x = 0 when there are none), perturbed by ``scale`` (1 + |xᵢ|) per coordinate:
+
+        - chart ∘ lift = id on the section: c(ℓ(z)) = z for z = c(x);
+        - the reset lands on the lifted section: ℓ(c(Δ(x))) = Δ(x) for x on the guard
+          h(x) = 0 (x projected onto it by Newton along ∇h).
+
+        The error of each is max |a − b| / (1 + max |b|). Returns a ``SectionCheck``; when an
+        error exceeds ``tol`` (or a sample is not finite), raises a UsageError naming the
+        worst sample, unless ``raise_on_failure=False``.
+        """
+        import jax
+        import numpy as np
+
+        if not (isinstance(samples, int) and not isinstance(samples, bool) and samples >= 1):
+            raise UsageError(f"check_section: samples must be a positive integer, got {samples!r}", "e.g. samples=16")
+        if not (isinstance(tol, (int, float)) and 0 < tol < 1) or not (isinstance(scale, (int, float)) and scale > 0):
+            raise UsageError(f"check_section: need 0 < tol < 1 and scale > 0, got tol={tol!r}, scale={scale!r}",
+                             "e.g. tol=1e-9, scale=0.05")
+        p = self.make_params(params)
+        n = len(self.state_names)
+        bases = [np.asarray(self.guess(g, p), dtype=float) for g in self.gaits] or [np.zeros(n)]
+        rng = np.random.default_rng(seed)
+        base = np.stack([bases[i % len(bases)] for i in range(samples)])
+        x = base + scale * (1.0 + np.abs(base)) * rng.standard_normal(base.shape)
+        sec, h, reset = self.section, self.system.guard.surface, self.system.reset
+
+        def rel(a, b):
+            return jnp.max(jnp.abs(a - b)) / (1.0 + jnp.max(jnp.abs(b)))
+
+        def round_trip(x):
+            z = sec.chart(x, p)
+            return rel(sec.chart(sec.lift(z, p), p), z)
+
+        def project(x):  # Newton along the gradient onto h(x) = 0
+            def step(x, _):
+                v, g = jax.value_and_grad(lambda y: h(y, p))(x)
+                gg = jnp.dot(g, g)
+                return jnp.where(gg > 0, x - v * g / jnp.where(gg > 0, gg, 1.0), x), None
+
+            x, _ = jax.lax.scan(step, x, None, length=30)
+            return x, jnp.abs(h(x, p)) <= 1e-10 * (1.0 + jnp.max(jnp.abs(x)))
+
+        def through_reset(x):
+            xp = reset(x, p)
+            return rel(sec.lift(sec.chart(xp, p), p), xp)
+
+        e_chart = np.asarray(jax.jit(jax.vmap(round_trip))(jnp.asarray(x)))
+        on_guard, hit = map(np.asarray, jax.jit(jax.vmap(project))(jnp.asarray(x)))
+        hit = hit & np.all(np.isfinite(on_guard), axis=1)
+        e_reset = np.asarray(jax.jit(jax.vmap(through_reset))(jnp.asarray(on_guard)))
+        e_chart = np.where(np.isfinite(e_chart), e_chart, np.inf)  # a non-finite sample is a failure, explicitly
+        e_reset = np.where(hit, np.where(np.isfinite(e_reset), e_reset, np.inf), 0.0)
+        i, j = int(np.argmax(e_chart)), int(np.argmax(e_reset))
+        report = SectionCheck(
+            model=self.name, samples=samples, guard_samples=int(np.sum(hit)), tol=float(tol),
+            chart_lift_error=float(e_chart[i]), reset_lift_error=float(e_reset[j]) if hit.any() else math.nan,
+            worst_chart_state=tuple(float(v) for v in x[i]),
+            worst_reset_state=tuple(float(v) for v in on_guard[j]) if hit.any() else (),
+        )
+        if raise_on_failure and not report.ok:
+            raise UsageError(str(report), "the section's lift must return a state on the reset's image and "
+                             "chart(lift(z)) = z (see gaitcycle.maps.section)")
+        return report
+
     def guess(self, gait: str, params: dict):
         """Full-state guess for a catalogued gait."""
         if gait not in self.gaits:
             known = ", ".join(self.gaits) or "none"
             raise UsageError(f"model {self.name!r} has no catalogued gait {gait!r}; known: {known}", "see `gaitcycle models`")
         return jnp.asarray(self.gaits[gait].guess(params), dtype=float)
+
+
+@dataclass(frozen=True)
+class SectionCheck:
+    """What ``Model.check_section`` found: the largest relative errors of c∘ℓ = id and of
+    ℓ(c(Δ(x))) = Δ(x) over the samples (``guard_samples`` of them reached the guard)."""
+
+    model: str
+    samples: int
+    guard_samples: int
+    tol: float
+    chart_lift_error: float
+    reset_lift_error: float
+    worst_chart_state: tuple = ()
+    worst_reset_state: tuple = ()
+
+    @property
+    def ok(self) -> bool:
+        return (self.guard_samples > 0 and self.chart_lift_error <= self.tol
+                and self.reset_lift_error <= self.tol)
+
+    def __str__(self) -> str:
+        def state(x):
+            return "(" + ", ".join(f"{v:+.6g}" for v in x) + ")"
+
+        head = f"section of model {self.model!r}: "
+        bad = []
+        if not self.chart_lift_error <= self.tol:
+            bad.append(f"chart(lift(z)) != z: relative error {self.chart_lift_error:.3g} > {self.tol:g} "
+                       f"at z = chart{state(self.worst_chart_state)}")
+        if self.guard_samples == 0:
+            bad.append(f"none of the {self.samples} samples could be projected onto the guard, so the reset was not checked")
+        elif not self.reset_lift_error <= self.tol:
+            bad.append(f"lift(chart(reset(x))) != reset(x): relative error {self.reset_lift_error:.3g} > {self.tol:g} "
+                       f"at the guard state x = {state(self.worst_reset_state)}")
+        if not bad:
+            return (head + f"ok: chart(lift(z)) = z to {self.chart_lift_error:.1e} and lift(chart(reset(x))) = reset(x) "
+                    f"to {self.reset_lift_error:.1e} on {self.samples} random states ({self.guard_samples} on the guard)")
+        return head + "; ".join(bad)
