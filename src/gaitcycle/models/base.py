@@ -20,10 +20,12 @@ __all__ = ["Param", "Model", "GaitEntry", "SectionCheck"]
 class GaitEntry:
     """A catalogued gait: period k, a guess, and how to recognise and reach it.
 
-    ``guess(params) -> full state``. ``accepts(step_times, state) -> bool`` (or
-    ``accepts(step_times, state, params)``, if it takes three arguments) tells this
-    gait from its neighbours, so that Newton landing on another gait is not reported
-    as this one. ``seed`` holds parameter values where ``guess`` is accurate; when
+    ``guess(params) -> full state``. ``accepts(gait) -> bool``, given the found ``Gait``
+    (its ``step_times``, ``state`` and ``params``), tells this gait from its neighbours,
+    so that Newton landing on another gait is not reported as this one; ask it through
+    ``entry.admits(gait)``. The older forms ``accepts(step_times, state)`` and
+    ``accepts(step_times, state, params)`` (told apart by their number of positional
+    parameters) still work, deprecated. ``seed`` holds parameter values where ``guess`` is accurate; when
     Newton fails from the guess at the requested parameters, the gait is continued
     from the seed to them (natural continuation, secant predictor).
     """
@@ -33,6 +35,30 @@ class GaitEntry:
     accepts: Callable[[Any, Any], bool] | None = None
     seed: Mapping[str, float] = field(default_factory=dict)
     doc: str = ""
+
+    def admits(self, gait) -> bool:
+        """Whether the found ``gait`` is this catalogued gait: ``accepts(gait)`` (True without ``accepts``)."""
+        if self.accepts is None:
+            return True
+        n = _positional_count(self.accepts)
+        if n == 1:
+            return bool(self.accepts(gait))
+        if n == 2:
+            return bool(self.accepts(gait.step_times, gait.state))
+        return bool(self.accepts(gait.step_times, gait.state, gait.params))
+
+
+def _positional_count(fn) -> int:
+    """Positional parameters of ``fn`` (3 for ``*args`` or an unreadable signature: the fullest legacy form)."""
+    import inspect
+
+    try:
+        ps = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        return 3
+    if any(q.kind is q.VAR_POSITIONAL for q in ps):
+        return 3
+    return sum(q.kind in (q.POSITIONAL_ONLY, q.POSITIONAL_OR_KEYWORD) for q in ps)
 
 
 @dataclass(frozen=True)
@@ -137,7 +163,7 @@ class Model:
         Two identities, each on ``samples`` random states near the catalogued gaits' guesses
         (or near x = 0 when there are none), perturbed by ``scale`` (1 + |xᵢ|) per coordinate:
 
-        - chart ∘ lift = id on the section: c(ℓ(z)) = z for z = c(x);
+        - chart ∘ lift = id on the section: c(ℓ(z)) = z for z near the guesses' c(x);
         - the reset lands on the lifted section: ℓ(c(Δ(x))) = Δ(x) for x on the guard
           h(x) = 0 (x projected onto it by Newton along ∇h).
 
@@ -164,8 +190,7 @@ class Model:
         def rel(a, b):
             return jnp.max(jnp.abs(a - b)) / (1.0 + jnp.max(jnp.abs(b)))
 
-        def round_trip(x):
-            z = sec.chart(x, p)
+        def round_trip(z):
             return rel(sec.chart(sec.lift(z, p), p), z)
 
         def project(x):  # Newton along the gradient onto h(x) = 0
@@ -181,7 +206,9 @@ class Model:
             xp = reset(x, p)
             return rel(sec.lift(sec.chart(xp, p), p), xp)
 
-        e_chart = np.asarray(jax.jit(jax.vmap(round_trip))(jnp.asarray(x)))
+        zb = np.asarray(jax.jit(jax.vmap(lambda y: sec.chart(y, p)))(jnp.asarray(base)))
+        z = zb + scale * (1.0 + np.abs(zb)) * rng.standard_normal(zb.shape)  # any section coordinates
+        e_chart = np.asarray(jax.jit(jax.vmap(round_trip))(jnp.asarray(z)))
         on_guard, hit = map(np.asarray, jax.jit(jax.vmap(project))(jnp.asarray(x)))
         hit = hit & np.all(np.isfinite(on_guard), axis=1)
         e_reset = np.asarray(jax.jit(jax.vmap(through_reset))(jnp.asarray(on_guard)))
@@ -191,7 +218,7 @@ class Model:
         report = SectionCheck(
             model=self.name, samples=samples, guard_samples=int(np.sum(hit)), tol=float(tol),
             chart_lift_error=float(e_chart[i]), reset_lift_error=float(e_reset[j]) if hit.any() else math.nan,
-            worst_chart_state=tuple(float(v) for v in x[i]),
+            worst_chart_state=tuple(float(v) for v in z[i]),
             worst_reset_state=tuple(float(v) for v in on_guard[j]) if hit.any() else (),
         )
         if raise_on_failure and not report.ok:
@@ -218,7 +245,7 @@ class SectionCheck:
     tol: float
     chart_lift_error: float
     reset_lift_error: float
-    worst_chart_state: tuple = ()
+    worst_chart_state: tuple = ()  # section coordinates z
     worst_reset_state: tuple = ()
 
     @property
@@ -234,7 +261,7 @@ class SectionCheck:
         bad = []
         if not self.chart_lift_error <= self.tol:
             bad.append(f"chart(lift(z)) != z: relative error {self.chart_lift_error:.3g} > {self.tol:g} "
-                       f"at z = chart{state(self.worst_chart_state)}")
+                       f"at z = {state(self.worst_chart_state)}")
         if self.guard_samples == 0:
             bad.append(f"none of the {self.samples} samples could be projected onto the guard, so the reset was not checked")
         elif not self.reset_lift_error <= self.tol:
