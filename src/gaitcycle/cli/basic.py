@@ -30,19 +30,21 @@ KOpt = Annotated[Optional[int], typer.Option("--k", "--strides", help="Strides k
 PeriodOpt = Annotated[Optional[int], typer.Option("--period", hidden=True, help="Deprecated spelling of --k.")]
 
 
-def stride_count(k, period):
-    """(k, the spelling used) from ``--k`` and the deprecated ``--period`` (a note on stderr).
+def stride_count(k, period, high: int = 1000):
+    """k from ``--k`` or the deprecated ``--period``, checked to lie in 1..high (None if neither).
 
-    ``--period`` was a stride count, easily read as the JSON ``period`` (a time).
+    ``--period`` was a stride count, easily read as the JSON ``period`` (a time); once the
+    value is valid, its use prints a deprecation note on stderr (never on stdout, the JSON).
     """
     import sys
 
     if period is None:
-        return k, "--k"
+        return None if k is None else check_int(k, what="--k", low=1, high=high, example="2")
     if k is not None:
         raise CliError("give --k, not both --k and --period", "--period is the deprecated spelling of --k")
+    check_int(period, what="--period", low=1, high=high, example="2")
     print("note: --period is deprecated: it counts strides; write --k (the JSON `period` is a time)", file=sys.stderr)
-    return period, "--period"
+    return period
 
 
 SECONDS_PER_STRIDE = 5e-3  # one dense stride in `simulate`, on one CPU core (an upper estimate)
@@ -117,11 +119,9 @@ def cycle_cmd(
     from ..cycles.gait import find_gait
     from ..cycles.newton import Newton
 
-    k, spelling = stride_count(k, period)
+    k = stride_count(k, period, MAX_PERIOD)
     m = resolve_model(model, model_file)
     params = parse_sets(m, set_)
-    if k is not None:
-        check_int(k, what=spelling, low=1, high=MAX_PERIOD, example="2")
     x0 = None
     if guess is not None:
         if gait is not None:
