@@ -103,7 +103,8 @@ def _describe_function(obj, depth: int) -> str:
     so that two closures of one factory over different values get different keys."""
     h = _module_hash(obj.__module__)
     if not h:
-        raise _NoKey(f"{_name(obj)}: the source of module {obj.__module__!r} is not available")
+        raise _NoKey(f"{_name(obj)}: the source of module {obj.__module__!r} is not available "
+                     "(the module is not in sys.modules or has no source file)")
     text = f"{obj.__module__}.{obj.__qualname__}:{h}"
     if obj.__name__ != "<lambda>" and "<locals>" not in obj.__qualname__:
         return text
