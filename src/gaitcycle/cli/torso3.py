@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import CliError, emit_json, parse_sets
+from .common import CliError, emit_json, parse_sets, resolve_model
 
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object instead of text.")]
 SetOpt = Annotated[
@@ -29,10 +29,9 @@ LegOpt = Annotated[
 
 
 def _params(set_, reading: str = "impact", leg_inertia: Optional[float] = None):
-    from ..models import get_model
     from ..theory import torso3 as th
 
-    m = get_model("torso3")
+    m = resolve_model("torso3")
     if reading not in th.READINGS:
         raise CliError(f"--reading must be one of {', '.join(th.READINGS)}, got {reading!r}",
                        "impact: fit J and qdot3(0)/qdot1(0); tq: fit T and Q*")
