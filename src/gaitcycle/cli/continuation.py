@@ -95,6 +95,7 @@ def continue_cmd(
     from ..families import ContinuationOptions, GaitProblem, Natural, PseudoArclength
     from ..families import cascade as run_cascade
     from ..families import continuation
+    from ..io.branch import save_branch
 
     m = _model(model)
     p_info = _param(m, param)
@@ -149,7 +150,7 @@ def continue_cmd(
             branches = [continuation(prob, alg, opts, progress=lambda n, lam: bar.branch(0, n, lam))]
     if out is not None:
         for level, br in enumerate(branches):
-            write_output(_out_path(out, br.k, level), br.save)
+            write_output(_out_path(out, br.k, level), lambda tmp: save_branch(br, tmp))
     if plot is not None:
         _plot_branches(branches, plot, m)
     if json:

@@ -108,7 +108,7 @@ def input_matrix(q, p):
 
 
 kinetic, potential = point_masses(
-    positions, masses, lambda p: p["g"], angles=lambda qe, p: qe[:3], inertias=inertias
+    positions, masses, gravity="g", angles=lambda qe, p: qe[:3], inertias=inertias
 )
 walker = Walker(kinetic, potential, swing_foot, relabel, NAMES, input_matrix=input_matrix)
 
