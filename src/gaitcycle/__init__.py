@@ -25,7 +25,7 @@ from .maps import (
     stride_batch,
     stride_jacobian,
 )
-from .models import Model, Param, get_model, list_models, register
+from .models import Model, Param, Params, get_model, list_models, register
 
 __version__ = "0.1.0"
 
@@ -46,6 +46,7 @@ __all__ = [
     "Model",
     "Newton",
     "Param",
+    "Params",
     "PostImpactSection",
     "Section",
     "StrideStatus",

@@ -15,7 +15,7 @@ by ``list_models``.
 
 import warnings
 
-from .base import GaitEntry, Model, Param
+from .base import GaitEntry, Model, Param, Params
 from .compass import model as compass
 from .rimless import model as rimless
 from .simplest import model as simplest
@@ -99,5 +99,5 @@ for _m in (simplest, rimless):
 register(compass)
 register(torso3)
 
-__all__ = ["ENTRY_POINT_GROUP", "compass", "GaitEntry", "Model", "Param", "get_model", "is_registered", "list_models",
+__all__ = ["ENTRY_POINT_GROUP", "compass", "GaitEntry", "Model", "Param", "Params", "get_model", "is_registered", "list_models",
            "register", "rimless", "simplest"]

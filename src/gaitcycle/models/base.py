@@ -7,6 +7,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 
 from ..errors import UsageError
@@ -14,7 +15,72 @@ from ..hybrid.system import HybridSystem
 from ..hybrid.section import Section
 from ..mechanics.walker import builds_models
 
-__all__ = ["Param", "Model", "GaitEntry", "SectionCheck"]
+__all__ = ["Param", "Params", "Model", "GaitEntry", "SectionCheck"]
+
+
+@jax.tree_util.register_pytree_node_class
+class Params(Mapping):
+    """A model's parameters, validated once: a frozen mapping name -> float64 array, and a pytree.
+
+    ``Model.make_params`` builds it at the edge (the CLI, ``find_gait``); everything inward
+    reads ``p["slope"]`` and passes ``p`` on as one pytree of scalar arrays, never
+    re-validating it: ``make_params(p)`` returns a ``Params`` of the same model unchanged.
+    ``p.replace(slope=...)`` (or ``model.make_params(p, slope=...)``, which validates the new
+    values) gives another. The keys keep the model's parameter order, so the pytree
+    structure is the same for every ``Params`` of one model.
+    """
+
+    __slots__ = ("_values", "_model")
+
+    def __init__(self, values: Mapping, model: str = ""):
+        object.__setattr__(self, "_values", dict(values))
+        object.__setattr__(self, "_model", model)
+
+    def __getitem__(self, key):
+        return self._values[key]
+
+    def __iter__(self):
+        return iter(self._values)
+
+    def __len__(self):
+        return len(self._values)
+
+    def __setattr__(self, name, value):
+        raise AttributeError("Params is frozen: use p.replace(name=value) or model.make_params(p, name=value)")
+
+    def __repr__(self):
+        def show(v):
+            try:
+                return f"{float(v):.10g}"
+            except (TypeError, jax.errors.ConcretizationTypeError):
+                return repr(v)
+
+        return f"Params({self._model}: " + ", ".join(f"{k}={show(v)}" for k, v in self._values.items()) + ")"
+
+    @property
+    def model(self) -> str:
+        """The name of the model that validated these parameters."""
+        return self._model
+
+    def replace(self, **values) -> "Params":
+        """A copy with some values replaced, as float64 arrays (validate them with ``make_params``)."""
+        unknown = set(values) - set(self._values)
+        if unknown:
+            raise UsageError(f"Params.replace: unknown parameter(s) {sorted(unknown)}", f"one of: {', '.join(self._values)}")
+        return Params({k: (jnp.asarray(values[k], dtype=float) if k in values else v) for k, v in self._values.items()},
+                      self._model)
+
+    def as_floats(self) -> dict[str, float]:
+        """Plain Python floats (for JSON, files and messages)."""
+        return {k: float(v) for k, v in self._values.items()}
+
+    def tree_flatten(self):
+        return tuple(self._values.values()), (tuple(self._values), self._model)
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        keys, model = aux
+        return cls(dict(zip(keys, children)), model)
 
 
 @dataclass(frozen=True)
@@ -136,8 +202,14 @@ class Model:
         known = ", ".join(p.name for p in self.params)
         raise UsageError(f"model {self.name!r} has no parameter {name!r}; its parameters are: {known}", "see `gaitcycle models`")
 
-    def make_params(self, overrides: Mapping[str, float] | None = None, **kw) -> dict:
-        """Validated parameter pytree: defaults updated by ``overrides`` and keywords."""
+    def make_params(self, overrides: Mapping[str, float] | None = None, **kw) -> Params:
+        """Validated parameters (a frozen ``Params`` pytree): defaults updated by ``overrides`` and keywords.
+
+        A ``Params`` of this model passed back without keywords is returned unchanged: the
+        values were validated when it was made, so inner layers pass it on without a check.
+        """
+        if isinstance(overrides, Params) and overrides.model == self.name and not kw:
+            return overrides
         values = {p.name: float(p.default) for p in self.params}
         if overrides is not None and not isinstance(overrides, Mapping):
             raise UsageError(f"params must be a mapping of parameter names to numbers, got {type(overrides).__name__}",
@@ -156,7 +228,7 @@ class Model:
             p.check(values[p.name])
         if self.check is not None:
             self.check(values)
-        return {k: jnp.asarray(v, dtype=float) for k, v in values.items()}
+        return Params({k: jnp.asarray(v, dtype=float) for k, v in values.items()}, self.name)
 
     def check_section(self, params: Mapping[str, float] | None = None, *, samples: int = 16, seed: int = 0,
                       scale: float = 0.05, tol: float = 1e-9, raise_on_failure: bool = True) -> "SectionCheck":
