@@ -23,6 +23,7 @@ from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..models.base import Model
 from .._kernels import Deferred, disk_jit
+from .floquet import order_multipliers
 from .newton import Newton, NewtonStatus, _Eval, newton_kernel
 
 __all__ = ["Gait", "GaitNotFound", "find_gait", "multipliers"]
@@ -96,8 +97,7 @@ def multipliers(J_z, J_full):
     if not (np.all(np.isfinite(J_z)) and np.all(np.isfinite(J_full))):
         n, m = J_full.shape[0], J_z.shape[0]
         return np.full(m, np.nan + 0j), np.full(n - m, np.nan + 0j)
-    nontrivial = np.linalg.eigvals(J_z)
-    nontrivial = nontrivial[np.lexsort((-nontrivial.imag, -np.abs(nontrivial)))]
+    nontrivial = order_multipliers(np.linalg.eigvals(J_z))
     full = np.linalg.eigvals(J_full)
     n_triv = full.shape[0] - nontrivial.shape[0]
     trivial = full[np.argsort(np.abs(full))][:n_triv]

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from ..errors import UsageError
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..maps.stride import _iterate
+from .floquet import section_jacobian
 
 __all__ = ["Newton", "NewtonStatus", "newton_kernel"]
 
@@ -69,9 +70,7 @@ def evaluate(system, section, z, p, k: int, integ: Integrator) -> _Eval:
         return x_end, (x_end, times, status)
 
     J_full, (x_end, times, status) = jax.jacfwd(full, has_aux=True)(x0)
-    D_lift = jax.jacfwd(lambda w: section.lift(w, p))(z)
-    D_chart = jax.jacfwd(lambda y: section.chart(y, p))(x_end)
-    J_z = D_chart @ J_full @ D_lift
+    J_z = section_jacobian(section, z, x_end, J_full, p)
     R = section.chart(x_end, p) - z
     return _Eval(R, J_z, J_full, x_end, times, status)
 

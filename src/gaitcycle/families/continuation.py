@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..cycles.floquet import order_multipliers
 from ..cycles.gait import Gait, GaitNotFound, find_gait
 from ..hybrid.integrate import StrideStatus
 from .branch import Branch, SpecialPoint
@@ -38,8 +39,7 @@ __all__ = ["continuation", "multipliers_of"]
 
 def multipliers_of(Jz) -> np.ndarray:
     """Eigenvalues of DPᵏ_z by decreasing modulus (ties: positive imaginary part first)."""
-    mu = np.linalg.eigvals(Jz)
-    return mu[np.lexsort((-mu.imag, -np.abs(mu)))]
+    return order_multipliers(np.linalg.eigvals(Jz))
 
 
 @dataclass

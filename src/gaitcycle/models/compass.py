@@ -49,13 +49,13 @@ period-doubles into an asymmetric gait (a fixed point of P², ``gait="asymmetric
 
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.system import DOWN, UP, Crossing, Guard
 from ..maps.section import PostImpactSection
 from ..mechanics import Walker, point_masses
+from ..mechanics import energy_roots
 from .base import GaitEntry, Param
 
 NAMES = ("q1", "q2")
@@ -129,30 +129,13 @@ def energy_relation_roots(a, b, p):
     With q⁻ = (c, a), c = −a − 2ψ (8)–(9), the derived reset gives (b, f) = A (d, h);
     its first row fixes h and the second f as linear functions of d, and
     E(c, a, d, h) = E(a, c, b, f) is then quadratic in d. Returns
-    ``(roots, f_of_roots)``; NaN where the roots are complex.
+    ``(roots, f_of_roots)``; NaN where the roots are complex
+    (``mechanics.energy_roots.energy_relation_roots`` at these configurations).
     """
-    reset = system.reset
     c = -a - 2.0 * p["slope"]
     q_minus = jnp.stack([c, a])
-    A = jax.jacfwd(lambda v: reset(jnp.concatenate([q_minus, v]), p)[2:])(jnp.zeros(2))
-
-    def states(d):
-        h = (b - A[0, 0] * d) / A[0, 1]
-        f = A[1, 0] * d + A[1, 1] * h
-        return jnp.stack([c, a, d, h]), jnp.stack([a, c, b, f])
-
-    def F(d):
-        pre, post = states(d)
-        return walker.energy(pre, p) - walker.energy(post, p)
-
-    F0, F1, Fm = F(0.0), F(1.0), F(-1.0)
-    A2, A1 = 0.5 * (F1 + Fm) - F0, 0.5 * (F1 - Fm)
-    disc = A1**2 - 4.0 * A2 * F0
-    sq = jnp.sqrt(jnp.where(disc >= 0, disc, jnp.nan))
-    r = jnp.stack([(-A1 - sq) / (2 * A2), (-A1 + sq) / (2 * A2)])
-    r = jnp.where(jnp.abs(r[0]) >= jnp.abs(r[1]), r, r[::-1])
-    f = jax.vmap(lambda d: states(d)[1][3])(r)
-    return r, f
+    A = energy_roots.reset_matrix(system.reset, q_minus, p)
+    return energy_roots.energy_relation_roots(walker.energy, q_minus, jnp.stack([a, c]), A, b, p)
 
 
 def branch(state, p) -> int:
