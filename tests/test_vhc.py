@@ -303,7 +303,10 @@ def test_cli_bad_input(args, needle):
 def test_reproduction_rows(cycles):
     from gaitcycle.report.reproduce import MATCH, make_row
 
-    rows = V.reproduction_rows(cycles)
+    from gaitcycle.report.freidovich import reproduction_rows
+
+    assert V.reproduction_rows is reproduction_rows  # the deprecated path still works
+    rows = reproduction_rows(cycles)
     assert {"quantity", "location", "printed", "ours", "explanation"} <= set(rows[0])
     for r in rows:
         assert make_row(r["quantity"], r["location"], r["printed"], r["ours"], r["explanation"]).verdict == MATCH or r["explanation"]

@@ -24,6 +24,7 @@ from ..hybrid.integrate import Integrator, StrideStatus
 from ..models.base import Model
 from .._kernels import Deferred, disk_jit
 from .floquet import order_multipliers
+from .natural import march
 from .newton import Newton, NewtonStatus, _Eval, newton_kernel
 
 __all__ = ["Gait", "GaitNotFound", "find_gait", "multipliers"]
@@ -198,7 +199,8 @@ def _path(v0: float, v1: float, n: int) -> np.ndarray:
 
 
 def _from_seed(model, entry, name, p_target, k, integ, opts, steps=16):
-    """Natural continuation of a catalogued gait from its seed parameters to p_target."""
+    """Natural continuation (``cycles.natural.march``) of a catalogued gait from its seed
+    parameters to p_target, along a geometric (or linear) path of ``steps`` points."""
     names = [n for n in entry.seed if abs(float(entry.seed[n]) - float(p_target[n])) > 0]
     if not names:
         return None
@@ -212,29 +214,19 @@ def _from_seed(model, entry, name, p_target, k, integ, opts, steps=16):
     gait, _ = _newton(model, z, p0, k, integ, opts)
     if not gait.converged:
         return None
-    history = [(0.0, gait.section_state)]
-    s, ds = 0.0, 1.0
-    while s < steps - 1 and ds > 1.0 / 64:
-        s_new = min(s + ds, steps - 1.0)
+
+    def solve(z_pred, s_new):  # the corrector at path coordinate s_new, between two path points
         i0 = int(np.floor(s_new))
         frac = s_new - i0
         vals = params_at(i0)
         if frac > 0:
             nxt = params_at(min(i0 + 1, steps - 1))
             vals = {a: (1 - frac) * vals[a] + frac * nxt[a] for a in vals}
-        p = model.make_params(vals)
-        if len(history) >= 2:  # secant predictor in the path coordinate
-            (s1, z1), (s2, z2) = history[-2], history[-1]
-            z_pred = z2 + (z2 - z1) * (s_new - s2) / (s2 - s1)
-        else:
-            z_pred = history[-1][1]
-        trial, _ = _newton(model, jnp.asarray(z_pred), p, k, integ, opts)
-        if trial.converged:
-            history.append((s_new, trial.section_state))
-            s, ds, gait = s_new, min(2 * ds, 2.0), trial
-        else:
-            ds /= 2
-    return gait if s >= steps - 1 else None
+        trial, _ = _newton(model, jnp.asarray(z_pred), model.make_params(vals), k, integ, opts)
+        return (trial, trial.section_state, "") if trial.converged else (None, None, trial.reason)
+
+    end = march(solve, [(0.0, gait.section_state)], steps - 1.0, step=1.0, min_step=1.0 / 32, max_step=2.0)
+    return end.result if end.reached else None
 
 
 def _accepted(entry, g) -> bool:

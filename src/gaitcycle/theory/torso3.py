@@ -34,6 +34,7 @@ import numpy as np
 
 from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import Integrator
+from ..cycles.solve import NewtonStatus, damped_newton
 from ..maps.simulate import simulate
 
 model_mod = importlib.import_module("gaitcycle.models.torso3")  # the package binds ``torso3`` to the Model
@@ -128,6 +129,18 @@ def _targets(reading):
                      "tq: fit T and Q*; impact: fit J and qdot3(0)/qdot1(0)")
 
 
+def _newton(residual, guess, tol: float, max_iter: int):
+    """``cycles.solve.damped_newton`` on ``residual`` (Jacobian by jacfwd), ‖R‖ ≤ tol absolute,
+    with the noise-floor step criterion; a trial with a non-finite residual (no step) is rejected."""
+
+    def fn(v):
+        R = residual(v)
+        return R, jax.jacfwd(residual)(v), jnp.all(jnp.isfinite(R)), None
+
+    run = lambda v0: damped_newton(fn, v0, tol=tol, max_iter=max_iter, relative=False, noise_floor=True)  # noqa: E731
+    return jax.jit(run)(jnp.asarray(guess, dtype=float))
+
+
 def identify(I: float, *, reading: str = "tq", targets=None, guess=None, base: Mapping | None = None,
              tol: float = 1e-12, max_iter: int = 30) -> dict:
     """(I3, r3) for leg inertia ``I`` in one reading of the printed numbers.
@@ -135,7 +148,7 @@ def identify(I: float, *, reading: str = "tq", targets=None, guess=None, base: M
     ``reading="tq"``: step time and Q* equal ``targets`` (default the printed 0.2310 s,
     2.4408); ``reading="impact"``: J = q̇1⁺/q̇1⁻ and q̇3⁺/q̇1⁺ of the strike from
     q̇⁻ ∝ (1, 1, 0) equal ``targets`` (default 1.5623/1.8599 and 0.8015/1.5623).
-    Newton on the two equations in (I3, r3), Jacobian by jacfwd. Raises
+    Damped Newton (``cycles.solve``) on the two equations in (I3, r3), Jacobian by jacfwd. Raises
     ``ComputationError`` when it does not converge or lands outside I3 ≥ 0, r3 ≥ 0.
     """
     default_targets, default_guess = _targets(reading)
@@ -152,33 +165,21 @@ def identify(I: float, *, reading: str = "tq", targets=None, guess=None, base: M
             _, r3, J = model_mod.impact_ratios({**p0, "I3": v[0], "r3": v[1]})
             return jnp.stack([J - targets[0], r3 - targets[1]])
 
-    fun = jax.jit(lambda v: (residual(v), jax.jacfwd(residual)(v)))
-    v = jnp.asarray(guess, dtype=float)
-    for it in range(max_iter):
-        R, Jm = fun(v)
-        if not bool(jnp.all(jnp.isfinite(R))):
-            raise ComputationError(f"identify: the reference gait fails at I3, r3 = {np.asarray(v)} (no step)",
-                                   "try another guess")
-        if float(jnp.max(jnp.abs(R))) < tol:
-            break
-        step = jnp.linalg.solve(Jm, -R)
-        lam = 1.0
-        while lam > 1e-3:  # damped: keep the step finite
-            R_new, _ = fun(v + lam * step)
-            if bool(jnp.all(jnp.isfinite(R_new))) and float(jnp.linalg.norm(R_new)) < float(jnp.linalg.norm(R)):
-                break
-            lam /= 2
-        v = v + lam * step
-    else:
-        raise ComputationError(f"identify: Newton did not converge for I = {I} (last I3, r3 = {np.asarray(v)})",
+    sol = _newton(residual, guess, tol, max_iter)
+    status, v, it = NewtonStatus(int(sol.status)), sol.u, int(sol.iterations)
+    if status == NewtonStatus.FELL_AT_GUESS:
+        raise ComputationError(f"identify: the reference gait fails at I3, r3 = {np.asarray(v)} (no step)",
                                "try another guess")
+    if status != NewtonStatus.CONVERGED:
+        raise ComputationError(f"identify: Newton did not converge for I = {I} (last I3, r3 = {np.asarray(v)}; "
+                               f"{status.name.lower().replace('_', ' ')})", "try another guess")
     I3, r3 = float(v[0]), float(v[1])
     if I3 < 0 or r3 < 0:
         raise ComputationError(f"identify: no physical solution for I = {I}: I3 = {I3:g}, r3 = {r3:g}",
                                "the printed numbers admit no torso with I3 >= 0, r3 >= 0 here")
     a = predict({**p0, "I3": I3, "r3": r3})
     return {"reading": reading, "I": float(I), "I3": I3, "r3": r3, "iterations": it,
-            "residual": float(jnp.max(jnp.abs(R))), "f_sigma_min": a["f_sigma_min"],
+            "residual": float(sol.residual), "f_sigma_min": a["f_sigma_min"],
             "f_sigma_ratio": a["f_sigma_min"] / a["f_sigma_0"], "regular": a["f_sigma_min"] > 0}
 
 
@@ -344,16 +345,12 @@ def equal_velocity_inertia(guess=(0.07, 0.25, 0.12)) -> dict:
         r2, r3, J = model_mod.impact_ratios({**p0, "I": v[0], "I3": v[1], "r3": v[2]})
         return jnp.stack([J - J_PRINTED, r3 - QDOT3_RATIO_PRINTED, r2 - 1.0])
 
-    fun = jax.jit(lambda v: (residual(v), jax.jacfwd(residual)(v)))
-    v = jnp.asarray(guess, dtype=float)
-    for _ in range(30):
-        R, Jm = fun(v)
-        if float(jnp.max(jnp.abs(R))) < 1e-13:
-            break
-        v = v - jnp.linalg.solve(Jm, R)
-    else:
-        raise ComputationError("equal_velocity_inertia: Newton did not converge", "try another guess")
-    return {"I": float(v[0]), "I3": float(v[1]), "r3": float(v[2]), "residual": float(jnp.max(jnp.abs(R)))}
+    sol = _newton(residual, guess, 1e-13, 30)
+    if int(sol.status) != NewtonStatus.CONVERGED:
+        raise ComputationError(f"equal_velocity_inertia: Newton did not converge "
+                               f"({NewtonStatus(int(sol.status)).name.lower().replace('_', ' ')})", "try another guess")
+    v = sol.u
+    return {"I": float(v[0]), "I3": float(v[1]), "r3": float(v[2]), "residual": float(sol.residual)}
 
 
 # -- every printed quantity for one reading ----------------------------------------------------

@@ -20,6 +20,8 @@ from ..._kernels import disk_jit
 from ...errors import ComputationError, RefusedResult
 from ...hybrid.integrate import Integrator
 from ...cycles.floquet import section_jacobian
+from ...cycles.natural import march, secant_predict
+from ...cycles.solve import NewtonStatus, damped_newton
 from ...models.base import Model
 from .reduced import VHCProblem, _configurations, _integrate, coefficients, case2_slope, constraint_ode, energy_roots, reset_relations
 
@@ -56,33 +58,17 @@ def _evaluate(prob, integ, u, r, p):
 
 
 def _newton_kernel(prob, integ, tol, max_iter, u0, r, p):
-    """Damped Newton on the residuals of (28), one evaluation per iteration (a trial point
-    is accepted when |R| falls by the Armijo factor 1 − λ/4); the first trial is u0 itself.
-    Returns (u, |R|, iterations, converged, T, d, f) at the last accepted point."""
-    nan = jnp.full((), jnp.nan)
-    init = (u0, jnp.zeros(2), jnp.asarray(0.0), jnp.asarray(jnp.inf), jnp.asarray(0, dtype=jnp.int32), jnp.asarray(False), jnp.asarray(False), nan, nan, nan)
+    """Damped Newton (``cycles.solve.damped_newton``) on the residuals of (28) in u = (a, b):
+    the Armijo factor 1 − λ/4, |R| ≤ tol absolute, at most ``max_iter`` evaluations, the
+    guess included. Returns (u, |R|, evaluations, converged, T, d, f) at the last accepted point."""
 
-    def cond(c):
-        return ~c[5] & ~c[6] & (c[4] < max_iter)
+    def fn(u):
+        R, J, T, d, f = _evaluate(prob, integ, u, r, p)
+        return R, J, jnp.asarray(True), (T, d, f)
 
-    def body(c):
-        u, du, lam, rn, it, _, _, T, d, f = c
-        ut = u + lam * du
-        Rt, Jt, Tt, dt, ft = _evaluate(prob, integ, ut, r, p)
-        rnt = jnp.linalg.norm(Rt)
-        good = jnp.isfinite(rnt) & ((rnt <= (1.0 - 0.25 * lam) * rn) | ~jnp.isfinite(rn))
-        step = jnp.linalg.solve(Jt, -Rt)
-        step = jnp.where(jnp.all(jnp.isfinite(step)), step, 0.0)
-        u_n = jnp.where(good, ut, u)
-        du_n = jnp.where(good, step, du)
-        lam_n = jnp.where(good, 1.0, 0.5 * lam)
-        done = good & (rnt <= tol)
-        failed = ~jnp.isfinite(rn) & ~good | (lam_n < 1.0 / 1024)  # start point without a solution, or no descent
-        keep = lambda new, old: jnp.where(good, new, old)  # noqa: E731
-        return (u_n, du_n, lam_n, keep(rnt, rn), it + 1, done, failed, keep(Tt, T), keep(dt, d), keep(ft, f))
-
-    u, _, _, rn, it, done, _, T, d, f = jax.lax.while_loop(cond, body, init)
-    return u, rn, it, done, T, d, f
+    sol = damped_newton(fn, u0, tol=tol, max_iter=max_iter, max_evals=max_iter, relative=False)
+    T, d, f = sol.aux
+    return sol.u, sol.residual, sol.evaluations, sol.status == NewtonStatus.CONVERGED, T, d, f
 
 
 def _scan_kernel(prob, integ, A, B, p):
@@ -373,48 +359,37 @@ def confirm(model: Model, cycle: Cycle, integrator: Integrator | None = None) ->
 
 
 def _march(model, hist, s, r, base, param, integrator, min_fraction=1.0 / 64, throw=False):
-    """Newton in (a, b) at ``param = s``, reached from the last solved value in ``hist`` (a list
-    of (value, u)) with the secant predictor; a step that fails is halved (Newton cannot start
-    where (22) has no real root), a step that succeeds doubles. Appends each solved value
+    """Newton in (a, b) at ``param = s`` by natural continuation (``cycles.natural.march``) from
+    the last solved value in ``hist`` (a list of (value, u)) with the secant predictor; a step
+    that fails is halved (Newton cannot start where (22) has no real root), one that succeeds doubles. Appends each solved value
     to ``hist``; returns (Cycle at s or None, seconds of all solves). With ``throw=True`` a
     lost family raises ``ComputationError`` naming the last value solved, the value that
     failed and Newton's reason."""
 
-    def predict(v):
-        if len(hist) >= 2 and hist[-1][0] != hist[-2][0]:
-            (s1, u1), (s2, u2) = hist[-2], hist[-1]
-            return u2 + (u2 - u1) * (v - s2) / (s2 - s1)
-        return hist[-1][1]
+    secs = 0.0
 
-    secs, cur = 0.0, hist[-1][0]
-    full = s - cur
-    h = full
-    while True:
-        nxt = s if abs(s - cur) <= abs(h) else cur + h
+    def solve(u_pred, v):
+        nonlocal secs
         t0 = time.perf_counter()
         try:
-            c = newton(model, predict(nxt), r, params=model.make_params({**base, param: float(nxt)}),
-                       integrator=integrator, throw=True)
+            c, why = newton(model, u_pred, r, params=model.make_params({**base, param: float(v)}),
+                            integrator=integrator, throw=True), ""
         except ComputationError as e:
             c, why = None, e.reason
         secs += time.perf_counter() - t0
-        if c is None:
-            h *= 0.5
-            if abs(h) < abs(full) * min_fraction:
-                if throw:
-                    raise ComputationError(
-                        f"the reduced family (root {r} of (22)) was lost on the way from {param} = {cur:.8g} "
-                        f"to {s:.8g}: no solution at {param} = {float(nxt):.8g} with the step cut to "
-                        f"{abs(full) * min_fraction:.3g}; last reason: {why}",
-                        "march in smaller steps, or start from a cycle closer to this value")
-                return None, secs
-            continue
-        if float(nxt) != hist[-1][0]:
-            hist.append((float(nxt), c.u))
-        cur = nxt
-        if nxt == s:
-            return c, secs
-        h *= 2.0
+        return c, None if c is None else c.u, why
+
+    full = s - hist[-1][0]
+    end = march(solve, hist, s, step=full, min_step=abs(full) * min_fraction)
+    if not end.reached:
+        if throw:
+            raise ComputationError(
+                f"the reduced family (root {r} of (22)) was lost on the way from {param} = {end.last:.8g} "
+                f"to {s:.8g}: no solution at {param} = {float(end.failed_at):.8g} with the step cut to "
+                f"{abs(full) * min_fraction:.3g}; last reason: {end.why}",
+                "march in smaller steps, or start from a cycle closer to this value")
+        return None, secs
+    return end.result, secs
 
 
 def follow(model: Model, cycle: Cycle, slopes, *, param: str = "slope", integrator: Integrator = REDUCED):
@@ -511,16 +486,10 @@ def cross_validate(model: Model, slopes, *, start_slope: float = math.radians(2.
             for i in idx:
                 s = float(slopes[i])
 
-                def predict(hist):
-                    if len(hist) >= 2:
-                        (s1, u1), (s2, u2) = hist[-2], hist[-1]
-                        return u2 + (u2 - u1) * (s - s2) / (s2 - s1)
-                    return hist[-1][1]
-
                 c, secs = _march(model, hist_r, s, r, base, "slope", REDUCED)
                 t_red.append(secs)
                 t = time.perf_counter()
-                g = find_gait(model, predict(hist_f), params={**base, "slope": s}, throw=False)
+                g = find_gait(model, secant_predict(hist_f, s), params={**base, "slope": s}, throw=False)
                 t_full.append(time.perf_counter() - t)
                 if c is None or not g.converged:
                     n_full_fail += int(not g.converged)
