@@ -1,6 +1,23 @@
-"""Gaits: fixed points of the k-stride map, Floquet multipliers, stability."""
+"""Gaits: fixed points of the k-stride map, Floquet multipliers, stability; and the shared engines
+(``damped_newton``, natural continuation ``march``, ``section_jacobian``, ``order_multipliers``)."""
 
+from .floquet import order_multipliers, section_jacobian
 from .gait import Gait, GaitNotFound, find_gait, multipliers
-from .newton import Newton, NewtonStatus
+from .natural import march, secant_predict
+from .newton import Newton
+from .solve import NewtonSolution, NewtonStatus, damped_newton
 
-__all__ = ["Gait", "GaitNotFound", "Newton", "NewtonStatus", "find_gait", "multipliers"]
+__all__ = [
+    "Gait",
+    "GaitNotFound",
+    "Newton",
+    "NewtonSolution",
+    "NewtonStatus",
+    "damped_newton",
+    "find_gait",
+    "march",
+    "multipliers",
+    "order_multipliers",
+    "secant_predict",
+    "section_jacobian",
+]

@@ -32,7 +32,8 @@ from ..cycles.gait import Gait, GaitNotFound, find_gait
 from ..hybrid.integrate import StrideStatus
 from .branch import Branch, SpecialPoint
 from .kernel import CorrectorStatus, correct
-from .problem import ContinuationOptions, GaitProblem, Natural, PseudoArclength
+from .algorithms import ContinuationAlgorithm, PseudoArclength
+from .problem import ContinuationOptions, GaitProblem
 
 __all__ = ["continuation", "multipliers_of"]
 
@@ -73,6 +74,34 @@ def _tests(J, t, mu, m):
     }
 
 
+def _describe(kind: str, best: _Rec, m: int):
+    """(note, eigenvector) of a located special point at its best record; None for a neutral saddle."""
+    note, vec = "", None
+    if kind == "period-doubling":
+        vals, vecs = np.linalg.eig(best.J[:, :m] + np.eye(m))
+        i = int(np.argmin(np.abs(vals + 1.0)))
+        vec = np.real(vecs[:, i])
+        vec = vec / np.linalg.norm(vec)
+    if kind == "neimark-sacker":
+        pair = [v for v in best.mu if abs(v.imag) > 1e-8 and abs(abs(v) - 1.0) < 1e-4]
+        if not pair:
+            return None
+        note = f"angle {math.degrees(abs(np.angle(pair[0]))):.4f} deg"
+    if kind == "fold":
+        note = "the branch turns back in the parameter"
+    return note, vec
+
+
+def _crossed(a: _Rec, b: _Rec) -> list[str]:
+    """The test functions that change sign from a to b (a branch point only where the fold's does not)."""
+    sgn = lambda key: np.sign(a.tests[key]) != np.sign(b.tests[key])  # noqa: E731
+    fold = sgn("fold")
+    kinds = ["fold"] if fold else []
+    if sgn("branch-point") and not fold:
+        kinds.append("branch-point")
+    return kinds + [kind for kind in ("period-doubling", "neimark-sacker") if sgn(kind)]
+
+
 class _Runner:
     """Host-side driver around the compiled corrector; holds the problem's fixed data."""
 
@@ -82,8 +111,7 @@ class _Runner:
         self.system, self.section, self.lens, self.integ = model.system, model.section, problem.lens, problem.integrator
         self.p, self.k = p, int(k)
         self.m = model.section.dim
-        theta = algorithm.theta if isinstance(algorithm, PseudoArclength) else 0.5
-        self.w = np.concatenate([np.full(self.m, theta / self.m), [1.0 - theta]])
+        self.w = algorithm.weights(self.m)
         self.e = np.zeros(self.m + 1)
         self.e[-1] = 1.0
         if self.k > options.kmax:
@@ -172,21 +200,10 @@ class _Runner:
         w_a = fb_true / (fb_true - fa_true) if fb_true != fa_true else 0.5
         lam = w_a * ra.lam + (1.0 - w_a) * rb.lam
         best = ra if abs(fa_true) <= abs(fb_true) else rb
-        m = self.m
-        Jz = best.J[:, :m] + np.eye(m)
-        note, vec = "", None
-        if kind == "period-doubling":
-            vals, vecs = np.linalg.eig(Jz)
-            i = int(np.argmin(np.abs(vals + 1.0)))
-            vec = np.real(vecs[:, i])
-            vec = vec / np.linalg.norm(vec)
-        if kind == "neimark-sacker":
-            pair = [v for v in best.mu if abs(v.imag) > 1e-8 and abs(abs(v) - 1.0) < 1e-4]
-            if not pair:
-                return None  # a neutral saddle (real μᵢμⱼ = 1), not a Neimark–Sacker point
-            note = f"angle {math.degrees(abs(np.angle(pair[0]))):.4f} deg"
-        if kind == "fold":
-            note = "the branch turns back in the parameter"
+        described = _describe(kind, best, self.m)
+        if described is None:
+            return None  # a neutral saddle (real μᵢμⱼ = 1), not a Neimark–Sacker point
+        note, vec = described
         return SpecialPoint(
             kind=kind,
             param=float(lam),
@@ -205,85 +222,38 @@ class _Runner:
         return np.asarray(r.states[0])
 
     def detect(self, a: _Rec, b: _Rec, index: int) -> list[SpecialPoint]:
-        found = []
-        sgn = lambda key: np.sign(a.tests[key]) != np.sign(b.tests[key])  # noqa: E731
-        fold = sgn("fold")
-        kinds = ["fold"] if fold else []
-        if sgn("branch-point") and not fold:
-            kinds.append("branch-point")
-        if sgn("period-doubling"):
-            kinds.append("period-doubling")
-        if sgn("neimark-sacker"):
-            kinds.append("neimark-sacker")
-        for kind in kinds:
-            sp = self.locate(a, b, kind, index)
-            if sp is not None:
-                found.append(sp)
+        found = [sp for sp in (self.locate(a, b, kind, index) for kind in _crossed(a, b)) if sp is not None]
         return sorted(found, key=lambda sp: abs(sp.param - a.lam))
 
     # ------------------------------------------------------------------ main loop
     def run(self, first: _Rec, progress: Callable | None = None, origin: dict | None = None) -> Branch:
+        """The main loop: predict and constrain (the algorithm), correct, check, detect, adapt ds."""
         opts, alg = self.opts, self.alg
-        natural = isinstance(alg, Natural)
         direction = 1.0 if opts.ds > 0 else -1.0
         ds = abs(opts.ds)
         recs = [first]
         arclen = [0.0]
         special: list[SpecialPoint] = []
-        stop, last_fail = "", ""
+        stop = ""
         while True:
             if len(recs) >= opts.max_points:
                 stop = f"reached max_points = {opts.max_points}"
                 break
             a = recs[-1]
-            if natural:
-                lam_next = a.lam + direction * ds
-                if len(recs) >= 2 and recs[-2].lam != a.lam:
-                    prev = recs[-2]
-                    z_pred = a.u[:-1] + (a.u[:-1] - prev.u[:-1]) * (lam_next - a.lam) / (a.lam - prev.lam)
-                else:
-                    z_pred = a.u[:-1]
-                u_pred, c = np.concatenate([z_pred, [lam_next]]), self.e
-            else:
-                u_pred, c = a.u + ds * a.t, self.w * a.t
-            at_bound = None
-            if u_pred[-1] > opts.p_max or u_pred[-1] < opts.p_min:
-                bound = opts.p_max if u_pred[-1] > opts.p_max else opts.p_min
-                frac = (bound - a.lam) / (u_pred[-1] - a.lam)
-                u_pred = a.u + frac * (u_pred - a.u)
-                u_pred[-1] = bound
-                c, at_bound = self.e, bound
+            u_pred, c = alg.predict(recs, direction, ds, self.w)
+            u_pred, c, at_bound = self._clip(a, u_pred, c)
             pt = self.corr(u_pred, c, a.t)
             good, why = self.ok(pt)
-            if good and not natural and at_bound is None:
-                r = self.record(pt)
-                cos = float(np.sum(self.w * r.t * a.t))
-                if cos < math.cos(opts.max_angle):
-                    good, why = False, f"the tangent turned by more than max_angle = {opts.max_angle:g} rad"
+            r = self.record(pt) if good else None
+            if good and at_bound is None:
+                why = alg.check(a, r, self.w, opts)
+                good = not why
             if not good:
-                last_fail = why
                 ds *= opts.shrink
                 if ds < opts.ds_min:
-                    if why.startswith("stride:"):
-                        special.append(
-                            SpecialPoint(
-                                kind="fall",
-                                param=a.lam,
-                                bracket=(min(a.lam, float(u_pred[-1])), max(a.lam, float(u_pred[-1]))),
-                                index=len(recs) - 1,
-                                state=self._state(a),
-                                section_state=a.u[:-1].copy(),
-                                multipliers=a.mu,
-                                test=(0.0, 1.0),
-                                note=why[len("stride:"):],
-                            )
-                        )
-                        stop = "loss of the gait: " + why[len("stride:"):]
-                    else:
-                        stop = f"step size below ds_min = {opts.ds_min:g}: {why}"
+                    stop = self._lost(a, u_pred, why, len(recs) - 1, special)
                     break
                 continue
-            r = self.record(pt)
             if opts.detect:
                 new = self.detect(a, r, len(recs) - 1)
                 special.extend(new)
@@ -302,6 +272,28 @@ class _Runner:
             elif r.iterations > opts.fast_iter + 2:
                 ds = max(ds * opts.shrink, opts.ds_min)
         return self.branch(recs, arclen, special, stop, origin or {})
+
+    def _clip(self, a: _Rec, u_pred, c):
+        """A prediction beyond [p_min, p_max] is pulled back along the chord to the bound, λ fixed there."""
+        opts = self.opts
+        if not (u_pred[-1] > opts.p_max or u_pred[-1] < opts.p_min):
+            return u_pred, c, None
+        bound = opts.p_max if u_pred[-1] > opts.p_max else opts.p_min
+        frac = (bound - a.lam) / (u_pred[-1] - a.lam)
+        u_pred = a.u + frac * (u_pred - a.u)
+        u_pred[-1] = bound
+        return u_pred, self.e, bound
+
+    def _lost(self, a: _Rec, u_pred, why: str, index: int, special: list) -> str:
+        """The stop reason when the step fell below ds_min; a failed stride there is a fall (a special point)."""
+        if not why.startswith("stride:"):
+            return f"step size below ds_min = {self.opts.ds_min:g}: {why}"
+        note = why[len("stride:"):]
+        special.append(SpecialPoint(
+            kind="fall", param=a.lam, bracket=(min(a.lam, float(u_pred[-1])), max(a.lam, float(u_pred[-1]))),
+            index=index, state=self._state(a), section_state=a.u[:-1].copy(), multipliers=a.mu, test=(0.0, 1.0),
+            note=note))
+        return "loss of the gait: " + note
 
     def branch(self, recs, arclen, special, stop, origin) -> Branch:
         k = self.k
@@ -348,7 +340,7 @@ def _start(problem: GaitProblem):
 
 def continuation(
     problem: GaitProblem,
-    algorithm: PseudoArclength | Natural | None = None,
+    algorithm: ContinuationAlgorithm | None = None,
     options: ContinuationOptions | None = None,
     *,
     progress: Callable[[int, float], None] | None = None,
@@ -360,7 +352,7 @@ def continuation(
     """
     algorithm = algorithm or PseudoArclength()
     options = options or ContinuationOptions()
-    if not isinstance(algorithm, (PseudoArclength, Natural)):
+    if not isinstance(algorithm, ContinuationAlgorithm):
         raise ValueError(f"algorithm must be PseudoArclength(...) or Natural(), got {algorithm!r}")
     if not isinstance(problem, GaitProblem):
         raise ValueError(f"problem must be a GaitProblem, got {type(problem).__name__}")

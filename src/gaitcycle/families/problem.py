@@ -26,6 +26,7 @@ import numpy as np
 from ..cycles.gait import Gait
 from ..hybrid.integrate import Integrator
 from ..models.base import Model
+from .algorithms import Natural, PseudoArclength
 from .kernel import Lens
 
 __all__ = ["ContinuationOptions", "GaitProblem", "Natural", "PseudoArclength"]
@@ -75,30 +76,6 @@ class GaitProblem:
 def _positive(name, value, cls):
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
         raise ValueError(f"{cls}: {name} must be a positive number, got {value!r}")
-
-
-@dataclass(frozen=True)
-class PseudoArclength:
-    """Tangent predictor and the arclength constraint ⟨t, u − û⟩_θ = 0 (Keller 1977).
-
-    The inner product weighs the m section coordinates by θ/m and the parameter by
-    1 − θ (BifurcationKit's ``dottheta``): ⟨a, b⟩_θ = θ/m Σ aᵢbᵢ + (1 − θ) a_λ b_λ.
-    The tangent is exact: the null vector of G_u = [G_z, G_λ], both from autodiff.
-    """
-
-    theta: float = 0.5
-
-    def __post_init__(self):
-        if not (0.0 < self.theta < 1.0):
-            raise ValueError(f"PseudoArclength: theta must be in (0, 1), got {self.theta!r}")
-
-
-@dataclass(frozen=True)
-class Natural:
-    """Natural-parameter continuation: λ stepped by ds, z predicted by the secant.
-
-    The baseline: it stops at a fold, where G_z is singular.
-    """
 
 
 @dataclass(frozen=True)

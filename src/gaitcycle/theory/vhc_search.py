@@ -7,58 +7,12 @@ from __future__ import annotations
 
 import importlib
 
-from .vhc.reduced import (  # noqa: F401
-    VHCProblem,
-    _boundary,
-    _configurations,
-    _integrate,
-    _theta_dot_sq,
-    case2_slope,
-    coefficients,
-    constraint_ode,
-    energy_roots,
-    reset_relations,
-)
-from .vhc.search import (  # noqa: F401
-    CONFIRM,
-    REDUCED,
-    SCAN,
-    SPAN_MIN,
-    STRIDE_TOL,
-    Cycle,
-    _local_minima,
-    _march,
-    _params,
-    confirm,
-    cross_validate,
-    energy_root_index,
-    follow,
-    newton,
-    profile,
-    scan,
-    search,
-    stability_boundary,
-)
+from .vhc import *  # noqa: F403
+from .vhc import __all__ as _public
+from .vhc.reduced import _boundary, _configurations, _integrate, _theta_dot_sq  # noqa: F401
+from .vhc.search import SPAN_MIN, STRIDE_TOL, _local_minima, _march, _params  # noqa: F401
 
-__all__ = [
-    "Cycle",
-    "VHCProblem",
-    "case2_slope",
-    "coefficients",
-    "confirm",
-    "constraint_ode",
-    "cross_validate",
-    "energy_root_index",
-    "energy_roots",
-    "follow",
-    "newton",
-    "profile",
-    "reproduction_rows",
-    "reset_relations",
-    "scan",
-    "search",
-    "stability_boundary",
-]
+__all__ = [*_public, "reproduction_rows"]
 
 
 def __getattr__(name):
