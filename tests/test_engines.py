@@ -53,9 +53,11 @@ def test_newton_statuses():
 
 
 def test_newton_relative_tolerance_and_noise_floor():
-    big = lambda u: jnp.stack([u[0] - 1e6])  # noqa: E731
-    assert int(_solve(big, [0.0], tol=1e-30, relative=False).status) != NewtonStatus.CONVERGED
-    assert int(_solve(big, [0.0], tol=1e-15).status) == NewtonStatus.CONVERGED  # 1e-15 (1 + 1e6)
+    # the root 1e6 √2 is no float: |R| at the nearest one is about u ulp(u) ≈ 3e-4
+    big = lambda u: jnp.stack([u[0] ** 2 - 2e12])  # noqa: E731
+    assert int(_solve(big, [1e6], tol=1e-9, relative=False).status) != NewtonStatus.CONVERGED
+    sol = _solve(big, [1e6], tol=1e-9)  # ‖R‖ ≤ 1e-9 (1 + 1.4e6)
+    assert int(sol.status) == NewtonStatus.CONVERGED and float(sol.u[0]) == pytest.approx(1e6 * math.sqrt(2), rel=1e-15)
 
     def noisy(u):  # |R| = 5e-13 within 5e-13 of the root u = 1 (a noise floor), J = 1 everywhere
         x = u[0] - 1.0
@@ -122,7 +124,8 @@ def test_continuation_algorithms_own_their_predictor():
     assert isinstance(Natural(), ContinuationAlgorithm) and isinstance(PseudoArclength(), ContinuationAlgorithm)
     with pytest.raises(TypeError):
         ContinuationAlgorithm()  # abstract
-    pt = lambda z, lam, t: SimpleNamespace(u=np.array([z, lam]), t=np.array(t), lam=lam)  # noqa: E731
+    # points with tangents of unit weighted norm (Σ wᵢ tᵢ² = 1 for w = (1/2, 1/2))
+    pt = lambda z, lam, t: SimpleNamespace(u=np.array([z, lam]), t=math.sqrt(2) * np.array(t), lam=lam)  # noqa: E731
     pts = [pt(1.0, 0.0, [0.6, 0.8]), pt(2.0, 1.0, [0.6, 0.8])]
     w = PseudoArclength(theta=0.5).weights(1)
     np.testing.assert_allclose(w, [0.5, 0.5])
@@ -130,8 +133,8 @@ def test_continuation_algorithms_own_their_predictor():
     np.testing.assert_allclose(u, [1.5, 0.5])  # secant: z = 2 + (2 - 1)(0.5 - 1)/1
     np.testing.assert_allclose(c, [0.0, 1.0])
     u, c = PseudoArclength().predict(pts, 1.0, 0.5, w)
-    np.testing.assert_allclose(u, [2.3, 1.4])
-    np.testing.assert_allclose(c, [0.3, 0.4])
+    np.testing.assert_allclose(u, [2.0 + 0.3 * math.sqrt(2), 1.0 + 0.4 * math.sqrt(2)])
+    np.testing.assert_allclose(c, [0.3 * math.sqrt(2), 0.4 * math.sqrt(2)])
     opts = SimpleNamespace(max_angle=0.1)
     assert PseudoArclength().check(pts[0], pt(2.0, 1.0, [0.8, -0.6]), w, opts)  # turned by 90 degrees
     assert PseudoArclength().check(pts[0], pts[1], w, opts) == ""
