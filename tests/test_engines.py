@@ -138,3 +138,6 @@ def test_continuation_algorithms_own_their_predictor():
     opts = SimpleNamespace(max_angle=0.1)
     assert PseudoArclength().check(pts[0], pt(2.0, 1.0, [0.8, -0.6]), w, opts)  # turned by 90 degrees
     assert PseudoArclength().check(pts[0], pts[1], w, opts) == ""
+    seen = []
+    Natural().correct(lambda u, c, t: seen.append((u, c, t)), "u", "c", pts[1])
+    assert seen[0][:2] == ("u", "c") and seen[0][2] is pts[1].t  # the tangent of the last point orients it

@@ -28,7 +28,7 @@ __all__ = ["ContinuationAlgorithm", "Natural", "PseudoArclength"]
 
 class ContinuationAlgorithm(abc.ABC):
     """A continuation strategy: ``predict`` the next point and the corrector's constraint row,
-    ``check`` a corrected point. ``theta`` weighs the section state against λ."""
+    ``correct`` it, ``check`` the corrected point. ``theta`` weighs the section state against λ."""
 
     theta: float = 0.5
 
@@ -40,6 +40,11 @@ class ContinuationAlgorithm(abc.ABC):
     def predict(self, points, direction: float, ds: float, w: np.ndarray):
         """(û, c) from the accepted ``points`` (the last is the current one), the direction
         of travel in λ (±1, from the sign of ``ContinuationOptions.ds``) and the step ``ds`` > 0."""
+
+    def correct(self, corrector, u_pred, c, prev):
+        """The corrected point: ``corrector(û, c, t_ref)`` solves G(u) = 0 with ⟨c, u − û⟩ = 0
+        (the bordered Newton of ``families.kernel``), the tangent oriented along ``prev``'s."""
+        return corrector(u_pred, c, prev.t)
 
     def check(self, prev, new, w: np.ndarray, options) -> str:
         """Why the corrected point ``new`` (after ``prev``) is rejected, or ``""``."""

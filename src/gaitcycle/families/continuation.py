@@ -242,7 +242,7 @@ class _Runner:
             a = recs[-1]
             u_pred, c = alg.predict(recs, direction, ds, self.w)
             u_pred, c, at_bound = self._clip(a, u_pred, c)
-            pt = self.corr(u_pred, c, a.t)
+            pt = alg.correct(self.corr, u_pred, c, a)
             good, why = self.ok(pt)
             r = self.record(pt) if good else None
             if good and at_bound is None:
