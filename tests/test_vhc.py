@@ -159,7 +159,8 @@ def test_reset_relations_9_f_and_the_energy_roots_22(prob, p, coef, model):
     compass = importlib.import_module("gaitcycle.models.compass")
     a, b = 0.21, -1.1
     roots = np.asarray(V.energy_roots(prob, a, b, p))
-    theirs, _ = compass.energy_relation_roots(jnp.asarray(a), jnp.asarray(b), p)  # another implementation
+    # the same roots (mechanics.energy_roots) from the compass's closed-form configurations (8)-(9)
+    theirs, _ = compass.energy_relation_roots(jnp.asarray(a), jnp.asarray(b), p)
     np.testing.assert_allclose(roots, np.asarray(theirs), rtol=1e-12)
     for d in roots:
         q_plus, q_minus, f, h, _ = V.reset_relations(prob, a, b, d, p)
