@@ -17,7 +17,7 @@ def _fmt_mu(v) -> str:
 
 
 def _prepare(model_name, set_):
-    from ..theory.vhc_search import VHCProblem
+    from ..theory.vhc import VHCProblem
 
     model = _model(model_name)
     try:
@@ -41,7 +41,7 @@ def vhc_cmd(
     Scans (a, b) = (q1(0+), q1_dot(0+)) for each root d of the energy relation (22), solves (28)
     by Newton on the 2nd-order constraint ODE (26), then evaluates the full stride map there.
     """
-    from ..theory.vhc_search import search
+    from ..theory.vhc import search
 
     m, p = _prepare(model, set_)
     refused: list = []
@@ -75,7 +75,7 @@ def hzd_invariance_cmd(
 ):
     """Section V: is the hybrid zero dynamics Z of the stable cycle invariant? Lemma 2 and the Fig. 5 distance curve."""
     from ..theory.hzd_invariance import distance_curve
-    from ..theory.vhc_search import search
+    from ..theory.vhc import search
 
     m, p = _prepare(model, set_)
     if plot is not None:
