@@ -230,14 +230,8 @@ def _from_seed(model, entry, name, p_target, k, integ, opts, steps=16):
 
 
 def _accepted(entry, g) -> bool:
-    """``entry.accepts(step_times, state)``, or ``(step_times, state, params)`` if it takes three arguments."""
-    if entry.accepts is None:
-        return True
-    try:
-        n = len(inspect.signature(entry.accepts).parameters)
-    except (TypeError, ValueError):
-        n = 2
-    return bool(entry.accepts(g.step_times, g.state, g.params) if n >= 3 else entry.accepts(g.step_times, g.state))
+    """Whether the found gait ``g`` is the catalogued ``entry`` (``GaitEntry.admits``)."""
+    return entry.admits(g)
 
 
 def find_gait(

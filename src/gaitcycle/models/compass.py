@@ -163,9 +163,9 @@ def _guess(z):
 
 
 def _on_branch(i):
-    def accepts(times, state, params):
-        p = {k: jnp.asarray(v, dtype=float) for k, v in params.items()}
-        return branch(state, p) == i
+    def accepts(gait):
+        p = {k: jnp.asarray(v, dtype=float) for k, v in gait.params.items()}
+        return branch(gait.state, p) == i
 
     return accepts
 
@@ -181,7 +181,7 @@ gaits = {
                           doc="symmetric gait on the smaller-|d| root of (22); always unstable"),
     # period-2 gait born at the period doubling near 4.4 deg; its two steps differ
     "asymmetric": GaitEntry(2, _guess([0.2415, -1.1663, -0.1139]),
-                            accepts=lambda times, x: abs(float(times[0]) - float(times[1])) > 1e-3,
+                            accepts=lambda g: abs(float(g.step_times[0]) - float(g.step_times[1])) > 1e-3,
                             seed={"slope": _PSI2},
                             doc="asymmetric (period-2) gait past the period doubling, slope above about 4.4 deg"),
 }

@@ -98,14 +98,14 @@ _MID = 0.5 * (math.pi + 3.812092)  # step times: short gait near π, long gait n
 _long = GaitEntry(
     1,
     _asymptotic(0.970956, 3.812092, -0.270837, 1.062895),
-    accepts=lambda times, x: float(times[0]) > _MID,
+    accepts=lambda g: float(g.step_times[0]) > _MID,
     seed={"slope": 1e-5},
     doc="long-period gait (stable for slope below about 0.015)",
 )
 _short = GaitEntry(
     1,
     _asymptotic(0.943976, math.pi),
-    accepts=lambda times, x: float(times[0]) < _MID,
+    accepts=lambda g: float(g.step_times[0]) < _MID,
     seed={"slope": 1e-5},
     doc="short-period gait (unstable)",
 )

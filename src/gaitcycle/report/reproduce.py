@@ -260,11 +260,11 @@ def _freidovich(quick: bool, outdir=None) -> PaperTable:
     import gaitcycle as gc
 
     from ..families import ContinuationOptions, GaitProblem, PseudoArclength, continuation
-    from ..theory import vhc_search
+    from .freidovich import reproduction_rows
 
     doc = "docs/vhc.md"
     rows = [make_row(r["quantity"], r["location"], r["printed"], r["ours"], r.get("explanation", ""))
-            for r in vhc_search.reproduction_rows()]
+            for r in reproduction_rows()]
     # shooting (problem (10)) at 2.87 deg, independent of the reduced search
     m = gc.get_model("compass")
     g = gc.find_gait(m, gait="stable")

@@ -1,6 +1,6 @@
 """Is the hybrid zero dynamics of a natural gait invariant? Section V of Freidovich, Mettin, Shiriaev & Spong.
 
-A cycle found by the reduced search (``vhc_search``) defines the constraint φ_* and the
+A cycle found by the reduced search (``theory.vhc``) defines the constraint φ_* and the
 2-dimensional set (31)
 
     Z = {(q1, q2, q̇1, q̇2): q2 = φ_*(q1), q̇2 = φ_*'(q1) q̇1}.
@@ -31,7 +31,7 @@ from .._kernels import disk_jit
 from ..hybrid.integrate import Integrator
 from ..models.base import Model
 from ..errors import RefusedResult
-from .vhc_search import CONFIRM, Cycle
+from .vhc import CONFIRM, Cycle
 
 __all__ = ["Invariance", "distance_curve", "gamma_minus", "gamma_plus", "lemma2", "line_distance"]
 
@@ -45,7 +45,7 @@ def gamma_plus(cycle: Cycle, v):
 
 def gamma_minus(model: Model, cycle: Cycle):
     """γ₋ as (point, direction): the pre-impact state (c, g, d, h) of the cycle and (0, 0, 1, h/d)."""
-    from .vhc_search import VHCProblem, reset_relations
+    from .vhc import VHCProblem, reset_relations
 
     prob = VHCProblem.of(model)
     p = model.make_params(cycle.params)
