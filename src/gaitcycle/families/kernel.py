@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from ..hybrid.integrate import StrideStatus
-from ..maps.stride import stride
+from ..maps.stride import iterate
 
 __all__ = ["CorrectorStatus", "Lens", "Point", "correct"]
 
@@ -77,34 +77,17 @@ class Point(eqx.Module):
     times: jax.Array  # (kmax,) step times; NaN beyond k
 
 
-def iterate(system, x, p, k, integ, kmax: int):
-    """k strides from x with a traced k; returns (x_k, first failure, states, times)."""
-    n = x.shape[0]
-    states0 = jnp.full((kmax, n), jnp.nan).at[0].set(x)
-    times0 = jnp.full((kmax,), jnp.nan)
-
-    def body(i, c):
-        x, status, states, times = c
-        s = stride(system, x, p, integ)
-        ok = status == StrideStatus.STRIKE
-        status = jnp.where(ok, s.status, status)
-        x_next = jnp.where(ok, s.x_plus, x)
-        times = times.at[i].set(jnp.where(ok, s.time, jnp.nan))
-        j = jnp.minimum(i + 1, kmax - 1)
-        states = states.at[j].set(jnp.where(i + 1 < k, x_next, states[j]))
-        return x_next, status, states, times
-
-    init = (x, jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32), states0, times0)
-    return jax.lax.fori_loop(0, k, body, init)
-
-
 def _evaluate(system, section, lens, integ, kmax, u, p, k):
     def G(u):
         z, lam = u[:-1], u[-1]
         pl = lens.set(p, lam)
         x0 = section.lift(z, pl)
-        x_end, status, states, times = iterate(system, x0, pl, k, integ, kmax)
-        R = section.chart(x_end, pl) - z
+        it = iterate(system, x0, pl, k=k, integrator=integ, kmax=kmax)
+        # a step time after the first failure is NaN (the failing stride keeps its own)
+        i = jnp.arange(kmax)
+        times = jnp.where((it.fell_at < 0) | (i <= it.fell_at), it.times, jnp.nan)
+        status, states = it.status, it.states
+        R = section.chart(it.x, pl) - z
         return R, (R, status, states, times)
 
     J, (R, status, states, times) = jax.jacfwd(G, has_aux=True)(u)

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..cycles.gait import Gait, find_gait
 from ..hybrid.integrate import Integrator, StrideStatus
-from ..maps.stride import stride
+from ..maps.stride import iterate
 from ..models.base import Model
 from .kernel import Lens
 
@@ -132,21 +132,16 @@ def _kernel(system, lens, integ, x0s, p, lam, n_transient, n_keep: int):
     def chain(x0, lams):
         def per_value(x_start, value):
             pl = lens.set(p, value)
-
-            def step(c, i):
-                x, st, fell_at = c
-                s = stride(system, x, pl, integ)
-                ok = st == StrideStatus.STRIKE
-                fails = ok & (s.status != StrideStatus.STRIKE)
-                st = jnp.where(ok, s.status, st)
-                fell_at = jnp.where(fails, i, fell_at)
-                x = jnp.where(ok & ~fails, s.x_plus, x)
-                return (x, st, fell_at), jnp.where(st == StrideStatus.STRIKE, x, jnp.nan)
-
-            c0 = (x_start, jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32), jnp.asarray(-1))
-            c1 = jax.lax.fori_loop(0, n_transient, lambda i, c: step(c, i)[0], c0)
-            (x, st, fell_at), kept = jax.lax.scan(step, c1, n_transient + jnp.arange(n_keep))
-            x_next = jnp.where(st == StrideStatus.STRIKE, x, x_start)
+            # the transient, then the kept strides: x_{T+1} … x_{T+K} (NaN from a failure on)
+            tr = iterate(system, x_start, pl, k=n_transient, integrator=integ, kmax=1)
+            kp = iterate(system, tr.x, pl, k=n_keep, integrator=integ)
+            kept = jnp.concatenate([kp.states[1:], kp.x[None, :]])
+            early = tr.status != StrideStatus.STRIKE
+            st = jnp.where(early, tr.status, kp.status)
+            fell_at = jnp.where(early, tr.fell_at, jnp.where(kp.fell_at >= 0, n_transient + kp.fell_at, -1))
+            valid = ~early & ((kp.fell_at < 0) | (jnp.arange(n_keep) < kp.fell_at))  # row j: after kept stride j
+            kept = jnp.where(valid[:, None], kept, jnp.nan)
+            x_next = jnp.where(st == StrideStatus.STRIKE, kp.x, x_start)
             return x_next, (kept, st, fell_at)
 
         final, out = jax.lax.scan(per_value, x0, lams)

@@ -11,7 +11,7 @@ the strike time and state follow by forward-mode autodiff through the steps.
 
 from __future__ import annotations
 
-import enum
+import abc
 import math
 from typing import TYPE_CHECKING
 
@@ -20,29 +20,24 @@ import jax
 import jax.numpy as jnp
 
 from ..errors import UsageError
+from .status import Status
 from .system import UP, HybridSystem
 
 if TYPE_CHECKING:  # for the annotation only: diffrax is imported where a solve is traced
     import diffrax
 
-__all__ = ["Integrator", "StrideStatus", "flow_to_guard"]
+__all__ = ["AbstractIntegrator", "Integrator", "StrideStatus", "flow_to_guard"]
 
 
-class StrideStatus(enum.IntEnum):
-    """Outcome of one stride, carried as an integer array so batches never raise."""
+class StrideStatus(Status):
+    """Outcome of one stride, carried as an integer array so batches never raise; each
+    member carries its message (``StrideStatus.FELL.describe()``)."""
 
-    STRIKE = 0  #: the armed guard was reached
-    FELL = 1  #: the fall predicate crossed zero first
-    NO_STRIKE = 2  #: no strike before the time limit ``t_max``
-    SOLVER_FAILED = 3  #: the ODE solver gave up (max_steps, or a non-finite state)
-
-    def describe(self) -> str:
-        return {
-            0: "strike reached",
-            1: "the walker fell before the next strike",
-            2: "no strike within the time limit",
-            3: "the ODE solver failed (step limit reached or non-finite state)",
-        }[int(self)]
+    STRIKE = 0, "strike reached"  #: the armed guard was reached
+    FELL = 1, "the walker fell before the next strike"  #: the fall predicate crossed zero first
+    NO_STRIKE = 2, "no strike within the time limit"  #: no strike before the time limit ``t_max``
+    #: the ODE solver gave up (max_steps, or a non-finite state)
+    SOLVER_FAILED = 3, "the ODE solver failed (step limit reached or non-finite state)"
 
 
 _RUNNING = -1
@@ -55,8 +50,82 @@ def _dopri8():
     return diffrax.Dopri8()
 
 
-class Integrator(eqx.Module):
-    """How strides are integrated: solver, tolerances, time limit and step budget.
+def _number(v) -> bool:
+    """A finite real number; a bool is not one (``True`` is an int to Python, never a tolerance)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def check_dense(dense, who: str) -> int:
+    """``dense``, the number of samples per phase, as an int >= 0 (0: none)."""
+    if not (isinstance(dense, int) and not isinstance(dense, bool) and dense >= 0):
+        raise UsageError(f"{who}: dense must be an int >= 0, got {dense!r}", "e.g. dense=60, or 0 for no samples")
+    return dense
+
+
+class AbstractIntegrator(eqx.Module):
+    """How strides are integrated: the strategy behind ``stride``, ``stride_batch`` and ``simulate``.
+
+    An integrator has tolerances ``rtol``, ``atol``, a time limit ``t_max`` and a step budget
+    ``max_steps`` (checked here, once, for every integrator), the diffrax ``solver`` that the
+    event-free helpers (``flow_map``, ``saltation_jacobian``) use, and
+
+    - ``flow_to_guard(system, x0, p, dense)``: flow from (0, x0) to the armed guard or a
+      fall; returns ``(t_strike, x_minus, status, samples)`` (see :func:`flow_to_guard`);
+    - ``flow_to_guard_batch(system, xs, p, lanes)``: ``(t, x_minus, status)`` for every row of
+      xs (N, n). The default is ``vmap`` of ``flow_to_guard``; a stepper with a better batch
+      (``LeanDOP853``: lanes refilled as strides end) overrides it.
+
+    As diffrax's ``AbstractSolver``: abstract or final, nothing asks ``hasattr``.
+    """
+
+    rtol: eqx.AbstractVar[float]
+    atol: eqx.AbstractVar[float]
+    t_max: eqx.AbstractVar[float]
+    max_steps: eqx.AbstractVar[int]
+
+    def __check_init__(self):
+        who = type(self).__name__
+        if not (_number(self.rtol) and 0 < self.rtol < 1):
+            raise UsageError(f"{who}: rtol must be a number in (0, 1), got {self.rtol!r}", f"e.g. {who}(rtol=1e-10)")
+        if not (_number(self.atol) and self.atol > 0):
+            raise UsageError(f"{who}: atol must be a finite positive number, got {self.atol!r}", f"e.g. {who}(atol=1e-12)")
+        if not (_number(self.t_max) and self.t_max > 0):
+            raise UsageError(f"{who}: t_max must be a finite positive number, got {self.t_max!r}", f"e.g. {who}(t_max=20.0)")
+        if not (isinstance(self.max_steps, int) and not isinstance(self.max_steps, bool) and self.max_steps > 0):
+            raise UsageError(f"{who}: max_steps must be a positive int, got {self.max_steps!r}", f"e.g. {who}(max_steps=4096)")
+
+    @abc.abstractmethod
+    def flow_to_guard(self, system: HybridSystem, x0, p, dense: int = 0):
+        """``(t_strike, x_minus, status, samples)``: the contract of :func:`flow_to_guard`."""
+
+    def flow_to_guard_batch(self, system: HybridSystem, xs, p, lanes: int = 1024):
+        """``(t, x_minus, status)`` for every row of xs (N, n): ``vmap`` of ``flow_to_guard``
+        (``lanes`` is for steppers that batch otherwise)."""
+        return jax.vmap(lambda x: self.flow_to_guard(system, x, p)[:3])(xs)
+
+    @property
+    def solver_name(self) -> str:
+        """The name written into results (a basin store's fingerprint): the stepper's class."""
+        return type(self).__name__
+
+    def settings(self) -> dict:
+        """The settings as plain JSON values: solver name, tolerances, time limit, step budget."""
+        return {"solver": self.solver_name, "rtol": float(self.rtol), "atol": float(self.atol),
+                "t_max": float(self.t_max), "max_steps": int(self.max_steps)}
+
+
+def check_integrator(integ, who: str) -> AbstractIntegrator:
+    """``integ``, or the default ``Integrator()`` for None; anything else is a UsageError."""
+    if integ is None:
+        return Integrator()
+    if not isinstance(integ, AbstractIntegrator):
+        raise UsageError(f"{who}: integrator must be an Integrator or LeanDOP853, got {type(integ).__name__}",
+                         "e.g. integrator=gc.Integrator(rtol=1e-10)")
+    return integ
+
+
+class Integrator(AbstractIntegrator):
+    """How strides are integrated: a diffrax solver, tolerances, time limit and step budget.
 
     Defaults give about 1e-11 error in the strike state for the simplest walker.
     """
@@ -67,16 +136,17 @@ class Integrator(eqx.Module):
     t_max: float = eqx.field(static=True, default=20.0)
     max_steps: int = eqx.field(static=True, default=4096)
 
-    def __check_init__(self):
-        num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)  # noqa: E731
-        if not (num(self.rtol) and 0 < self.rtol < 1):
-            raise UsageError(f"Integrator: rtol must be a number in (0, 1), got {self.rtol!r}", "e.g. Integrator(rtol=1e-10)")
-        if not (num(self.atol) and self.atol > 0):
-            raise UsageError(f"Integrator: atol must be a finite positive number, got {self.atol!r}", "e.g. Integrator(atol=1e-12)")
-        if not (num(self.t_max) and self.t_max > 0):
-            raise UsageError(f"Integrator: t_max must be a finite positive number, got {self.t_max!r}", "e.g. Integrator(t_max=20.0)")
-        if not (isinstance(self.max_steps, int) and not isinstance(self.max_steps, bool) and self.max_steps > 0):
-            raise UsageError(f"Integrator: max_steps must be a positive int, got {self.max_steps!r}", "e.g. Integrator(max_steps=4096)")
+    @property
+    def solver_name(self) -> str:
+        return type(self.solver).__name__
+
+    def flow_to_guard(self, system: HybridSystem, x0, p, dense: int = 0):
+        """The diffrax stepper with grazing-aware events (``_stride_loop``); see :func:`flow_to_guard`."""
+        check_dense(dense, "Integrator")
+        x0 = jnp.asarray(x0, dtype=jnp.result_type(float))
+        t, x, status, phase, starts = _stride_loop(system, self, x0, p)
+        samples = _samples(system, self, x0, p, t, x, phase, starts, dense) if dense else None
+        return t, x, status, samples
 
 
 def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
@@ -247,20 +317,13 @@ def _samples(system, integ, x0, p, t, x_end, phase, starts, n):
     return jnp.stack(all_ts), jnp.stack(all_xs), jnp.arange(n_ph) <= phase
 
 
-def flow_to_guard(system: HybridSystem, x0, p, integ: Integrator, dense: int = 0):
-    """Flow from x0 at t = 0 to the armed guard.
+def flow_to_guard(system: HybridSystem, x0, p, integ: AbstractIntegrator, dense: int = 0):
+    """Flow from x0 at t = 0 to the armed guard, with the integrator ``integ``.
 
     Returns ``(t_strike, x_minus, status, samples)``. With ``dense = n > 0``,
     ``samples = (ts, xs, valid)`` holds n equally spaced points of each phase, with
     shapes (phases, n), (phases, n, dim) and (phases,); ``valid`` is False for the
     phases after a failed one, which start from its end state and mean nothing.
-
-    An integrator object that defines its own ``flow_to_guard(system, x0, p, dense)``
-    method (another stepper with the same contract) is used instead of diffrax.
+    ``integ.flow_to_guard(system, x0, p, dense)``, for any ``AbstractIntegrator``.
     """
-    if hasattr(integ, "flow_to_guard"):
-        return integ.flow_to_guard(system, x0, p, dense)
-    x0 = jnp.asarray(x0, dtype=jnp.result_type(float))
-    t, x, status, phase, starts = _stride_loop(system, integ, x0, p)
-    samples = _samples(system, integ, x0, p, t, x, phase, starts, dense) if dense else None
-    return t, x, status, samples
+    return check_integrator(integ, "flow_to_guard").flow_to_guard(system, x0, p, dense)

@@ -48,7 +48,8 @@ import jax.numpy as jnp
 from jax import lax
 
 from .crossing import _root, event_time, first_crossing, screen  # noqa: F401  (_root: tests use it from here)
-from .integrate import StrideStatus
+from ..errors import UsageError
+from .integrate import AbstractIntegrator, StrideStatus, check_dense
 from .system import UP, HybridSystem
 
 __all__ = ["LeanDOP853"]
@@ -457,7 +458,7 @@ def _samples(c, n_ph, m):
     return ts, xs, jnp.arange(n_ph) <= phase
 
 
-class LeanDOP853(eqx.Module):
+class LeanDOP853(AbstractIntegrator):
     """DOP853 with a PI controller and dense-output events, one ``lax.while_loop`` per stride.
 
     A drop-in integrator: ``gc.stride(system, x, p, LeanDOP853())``, ``find_gait(...,
@@ -465,6 +466,7 @@ class LeanDOP853(eqx.Module):
     solver that the event-free helpers (``flow_map``, ``saltation_jacobian``) use.
     ``unroll``: write the 12 stages out (fast for small vector fields) or loop over them
     (one trace of a large vector field: shorter compiles); None chooses by the size of f.
+    Tolerances, time limit and step budget are checked by ``AbstractIntegrator``.
     """
 
     rtol: float = eqx.field(static=True, default=1e-10)
@@ -474,16 +476,9 @@ class LeanDOP853(eqx.Module):
     unroll: bool | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
-        if self.unroll not in (None, True, False):
-            raise ValueError(f"LeanDOP853: unroll must be None (automatic), True or False, got {self.unroll!r}")
-        if not (isinstance(self.rtol, (int, float)) and 0 < self.rtol < 1):
-            raise ValueError(f"LeanDOP853: rtol must be in (0, 1), got {self.rtol!r}")
-        if not (isinstance(self.atol, (int, float)) and 0 < self.atol < float("inf")):
-            raise ValueError(f"LeanDOP853: atol must be positive, got {self.atol!r}")
-        if not (isinstance(self.t_max, (int, float)) and 0 < self.t_max < float("inf")):
-            raise ValueError(f"LeanDOP853: t_max must be positive, got {self.t_max!r}")
-        if not (isinstance(self.max_steps, int) and not isinstance(self.max_steps, bool) and self.max_steps > 0):
-            raise ValueError(f"LeanDOP853: max_steps must be a positive int, got {self.max_steps!r}")
+        if self.unroll not in (None, True, False) or not isinstance(self.unroll, (bool, type(None))):
+            raise UsageError(f"LeanDOP853: unroll must be None (automatic), True or False, got {self.unroll!r}",
+                             "e.g. LeanDOP853(unroll=None)")
 
     @property
     def solver(self):
@@ -493,19 +488,20 @@ class LeanDOP853(eqx.Module):
 
     def flow_to_guard(self, system: HybridSystem, x0, p, dense: int = 0):
         """Same contract as ``gaitcycle.hybrid.integrate.flow_to_guard``."""
-        if not (isinstance(dense, int) and dense >= 0):
-            raise ValueError(f"LeanDOP853: dense must be an int >= 0, got {dense!r}")
+        check_dense(dense, "LeanDOP853")
         return _flow_to_guard(system, self, jnp.asarray(x0, dtype=jnp.result_type(float)), p, dense)
 
     def flow_to_guard_batch(self, system: HybridSystem, xs, p, lanes: int = 1024):
         """(t, x_minus, status) for every row of xs (N, n); values only (no dense output).
 
         Runs ``lanes`` strides at a time and starts the next queued state in a lane as soon
-        as its stride ends (``hybrid.lean._flow_to_guard_batch``).
+        as its stride ends (``hybrid.lean._flow_to_guard_batch``), in place of the default
+        ``vmap`` of ``AbstractIntegrator``.
         """
-        if not (isinstance(lanes, int) and lanes > 0):
-            raise ValueError(f"LeanDOP853: lanes must be a positive int, got {lanes!r}")
+        if not (isinstance(lanes, int) and not isinstance(lanes, bool) and lanes > 0):
+            raise UsageError(f"LeanDOP853: lanes must be a positive int, got {lanes!r}", "e.g. lanes=1024")
         xs = jnp.asarray(xs, dtype=jnp.result_type(float))
         if xs.ndim != 2 or xs.shape[0] == 0:
-            raise ValueError(f"LeanDOP853: flow_to_guard_batch takes states of shape (N, n), N > 0, got {xs.shape}")
+            raise UsageError(f"LeanDOP853: flow_to_guard_batch takes states of shape (N, n), N > 0, got {xs.shape}",
+                             "stack the states into an (N, n) array")
         return _flow_to_guard_batch(system, self, xs, p, lanes)

@@ -20,11 +20,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import UsageError
-from ..hybrid.integrate import Integrator, StrideStatus, flow_to_guard
+from ..hybrid.integrate import AbstractIntegrator, Integrator, StrideStatus, check_integrator  # noqa: F401  (Integrator: re-exported)
 from ..hybrid.system import HybridSystem
 from .section import Section
 
-__all__ = ["Stride", "stride", "stride_batch", "return_map", "stride_jacobian", "saltation_jacobian", "flow_map"]
+__all__ = ["Iterates", "Stride", "flow_map", "iterate", "return_map", "saltation_jacobian", "stride", "stride_batch", "stride_jacobian"]
 
 
 class Stride(eqx.Module):
@@ -71,17 +71,17 @@ def _missing_key(e: KeyError, who: str) -> UsageError:
     return UsageError(f"{who}: params has no entry {e.args[0]!r}", "build the params with model.make_params({...}), which fills in the defaults")
 
 
-def stride(system: HybridSystem, x, p, integrator: Integrator | None = None) -> Stride:
+def stride(system: HybridSystem, x, p, integrator: AbstractIntegrator | None = None) -> Stride:
     """One stride P(x; p). Works under jit, vmap and jacfwd; never raises on a fall.
 
     Raises ``UsageError`` for a state of the wrong shape or dtype, or params that are not a
     mapping or lack a key the model reads; a NaN state gives status ``SOLVER_FAILED``.
     """
-    integ = integrator or Integrator()
+    integ = check_integrator(integrator, "stride")
     x = _states(system, x, 1, "stride")
     p = _params(p, "stride")
     try:
-        t, x_minus, status, _ = flow_to_guard(system, x, p, integ)
+        t, x_minus, status, _ = integ.flow_to_guard(system, x, p)
         x_plus = system.reset(x_minus, p)
     except KeyError as e:
         raise _missing_key(e, "stride") from None
@@ -92,10 +92,10 @@ def stride(system: HybridSystem, x, p, integrator: Integrator | None = None) -> 
 def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024, devices: int | None = 1) -> Stride:
     """P over a batch xs (N, n): a Stride of (N, ...) arrays, values only.
 
-    With an integrator that has ``flow_to_guard_batch`` (``LeanDOP853``), ``lanes`` strides
-    run at a time and a lane takes the next queued state as soon as its stride ends, so
-    that a few long strides (falls, slow gaits) do not hold the whole batch; otherwise
-    this is ``vmap(stride)``. ``devices``: split the batch over that many JAX CPU devices
+    The integrator's ``flow_to_guard_batch`` runs the batch: with ``LeanDOP853``, ``lanes``
+    strides run at a time and a lane takes the next queued state as soon as its stride
+    ends, so that a few long strides (falls, slow gaits) do not hold the whole batch; the
+    default (``Integrator``) is ``vmap(stride)``. ``devices``: split the batch over that many JAX CPU devices
     (None: all of them; gaitcycle makes one per core, ``_config``), each on its own thread;
     inside a caller's ``jit`` the batch runs as one program on the caller's device.
 
@@ -104,7 +104,7 @@ def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024
     It can differ in the last bits from ``stride`` on that state alone, which XLA compiles
     as another program (see ``_batch``).
     """
-    integ = integrator or Integrator()
+    integ = check_integrator(integrator, "stride_batch")
     xs = _states(system, xs, 2, "stride_batch")
     p = _params(p, "stride_batch")
     if xs.shape[0] == 0:
@@ -154,9 +154,7 @@ def _batch(system, integ, lanes, xs, p):
     return _stride_batch(system, xs, p, integ, lanes)
 
 
-def _stride_batch(system, xs, p, integ, lanes):
-    if not hasattr(integ, "flow_to_guard_batch"):
-        return jax.vmap(lambda x: stride(system, x, p, integ))(xs)
+def _stride_batch(system, xs, p, integ: AbstractIntegrator, lanes):
     t, x_minus, status = integ.flow_to_guard_batch(system, xs, p, lanes)
     x_plus = jax.vmap(lambda x: system.reset(x, p))(x_minus)
     x_plus = jnp.where((status == StrideStatus.STRIKE)[:, None], x_plus, jnp.nan)
@@ -170,29 +168,71 @@ def return_map(system: HybridSystem, section: Section, z, p, k: int = 1, integra
     among the k strides (STRIKE if none).
     """
     x = section.lift(jnp.asarray(z, dtype=float), p)
-    x_end, times, status = _iterate(system, x, p, k, integrator)
-    return section.chart(x_end, p), x_end, times, status
+    it = iterate(system, x, p, k=k, integrator=integrator)
+    return section.chart(it.x, p), it.x, it.times, it.status
+
+
+class Iterates(eqx.Module):
+    """k strides from x₀: ``x`` = x_k, ``status`` the first failure (STRIKE if none),
+    ``fell_at`` its 0-based stride index (−1, the array sentinel, if none), ``states``
+    (kmax, n) the post-impact states x₀ … x_{k−1} and ``times`` (kmax,) the step times,
+    NaN beyond k. After a failure the state is NaN (a failed stride has no x⁺) and
+    ``status`` and ``fell_at`` keep the first failure."""
+
+    x: jax.Array
+    status: jax.Array
+    fell_at: jax.Array
+    states: jax.Array
+    times: jax.Array
+
+
+def iterate(system: HybridSystem, x, p, *, k, integrator=None, kmax: int | None = None) -> Iterates:
+    """The k-stride loop x_{i+1} = P(x_i; p), i = 0 … k−1: the one implementation of it.
+
+    ``k``: a Python int, or a traced integer (then ``kmax``, the size of the per-stride
+    buffers, is required: one compilation serves every k ≤ kmax, as in continuation).
+    Strides after the first failure still run, from its NaN state, and change nothing.
+    Works under jit, vmap and jacfwd.
+    """
+    integ = check_integrator(integrator, "iterate")
+    if kmax is None:
+        if not (isinstance(k, int) and not isinstance(k, bool)):
+            raise UsageError(f"iterate: a traced k needs kmax, the size of the per-stride buffers, got k={k!r}", "pass kmax=")
+        kmax = k
+    if not (isinstance(kmax, int) and not isinstance(kmax, bool) and kmax >= 1):
+        raise UsageError(f"iterate: kmax must be an int >= 1, got {kmax!r}", "e.g. kmax=8")
+    x = jnp.asarray(x)
+    n = x.shape[0]
+    states0 = jnp.full((kmax, n), jnp.nan, x.dtype).at[0].set(x)
+    times0 = jnp.full((kmax,), jnp.nan, x.dtype)
+
+    def body(i, c):
+        x, status, fell_at, states, times = c
+        s = stride(system, x, p, integ)
+        ok = status == StrideStatus.STRIKE
+        fell_at = jnp.where(ok & (s.status != StrideStatus.STRIKE), i, fell_at).astype(jnp.int32)
+        status = jnp.where(ok, s.status, status)
+        x_next = jnp.where(ok, s.x_plus, x)
+        times = times.at[i].set(s.time)
+        j = jnp.minimum(i + 1, kmax - 1)
+        states = states.at[j].set(jnp.where(i + 1 < k, x_next, states[j]))
+        return x_next, status, fell_at, states, times
+
+    init = (x, jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32), jnp.asarray(-1, jnp.int32), states0, times0)
+    return Iterates(*jax.lax.fori_loop(0, k, body, init))
 
 
 def _iterate(system, x, p, k, integrator):
-    def one(carry, _):
-        x, status = carry
-        s = stride(system, x, p, integrator)
-        ok = status == StrideStatus.STRIKE
-        status = jnp.where(ok, s.status, status)
-        x_next = jnp.where(ok, s.x_plus, x)
-        return (x_next, status), s.time
-
-    init = (x, jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32))
-    (x_end, status), times = jax.lax.scan(one, init, None, length=k)
-    return x_end, times, status
+    """Deprecated alias of ``iterate``, with its former return value (x_k, times, status)."""
+    it = iterate(system, x, p, k=k, integrator=integrator)
+    return it.x, it.times, it.status
 
 
 def stride_jacobian(system: HybridSystem, x, p, integrator=None, k: int = 1):
     """(Pᵏ(x), DPᵏ(x)) with DP from jacfwd through the integrator and the event time."""
 
     def f(x):
-        x_end, _, _ = _iterate(system, x, p, k, integrator)
+        x_end = iterate(system, x, p, k=k, integrator=integrator).x
         return x_end, x_end
 
     jac, value = jax.jacfwd(f, has_aux=True)(jnp.asarray(x, dtype=float))
@@ -203,7 +243,7 @@ def flow_map(system: HybridSystem, x, p, t, integrator=None):
     """φ_t(x; p) for a fixed time t, with no events (for state-transition matrices)."""
     import diffrax
 
-    integ = integrator or Integrator()
+    integ = check_integrator(integrator, "flow_map")
     term = diffrax.ODETerm(lambda s, y, args: system.flow(y, args))
     sol = diffrax.diffeqsolve(
         term,
@@ -228,7 +268,7 @@ def saltation_jacobian(system: HybridSystem, x, p, integrator=None):
     """
     import diffrax
 
-    integ = integrator or Integrator()
+    integ = check_integrator(integrator, "saltation_jacobian")
     x = jnp.asarray(x, dtype=float)
     n = x.shape[0]
     s = stride(system, x, p, integ)
