@@ -152,7 +152,7 @@ def basin_cmd(
     Labels: >= 0 the gait's index in the legend; -1 fell; -2 undecided after --steps strides.
     """
     from ..families.basin import BasinGrid, compute_basin
-    from ..io.basin_store import BasinStoreMismatch
+    from ..io.basin_store import BasinStoreMismatch, ZarrBasinStorage
 
     m = _model(model)
     params = parse_sets(m, set_)
@@ -209,7 +209,7 @@ def basin_cmd(
         quiet_workers = dask.config.set({"distributed.worker.preload": ["gaitcycle.cli._dask_worker"]})
     try:
         with quiet_workers, _CtrlC() as ctrl_c, _Bar(f"basin {m.name}") as bar:
-            b = compute_basin(m, grid, params=params, steps=steps, tol=tol, chunk=chunk, store=store, workers=workers,
+            b = compute_basin(m, grid, params=params, steps=steps, tol=tol, chunk=chunk, store=ZarrBasinStorage(store), workers=workers,
                               scheduler=scheduler, discover_new=discover, progress=progress)
     except BasinStoreMismatch as e:
         raise CliError(str(e), f"rerun with the store's settings, pass another --store, or delete {store}") from None

@@ -21,23 +21,25 @@ serves every period of a cascade; ``kmax`` fixes the size of the per-stride buff
 
 from __future__ import annotations
 
-import enum
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from ..hybrid.integrate import StrideStatus
+from ..hybrid.status import Status
 from ..maps.stride import iterate
 
 __all__ = ["CorrectorStatus", "Lens", "Point", "correct"]
 
 
-class CorrectorStatus(enum.IntEnum):
-    CONVERGED = 0
-    STRIDE_FAILED = 1  #: a stride from a corrector iterate did not end in a strike
-    NOT_CONVERGED = 2  #: the iteration limit was reached
-    SINGULAR = 3  #: the bordered matrix is singular or the step is not finite
+class CorrectorStatus(Status):
+    """Outcome of the bordered corrector; each member carries its message."""
+
+    CONVERGED = 0, "converged"
+    #: a stride from a corrector iterate did not end in a strike
+    STRIDE_FAILED = 1, "a stride from a corrector iterate did not end in a strike"
+    NOT_CONVERGED = 2, "the corrector did not converge"  #: the iteration limit was reached
+    SINGULAR = 3, "the bordered matrix is singular"  #: the bordered matrix is singular or the step is not finite
 
 
 class Lens(eqx.Module):

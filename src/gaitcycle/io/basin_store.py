@@ -3,7 +3,8 @@
 Layout (Zarr v3, a local directory), readable with ``xarray.open_zarr(path)``:
 
 * one coordinate array per grid axis (``theta``, ``theta_dot``, ...);
-* ``label`` (int16, fill ``MISSING = -3``), ``steps``, ``fall_step``, ``fall_status``,
+* ``label`` (int16, fill ``MISSING = -3``), ``steps``, ``fall_step`` (the 1-based number of
+  the failed stride, -1 if none: the sink's 0-based ``fell_at`` plus one), ``fall_status``,
   ``cycle`` on the grid, ``end_state`` on the grid × ``section``; their Zarr chunks
   are the computation's chunks, so each chunk writes its own files;
 * ``chunk_done`` (uint8, one element per chunk), set after the chunk's data: a chunk
@@ -35,7 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BasinStore", "BasinStoreMismatch", "chunk_log", "load_basin", "open_basin"]
+from ..families.basin.driver import BasinSink, BasinStorage
+from ..families.basin.result import fall_step_of, fell_at_of
+
+__all__ = ["BasinStore", "BasinStoreMismatch", "ZarrBasinStorage", "chunk_log", "load_basin", "open_basin"]
 
 LOG_NAME = "chunks.log"
 
@@ -72,7 +76,25 @@ def _diff(old, new, prefix="") -> list[str]:
     return []
 
 
-class BasinStore:
+class ZarrBasinStorage(BasinStorage):
+    """Basins as Zarr stores at ``path``: the ``BasinStorage`` that ``compute_basin`` writes through."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+
+    def open_existing(self, fingerprint: dict) -> "BasinStore | None":
+        return BasinStore.open_existing(self.path, fingerprint)
+
+    def create(self, fingerprint: dict, grid, section_names, block, meta: dict) -> "BasinStore":
+        return BasinStore.create(self.path, fingerprint, grid, section_names, block, meta)
+
+
+# the record's 0-based ``fell_at`` is stored as the 1-based ``fall_step`` (the format's field)
+_TO_STORE = {"fall_step": ("fell_at", fall_step_of)}
+_FROM_STORE = {"fall_step": ("fell_at", fell_at_of)}
+
+
+class BasinStore(BasinSink):
     """A basin's Zarr store, opened for writing chunks (see the module docstring)."""
 
     def __init__(self, path, group):
@@ -162,12 +184,17 @@ class BasinStore:
         idx = tuple(res["idx"])
         sl = tuple(slice(i * b, i * b + e) for i, b, e in zip(idx, self.block, res["label"].shape))
         for name, arr in self.arrays.items():
-            arr[sl] = res[name]  # returns once the chunk's file is renamed into place
+            key, conv = _TO_STORE.get(name, (name, None))
+            arr[sl] = res[key] if conv is None else conv(res[key])  # returns once the chunk's file is renamed into place
         self._done[tuple(slice(i, i + 1) for i in idx)] = 1
         _append_log(self.path, idx)
 
     def read(self) -> dict:
-        return {name: np.asarray(arr[...]) for name, arr in self.arrays.items()}
+        out = {}
+        for name, arr in self.arrays.items():
+            key, conv = _FROM_STORE.get(name, (name, None))
+            out[key] = np.asarray(arr[...]) if conv is None else conv(np.asarray(arr[...]))
+        return out
 
     def relabel(self, labels, steps) -> None:
         for name, new in (("label", labels), ("steps", steps)):
@@ -178,7 +205,6 @@ class BasinStore:
         current = dict(self.group.attrs)
         if any(current.get(k) != v for k, v in kw.items()):
             self.group.attrs.update(kw)
-
 
     def finalize(self) -> None:
         """Consolidate the metadata, so that a plain ``xarray.open_zarr(path)`` opens it quietly."""

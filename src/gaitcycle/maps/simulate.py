@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import ComputationError, UsageError
-from ..hybrid.integrate import Integrator, StrideStatus, flow_to_guard
+from ..hybrid.integrate import AbstractIntegrator, StrideStatus, check_integrator
 from ..hybrid.system import HybridSystem
 
 __all__ = ["Walk", "simulate"]
@@ -23,7 +23,8 @@ class Walk:
     each strike (row 0 is the start). ``t``, ``x``: dense samples of the whole walk
     (time increasing; the state jumps at strikes). ``fell_at``: index of the stride in
     which the walk ended without a strike (None if all ``steps`` strides completed),
-    with ``reason``.
+    with ``reason`` (text for people) and ``fall_status`` (the ``StrideStatus`` of that
+    stride, None if none: for code, which never reads ``reason``).
     """
 
     strike_times: np.ndarray
@@ -34,6 +35,7 @@ class Walk:
     stride_index: np.ndarray
     fell_at: int | None
     reason: str
+    fall_status: StrideStatus | None = None
 
     @property
     def fell(self) -> bool:
@@ -46,7 +48,7 @@ class Walk:
 
 @eqx.filter_jit
 def _dense_stride(system, x0, p, integ, n):
-    t, x_minus, status, samples = flow_to_guard(system, x0, p, integ, dense=n)
+    t, x_minus, status, samples = integ.flow_to_guard(system, x0, p, n)
     return t, x_minus, system.reset(x_minus, p), status, samples
 
 
@@ -56,7 +58,7 @@ def simulate(
     p,
     steps: int,
     *,
-    integrator: Integrator | None = None,
+    integrator: AbstractIntegrator | None = None,
     samples_per_phase: int = 60,
     fall_text: str = "",
 ) -> Walk:
@@ -75,16 +77,16 @@ def simulate(
     p = _params(p, "simulate")
     if not bool(jnp.all(jnp.isfinite(x))):
         raise UsageError(f"simulate: the start state must be finite, got {np.asarray(x).tolist()}", "pass a finite post-impact state")
-    integ = integrator or Integrator()
+    integ = check_integrator(integrator, "simulate")
     t0 = 0.0
     strikes, posts, pres, ts, xs, idx = [], [np.asarray(x)], [], [], [], []
-    fell_at, reason = None, f"completed {steps} strides"
+    fell_at, reason, fall_status = None, f"completed {steps} strides", None
     for i in range(int(steps)):
         try:
             t, x_minus, x_plus, status, (st, sx, valid) = _dense_stride(system, x, p, integ, samples_per_phase)
         except KeyError as e:
             raise _missing_key(e, "simulate") from None
-        status = StrideStatus(int(status))
+        status = StrideStatus.of(status)
         valid = np.asarray(valid)
         if status == StrideStatus.STRIKE and not np.all(np.isfinite(np.asarray(sx)[valid])):
             raise ComputationError(
@@ -97,7 +99,7 @@ def simulate(
                 xs.append(np.asarray(sx[j]))
                 idx.append(np.full(samples_per_phase, i))
         if status != StrideStatus.STRIKE:
-            fell_at = i
+            fell_at, fall_status = i, status
             reason = f"stride {i}: {status.describe()}"
             if status == StrideStatus.FELL and fall_text:
                 reason += f" ({fall_text})"
@@ -117,4 +119,5 @@ def simulate(
         stride_index=np.concatenate(idx) if idx else np.zeros(0, int),
         fell_at=fell_at,
         reason=reason,
+        fall_status=fall_status,
     )

@@ -103,9 +103,14 @@ def continue_to_zero(
             raise GaitNotFound(f"at slope {g.params['slope']:g}: {g.reason}", "use a finer slope sequence", g)
         return g
 
-    g = find_gait(simplest, gait=gait, params={"slope": float(slopes[0])}, integrator=integ, newton=opts, throw=False)
-    if not g.converged and g.reason.startswith("Newton converged to a gait that is not"):
-        raise GaitNotFound(g.reason, "start from a smaller slope", g)
+    first = {"slope": float(slopes[0])}
+    g = find_gait(simplest, gait=gait, params=first, integrator=integ, newton=opts, throw=False)
+    if not g.converged:
+        # Decided on results, not on the reason's text: Newton from the catalogue's guess, without
+        # the catalogue's test of which gait it is, converges: find_gait refused that gait as another one
+        guess = simplest.guess(gait, simplest.make_params(first))
+        if find_gait(simplest, guess, params=first, integrator=integ, newton=opts, throw=False).converged:
+            raise GaitNotFound(g.reason, "start from a smaller slope", g)
     gaits = [accept(g)]
     for prev, s in zip(slopes[:-1], slopes[1:]):
         p = simplest.make_params({"slope": float(s)})
