@@ -52,15 +52,10 @@ and gives the same store; a store made with other arguments is refused.
     [('fell', 37), ('long (period 1)', 27)]
 """
 
-from __future__ import annotations
-
-import itertools
-import json
-
-from .discovery import MAX_NEWTON, catalogue_gaits, discover
-from .driver import BasinSink, BasinStorage, MemorySink, compute_basin, default_integrator
-from .kernel import HISTORY, MAX_TARGETS, run_chunk
-from .result import FELL, LABEL_CODES, MISSING, NO_FALL, UNDECIDED, Basin, BasinGait, BasinGrid, fall_step_of, fell_at_of
+from .discovery import MAX_NEWTON, catalogue_gaits, discover  # noqa: F401  (the former module's names)
+from .driver import BasinSink, BasinStorage, MemorySink, compute_basin, default_integrator  # noqa: F401
+from .kernel import HISTORY, MAX_TARGETS, run_chunk  # noqa: F401
+from .result import FELL, LABEL_CODES, MISSING, NO_FALL, UNDECIDED, Basin, BasinGait, BasinGrid, fall_step_of, fell_at_of  # noqa: F401
 
 __all__ = [
     "FELL",
