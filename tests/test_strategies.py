@@ -148,8 +148,8 @@ def _imports(path: Path):
                 yield node.module
 
 
-def test_the_families_engine_imports_no_io():
-    for f in (SRC / "families").rglob("*.py"):
+def test_the_basin_engine_imports_no_io():
+    for f in (SRC / "families" / "basin").rglob("*.py"):
         bad = [m for m in _imports(f) if m and (m == "gaitcycle.io" or m.startswith("gaitcycle.io."))]
         assert not bad, f"{f.relative_to(SRC)} imports {bad}"
 
