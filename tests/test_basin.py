@@ -10,7 +10,7 @@ import gaitcycle as gc
 from gaitcycle.cli.main import app
 from gaitcycle.families.basin import FELL, UNDECIDED, BasinGrid, compute_basin
 from gaitcycle.hybrid import StrideStatus
-from gaitcycle.io.basin_store import BasinStoreMismatch, load_basin
+from gaitcycle.io.basin_store import BasinStoreMismatch, ZarrBasinStorage, load_basin
 
 SLOPE = 0.009
 Z_LONG = (0.2003108998, -0.1998324723)  # the long gait at slope 0.009 (test_simplest)
@@ -75,7 +75,7 @@ def test_lean_integrator_basin_matches_diffrax():
 def test_store_opens_as_xarray_and_refuses_other_parameters(tmp_path):
     store = tmp_path / "b.zarr"
     grid = BasinGrid(("theta", "theta_dot"), (0.18, -0.22), (0.22, -0.18), (4, 4))
-    b = _simplest(grid, store=store)
+    b = _simplest(grid, store=ZarrBasinStorage(store))
     import xarray as xr
 
     ds = xr.open_zarr(store)
@@ -91,7 +91,11 @@ def test_store_opens_as_xarray_and_refuses_other_parameters(tmp_path):
     np.testing.assert_array_equal(back.labels, b.labels)
     assert back.counts() == b.counts()
     with pytest.raises(BasinStoreMismatch, match="slope = 0.009 in the store, 0.01 now"):
-        compute_basin(gc.models.simplest, grid, params={"slope": 0.01}, steps=40, workers=0, chunk=16, store=store)
+        compute_basin(gc.models.simplest, grid, params={"slope": 0.01}, steps=40, workers=0, chunk=16,
+                      store=ZarrBasinStorage(store))
+    with pytest.warns(DeprecationWarning, match="ZarrBasinStorage"):  # the path form: deprecated, still works
+        with pytest.raises(BasinStoreMismatch):
+            compute_basin(gc.models.simplest, grid, params={"slope": 0.01}, steps=40, workers=0, chunk=16, store=store)
     r = CliRunner().invoke(app, ["basin", "simplest", "--set", "slope=0.009", "--axes", "theta,theta_dot",
                                  "--range", "0.18,0.22,-0.22,-0.18", "--shape", "4,4", "--steps", "50",
                                  "--chunk", "16", "--workers", "0", "--store", str(store)])

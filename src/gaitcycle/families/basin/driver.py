@@ -100,6 +100,10 @@ def _storage(store) -> BasinStorage | None:
     if store is None or isinstance(store, BasinStorage):
         return store
     if isinstance(store, (str, os.PathLike)):
+        import warnings
+
+        warnings.warn("compute_basin(store=PATH) is deprecated (one release): pass "
+                      "store=gaitcycle.io.basin_store.ZarrBasinStorage(PATH)", DeprecationWarning, stacklevel=3)
         return importlib.import_module("gaitcycle.io.basin_store").ZarrBasinStorage(store)
     raise UsageError(f"compute_basin: store must be a path or a BasinStorage, got {type(store).__name__}",
                      "e.g. store='basin.zarr'")
