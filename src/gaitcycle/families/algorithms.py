@@ -31,6 +31,8 @@ class ContinuationAlgorithm(abc.ABC):
     ``correct`` it, ``check`` the corrected point. ``theta`` weighs the section state against λ."""
 
     theta: float = 0.5
+    #: whether a branch can leave a point along an eigenvector with λ held (branch switching)
+    leaves_along_eigenvectors: bool = True
 
     def weights(self, m: int) -> np.ndarray:
         """W = (θ/m, …, θ/m, 1 − θ): the weights of ⟨a, b⟩_θ = Σ Wᵢ aᵢ bᵢ."""
@@ -83,6 +85,8 @@ class Natural(ContinuationAlgorithm):
 
     The baseline: it stops at a fold, where G_z is singular.
     """
+
+    leaves_along_eigenvectors = False  # λ is its predictor's only step: it cannot leave at λ = λ*
 
     def predict(self, points, direction, ds, w):
         a = points[-1]

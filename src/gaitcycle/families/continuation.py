@@ -102,7 +102,16 @@ def _crossed(a: _Rec, b: _Rec) -> list[str]:
     return kinds + [kind for kind in ("period-doubling", "neimark-sacker") if sgn(kind)]
 
 
-class _Runner:
+@dataclass(frozen=True)
+class Failure:
+    """Why a corrector point was refused: ``text`` for the user; ``stride`` when a stride failed
+    (a fall, no strike, a step time over ``max_step_time``): the branch ends there in a fall."""
+
+    text: str
+    stride: bool = False
+
+
+class Runner:
     """Host-side driver around the compiled corrector; holds the problem's fixed data."""
 
     def __init__(self, problem: GaitProblem, algorithm, options: ContinuationOptions, p, k):
@@ -143,19 +152,21 @@ class _Runner:
         t = np.asarray(pt.tangent)
         return _Rec(np.asarray(pt.u), t, J, mu, np.asarray(pt.states), np.asarray(pt.times), int(pt.iterations), _tests(J, t, mu, self.m))
 
-    def ok(self, pt) -> tuple[bool, str]:
-        """(accepted, failure text); a long step is a failure (loss of gait)."""
-        if int(pt.status) != CorrectorStatus.CONVERGED:
-            if int(pt.status) == CorrectorStatus.STRIDE_FAILED:
-                why = StrideStatus(int(pt.stride_status)).describe()
+    def ok(self, pt) -> tuple[bool, "Failure"]:
+        """(accepted, why not); a failed stride or a too long step is a loss of the gait."""
+        status = CorrectorStatus.of(pt.status)
+        if status != CorrectorStatus.CONVERGED:
+            if status == CorrectorStatus.STRIDE_FAILED:
+                why = StrideStatus.of(pt.stride_status).describe()
                 if int(pt.stride_status) == StrideStatus.FELL and self.model.fall_text:
                     why += f" ({self.model.fall_text})"
-                return False, "stride:" + why
-            return False, {2: "the corrector did not converge", 3: "the bordered matrix is singular"}[int(pt.status)]
+                return False, Failure(why, stride=True)
+            return False, Failure(status.describe())
         limit = self.opts.max_step_time
-        if limit is not None and np.nanmax(np.asarray(pt.times)[: self.k]) > limit:
-            return False, f"stride:the step time exceeded max_step_time = {limit:g}"
-        return True, ""
+        times = np.asarray(pt.times)[: self.k]
+        if limit is not None and np.any(np.isfinite(times)) and times[np.isfinite(times)].max() > limit:
+            return False, Failure(f"the step time exceeded max_step_time = {limit:g}", stride=True)
+        return True, Failure("")
 
     # ------------------------------------------------------------------ location
     def locate(self, a: _Rec, b: _Rec, kind: str, index: int) -> SpecialPoint | None:
@@ -246,8 +257,8 @@ class _Runner:
             good, why = self.ok(pt)
             r = self.record(pt) if good else None
             if good and at_bound is None:
-                why = alg.check(a, r, self.w, opts)
-                good = not why
+                why = Failure(alg.check(a, r, self.w, opts))
+                good = not why.text
             if not good:
                 ds *= opts.shrink
                 if ds < opts.ds_min:
@@ -284,11 +295,11 @@ class _Runner:
         u_pred[-1] = bound
         return u_pred, self.e, bound
 
-    def _lost(self, a: _Rec, u_pred, why: str, index: int, special: list) -> str:
+    def _lost(self, a: _Rec, u_pred, why: "Failure", index: int, special: list) -> str:
         """The stop reason when the step fell below ds_min; a failed stride there is a fall (a special point)."""
-        if not why.startswith("stride:"):
-            return f"step size below ds_min = {self.opts.ds_min:g}: {why}"
-        note = why[len("stride:"):]
+        if not why.stride:
+            return f"step size below ds_min = {self.opts.ds_min:g}: {why.text}"
+        note = why.text
         special.append(SpecialPoint(
             kind="fall", param=a.lam, bracket=(min(a.lam, float(u_pred[-1])), max(a.lam, float(u_pred[-1]))),
             index=index, state=self._state(a), section_state=a.u[:-1].copy(), multipliers=a.mu, test=(0.0, 1.0),
@@ -365,13 +376,16 @@ def continuation(
         raise ValueError(
             f"the start value {problem.lens.name} = {lam0:g} lies outside the bounds [{options.p_min:g}, {options.p_max:g}]"
         )
-    runner = _Runner(problem, algorithm, options, p, k)
+    runner = Runner(problem, algorithm, options, p, k)
     u0 = np.concatenate([z0, [lam0]])
     pt = runner.corr(u0, runner.e, np.sign(options.ds) * runner.e)
     good, why = runner.ok(pt)
     if not good:
         raise GaitNotFound(
-            f"no period-{k} gait at {problem.lens.name} = {lam0:g}: {why.removeprefix('stride:')}",
+            f"no period-{k} gait at {problem.lens.name} = {lam0:g}: {why.text}",
             "start from a converged gait (find_gait) or closer to one",
         )
     return runner.run(runner.record(pt), progress, {"start": float(lam0)})
+
+
+_Runner = Runner  # the former private name (families.switching used it)

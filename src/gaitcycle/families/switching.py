@@ -19,8 +19,8 @@ import numpy as np
 
 from ..cycles.gait import GaitNotFound
 from .branch import Branch, SpecialPoint
-from .continuation import _Runner
-from .problem import ContinuationOptions, GaitProblem, Natural, PseudoArclength
+from .continuation import Runner
+from .problem import ContinuationOptions, GaitProblem, PseudoArclength
 
 __all__ = ["cascade", "switch_branch"]
 
@@ -43,13 +43,13 @@ def switch_branch(
     """
     algorithm = algorithm or PseudoArclength()
     options = options or ContinuationOptions()
-    if isinstance(algorithm, Natural):
+    if not algorithm.leaves_along_eigenvectors:
         raise ValueError("switch_branch needs PseudoArclength(): the new branch leaves the bifurcation at λ = λ*")
     if point.kind != "period-doubling" or point.eigenvector is None:
         raise ValueError(f"switch_branch needs a period-doubling point with its eigenvector, got kind {point.kind!r}")
     k2 = 2 * branch.k
     p = problem.model.make_params(branch.params)
-    runner = _Runner(problem, algorithm, options, p, k2)
+    runner = Runner(problem, algorithm, options, p, k2)
     m = runner.m
     v = np.asarray(point.eigenvector, dtype=float)
     t0 = np.concatenate([v, [0.0]])
@@ -61,8 +61,9 @@ def switch_branch(
         for sign in (1.0, -1.0):
             u_pred = u_star + sign * h * t0
             pt = runner.corr(u_pred, runner.w * t0, sign * t0)
-            good, why = runner.ok(pt)
+            good, failure = runner.ok(pt)
             if not good:
+                why = failure.text
                 continue
             u1 = np.asarray(pt.u)
             # a period-k gait satisfies Pᵏ(z) = z; a period-2k point near z* has Pᵏ(z) − z ≈ −2(z − z*)
