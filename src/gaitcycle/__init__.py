@@ -12,12 +12,13 @@ from . import _config  # noqa: F401  (float64, compilation cache)
 from . import models
 from .errors import ComputationError, GaitcycleError, RefusedResult, UsageError
 from .cycles import Gait, GaitNotFound, Newton, find_gait
-from .hybrid import DOWN, UP, Crossing, Guard, HybridSystem, Integrator, LeanDOP853, StrideStatus
+from .hybrid import DOWN, UP, AbstractIntegrator, Crossing, Guard, HybridSystem, Integrator, LeanDOP853, StrideStatus
 from .maps import (
     FullState,
     PostImpactSection,
     Section,
     Walk,
+    iterate,
     return_map,
     saltation_jacobian,
     simulate,
@@ -41,6 +42,7 @@ __all__ = [
     "GaitNotFound",
     "Guard",
     "HybridSystem",
+    "AbstractIntegrator",
     "Integrator",
     "LeanDOP853",
     "Model",
@@ -54,6 +56,7 @@ __all__ = [
     "Walk",
     "find_gait",
     "get_model",
+    "iterate",
     "list_models",
     "models",
     "register",

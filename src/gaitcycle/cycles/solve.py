@@ -21,7 +21,6 @@ Used by the gait finder (``cycles.newton``, R = Pᵏ_z(z) − z), the reduced VH
 
 from __future__ import annotations
 
-import enum
 from collections.abc import Callable
 from typing import Any
 
@@ -29,15 +28,23 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..hybrid.status import Status
+
 __all__ = ["NewtonSolution", "NewtonStatus", "damped_newton"]
 
 
-class NewtonStatus(enum.IntEnum):
-    CONVERGED = 0
-    FELL_AT_GUESS = 1  #: the evaluation at the guess fails (for the stride map: the k strides do not all strike)
-    LINE_SEARCH_FAILED = 2  #: no step along the Newton direction reduced the residual
-    SINGULAR = 3  #: J is singular (for the stride map, DPᵏ − I: a multiplier at +1, a fold or a family)
-    MAX_ITER = 4  #: still not converged after max_iter Newton steps (or max_evals evaluations)
+class NewtonStatus(Status):
+    """Outcome of ``damped_newton``; each member carries its message (``describe()``)."""
+
+    CONVERGED = 0, "converged"
+    #: the evaluation at the guess fails (for the stride map: the k strides do not all strike)
+    FELL_AT_GUESS = 1, "the residual cannot be evaluated at the guess"
+    #: no step along the Newton direction reduced the residual
+    LINE_SEARCH_FAILED = 2, "Newton's method diverged: no damped step reduced the residual"
+    #: J is singular (for the stride map, DPᵏ − I: a multiplier at +1, a fold or a family)
+    SINGULAR = 3, "the Jacobian is singular"
+    #: still not converged after max_iter Newton steps (or max_evals evaluations)
+    MAX_ITER = 4, "Newton's method did not converge in the iteration limit"
 
 
 class NewtonSolution(eqx.Module):

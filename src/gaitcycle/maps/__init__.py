@@ -2,15 +2,17 @@
 
 from .section import FullState, PostImpactSection, Section
 from .simulate import Walk, simulate
-from .stride import Stride, flow_map, return_map, saltation_jacobian, stride, stride_batch, stride_jacobian
+from .stride import Iterates, Stride, flow_map, iterate, return_map, saltation_jacobian, stride, stride_batch, stride_jacobian
 
 __all__ = [
     "FullState",
+    "Iterates",
     "PostImpactSection",
     "Section",
     "Stride",
     "Walk",
     "flow_map",
+    "iterate",
     "return_map",
     "saltation_jacobian",
     "simulate",
