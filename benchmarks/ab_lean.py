@@ -56,7 +56,7 @@ def main():
     xs = jax.vmap(lambda z: m.section.lift(z, p))(jnp.asarray(z))
     old = load_lean(args.before)
     impls = {"before": old.LeanDOP853(), "after": lean_now.LeanDOP853()}
-    fns = {k: jax.jit(lambda xs, p, i=i: gc.stride_batch(m.system, xs, p, i, lanes=args.lanes, devices=1))
+    fns = {k: jax.jit(lambda xs, p, i=i: gc.stride_batch(m.system, xs, p, integrator=i, lanes=args.lanes, devices=1))
            for k, i in impls.items()}
     out = {}
     for k, f in fns.items():

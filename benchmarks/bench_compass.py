@@ -95,9 +95,9 @@ def measure(name, model, p, x0, perturb, scipy_stride, scipy_ref, batch, rounds)
     integ = gc.Integrator(rtol=RTOL, atol=ATOL)
     # the same nominal tolerance is not the same accuracy: gaitcycle is also timed 100x tighter
     tight = gc.Integrator(rtol=RTOL / 100, atol=ATOL / 100, max_steps=16384)
-    single = jax.jit(lambda x, p: gc.stride(model.system, x, p, integ))
-    single_t = jax.jit(lambda x, p: gc.stride(model.system, x, p, tight))
-    batched = jax.jit(jax.vmap(lambda x, p: gc.stride(model.system, x, p, integ), in_axes=(0, None)))
+    single = jax.jit(lambda x, p: gc.stride(model.system, x, p, integrator=integ))
+    single_t = jax.jit(lambda x, p: gc.stride(model.system, x, p, integrator=tight))
+    batched = jax.jit(jax.vmap(lambda x, p: gc.stride(model.system, x, p, integrator=integ), in_axes=(0, None)))
     rng = np.random.default_rng(0)
     xs = jnp.asarray(np.stack([perturb(rng) for _ in range(batch)]))
 

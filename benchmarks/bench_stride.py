@@ -67,7 +67,7 @@ def main():
 
     ref, T_ref, _ = simplest_stride(x0, GAMMA, rtol=1e-13, atol=1e-15)
 
-    single = jax.jit(lambda x, p: gc.stride(m.system, x, p, integ))
+    single = jax.jit(lambda x, p: gc.stride(m.system, x, p, integrator=integ))
     t = time.perf_counter()
     out = single(x0, p)
     jax.block_until_ready(out)
@@ -81,7 +81,7 @@ def main():
     rng = np.random.default_rng(0)
     zs = z * (1 + 0.02 * rng.standard_normal((args.batch, 2)))
     xs = jnp.asarray(np.stack([simplest_lift(zz) for zz in zs]))
-    batched = jax.jit(jax.vmap(lambda x, p: gc.stride(m.system, x, p, integ), in_axes=(0, None)))
+    batched = jax.jit(jax.vmap(lambda x, p: gc.stride(m.system, x, p, integrator=integ), in_axes=(0, None)))
     t = time.perf_counter()
     jax.block_until_ready(batched(xs, p))
     compile_batched = time.perf_counter() - t
@@ -90,7 +90,7 @@ def main():
     sample = np.flatnonzero(ok)[:5]
     err_batch = max(float(np.max(np.abs(np.asarray(batched(xs, p).x_plus[i]) - simplest_stride(np.asarray(xs[i]), GAMMA, 1e-13, 1e-15)[0]))) for i in sample)
 
-    jac = jax.jit(lambda x, p: gc.stride_jacobian(m.system, x, p, integ))
+    jac = jax.jit(lambda x, p: gc.stride_jacobian(m.system, x, p, integrator=integ))
     t = time.perf_counter()
     jax.block_until_ready(jac(x0, p))
     compile_jac = time.perf_counter() - t

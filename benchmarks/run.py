@@ -112,7 +112,7 @@ class Walker:
             psi = float(self.p["slope"])
             self.z = np.asarray(gc.find_gait(self.model, gait="stable").section_state)
             c = compass_oracle.coefficients(**compass_oracle.DEFAULTS)
-            self.ref = lambda x, rtol=1e-13, atol=1e-14: compass_oracle.stride(np.asarray(x), psi, c, rtol, atol)[0]
+            self.ref = lambda x, rtol=1e-13, atol=1e-14: compass_oracle.stride(np.asarray(x), psi, c, integrator=rtol, atol)[0]
             self.fparams = floor.compass_params(psi)
             self.fstride, self.fbatch = floor.compass_stride, floor.compass_batch
         self.lift = jax.jit(jax.vmap(lambda z, p: self.model.section.lift(z, p), in_axes=(0, None)))
@@ -146,7 +146,7 @@ def bench_walker(W: Walker, args):
     integs = {"diffrax": gc.Integrator(), "diffrax rtol 1e-11": gc.Integrator(rtol=1e-11, atol=1e-13), "lean": LeanDOP853()}
     singles, compiles, errs = {}, {}, {}
     for k, integ in integs.items():
-        f = jax.jit(lambda x, p, integ=integ: gc.stride(sys_, x, p, integ).x_plus)
+        f = jax.jit(lambda x, p, integ=integ: gc.stride(sys_, x, p, integrator=integ).x_plus)
         res, compiles[k] = timed(lambda f=f: f(x0, p))
         errs[k] = float(np.max(np.abs(np.asarray(res) - ref)))
         singles[k] = lambda f=f: f(x0, p).block_until_ready()
@@ -172,9 +172,9 @@ def bench_walker(W: Walker, args):
             integ = integs[k.split()[0]]
             if k.startswith("lean refill"):  # gc.stride_batch: lanes refilled from the queue as strides end
                 dev = None if "devices" in k else 1  # None: one shard per CPU device (one per core)
-                f = jax.jit(lambda xs, p, integ=integ, dev=dev: gc.stride_batch(sys_, xs, p, integ, devices=dev))
+                f = jax.jit(lambda xs, p, integ=integ, dev=dev: gc.stride_batch(sys_, xs, p, integrator=integ, devices=dev))
             else:
-                f = jax.jit(jax.vmap(lambda x, p, integ=integ: gc.stride(sys_, x, p, integ), in_axes=(0, None)))
+                f = jax.jit(jax.vmap(lambda x, p, integ=integ: gc.stride(sys_, x, p, integrator=integ), in_axes=(0, None)))
             res, comp_b[k] = timed(lambda f=f: f(xs, p))
             strikes[k] = float(np.mean(np.asarray(res.status) == 0))
             errs_b[k] = W.batch_error(xs_np, res)
@@ -194,7 +194,7 @@ def bench_walker(W: Walker, args):
     jt = {}
     for k in ("diffrax", "lean"):
         integ = integs[k]
-        f = jax.jit(lambda x, p, integ=integ: gc.stride_jacobian(sys_, x, p, integ)[1])
+        f = jax.jit(lambda x, p, integ=integ: gc.stride_jacobian(sys_, x, p, integrator=integ)[1])
         _, c = timed(lambda f=f: f(x0, p))
         jt[k] = (lambda f=f: f(x0, p).block_until_ready(), c)
     t = round_robin({**{k: v[0] for k, v in jt.items()}, **{"s_" + k: singles[k] for k in jt}}, reps, 20)
@@ -253,8 +253,8 @@ def bench_gpu(args):
         xs = W.states(n)
         xs_gpu = jax.device_put(xs, gpu)
         cases = {
-            "lean (vmap)": jax.jit(jax.vmap(lambda x, p: gc.stride(sys_, x, p, LeanDOP853()), in_axes=(0, None))),
-            "lean refill": jax.jit(lambda xs, p: gc.stride_batch(sys_, xs, p, LeanDOP853(), lanes=min(n, 1 << 16))),
+            "lean (vmap)": jax.jit(jax.vmap(lambda x, p: gc.stride(sys_, x, p, integrator=LeanDOP853()), in_axes=(0, None))),
+            "lean refill": jax.jit(lambda xs, p: gc.stride_batch(sys_, xs, p, integrator=LeanDOP853(), lanes=min(n, 1 << 16))),
         }
         for k, f in cases.items():
             res, comp = timed(lambda f=f: f(xs_gpu, p_gpu))
@@ -262,7 +262,7 @@ def bench_gpu(args):
             t = round_robin({k: lambda f=f: jax.block_until_ready(f(xs_gpu, p_gpu).x_plus)}, max(2, args.repeats // 2))[k]
             row("simplest", f"GPU batched 1e{int(round(math.log10(n)))}", f"gaitcycle {k}, {gpu.device_kind}", t / n, err,
                 f"{60 * n / t:.2e} strides/min; compile {comp:.1f} s")
-        cpu = jax.jit(lambda xs, p: gc.stride_batch(sys_, xs, p, LeanDOP853(), devices=None).x_plus)
+        cpu = jax.jit(lambda xs, p: gc.stride_batch(sys_, xs, p, integrator=LeanDOP853(), devices=None).x_plus)
         cpu(xs, W.p).block_until_ready()
         t = round_robin({"cpu": lambda: cpu(xs, W.p).block_until_ready()}, 2)["cpu"]
         row("simplest", f"GPU batched 1e{int(round(math.log10(n)))}", "gaitcycle lean refill, all CPU devices", t / n, "",

@@ -353,7 +353,7 @@ def test_integrator_settings_are_checked_at_construction(cls, settings):
 
 
 def test_nan_state_is_a_status_not_an_exception():
-    s = gc.stride(M.system, [math.nan, 0.0, 0.0, 0.0], P, gc.LeanDOP853())
+    s = gc.stride(M.system, [math.nan, 0.0, 0.0, 0.0], P, integrator=gc.LeanDOP853())
     assert int(s.status) != int(gc.StrideStatus.STRIKE) and not np.any(np.isfinite(np.asarray(s.x_plus)))
 
 

@@ -103,7 +103,7 @@ MODELS = {"simplest": SIMPLEST, "compass": COMPASS, "rimless": RIMLESS}
 @functools.lru_cache(maxsize=None)
 def batched(name, integ, lanes=256):
     model = MODELS[name]
-    return jax.jit(lambda xs, p: gc.stride_batch(model.system, xs, p, integ, lanes=lanes))
+    return jax.jit(lambda xs, p: gc.stride_batch(model.system, xs, p, integrator=integ, lanes=lanes))
 
 
 def compare(name, xs, st_ref, t_ref, integ=LEAN, lanes=256):
@@ -129,14 +129,14 @@ def test_lane_scipy_oracle_scuff_then_strike():
 @pytest.mark.parametrize("integ", [LEAN, DIFFRAX], ids=["lean", "diffrax"])
 def test_lane_single_and_vmap_strike_after_the_scuff(integ):
     p = params(SIMPLEST)
-    s = gc.stride(SIMPLEST.system, jnp.asarray(LANE), p, integ)
+    s = gc.stride(SIMPLEST.system, jnp.asarray(LANE), p, integrator=integ)
     assert int(s.status) == gc.StrideStatus.STRIKE and abs(float(s.time) - LANE_STRIKE) < T_TOL
     _, _, _, (ts, _, valid) = flow_to_guard(SIMPLEST.system, jnp.asarray(LANE), p, integ, dense=3)
     assert bool(valid[1]) and abs(float(ts[0, -1]) - LANE_SCUFF) < T_TOL  # the arming phase ends at the scuff
     xs = jnp.asarray(np.stack([starts(SIMPLEST, 3)[0], LANE, starts(SIMPLEST, 3)[2]]))
-    v = jax.vmap(lambda x: gc.stride(SIMPLEST.system, x, p, integ))(xs)
+    v = jax.vmap(lambda x: gc.stride(SIMPLEST.system, x, p, integrator=integ))(xs)
     assert int(v.status[1]) == 0 and abs(float(v.time[1]) - LANE_STRIKE) < T_TOL
-    j = jax.jit(lambda x: gc.stride(SIMPLEST.system, x, p, integ))(jnp.asarray(LANE))
+    j = jax.jit(lambda x: gc.stride(SIMPLEST.system, x, p, integrator=integ))(jnp.asarray(LANE))
     assert abs(float(j.time) - LANE_STRIKE) < T_TOL
 
 
@@ -146,7 +146,7 @@ def test_lane_refilled_batch_any_lane_count_and_position(lanes):
     others = starts(SIMPLEST, 9, seed=3)
     for pos in (0, 4, 9):
         xs = jnp.asarray(np.insert(others, pos, LANE, axis=0))
-        s = gc.stride_batch(SIMPLEST.system, xs, p, LEAN, lanes=lanes)
+        s = gc.stride_batch(SIMPLEST.system, xs, p, integrator=LEAN, lanes=lanes)
         assert int(s.status[pos]) == 0 and abs(float(s.time[pos]) - LANE_STRIKE) < T_TOL
 
 
@@ -155,11 +155,11 @@ def test_lane_jacobian_through_the_strike_matches_saltation_and_central_differen
     central differences (tolerances as in tests/test_stride.py)."""
     p = params(SIMPLEST)
     x = jnp.asarray(LANE)
-    S = np.asarray(gc.saltation_jacobian(SIMPLEST.system, x, p, gc.Integrator(rtol=1e-12, atol=1e-14)))
+    S = np.asarray(gc.saltation_jacobian(SIMPLEST.system, x, p, integrator=gc.Integrator(rtol=1e-12, atol=1e-14)))
     for integ in (LEAN, DIFFRAX):
-        J = np.asarray(gc.stride_jacobian(SIMPLEST.system, x, p, integ)[1])
+        J = np.asarray(gc.stride_jacobian(SIMPLEST.system, x, p, integrator=integ)[1])
         np.testing.assert_allclose(J, S, atol=2e-6 * np.abs(S).max())
-        f = jax.jit(lambda x: gc.stride(SIMPLEST.system, x, p, integ).x_plus)
+        f = jax.jit(lambda x: gc.stride(SIMPLEST.system, x, p, integrator=integ).x_plus)
         def cd(h):
             return np.column_stack([(np.asarray(f(x + h * e)) - np.asarray(f(x - h * e))) / (2 * h) for e in np.eye(4)])
 
@@ -179,10 +179,10 @@ def test_dip_inside_one_step_is_a_strike_and_a_touch_is_not():
     system = gc.HybridSystem(flow, gc.Guard(surface, gc.UP), lambda x, p: x, None, ("t", "c"))
     for integ in (LeanDOP853(t_max=3.0), gc.Integrator(t_max=3.0)):
         for c in (1e-3, 1e-6):
-            s = gc.stride(system, jnp.array([0.0, c]), {}, integ)
+            s = gc.stride(system, jnp.array([0.0, c]), {}, integrator=integ)
             assert int(s.status) == 0 and abs(float(s.time) - (1 - np.sqrt(c))) < 1e-9
         for c in (-1e-6, -1e-12):
-            assert int(gc.stride(system, jnp.array([0.0, c]), {}, integ).status) == gc.StrideStatus.NO_STRIKE
+            assert int(gc.stride(system, jnp.array([0.0, c]), {}, integrator=integ).status) == gc.StrideStatus.NO_STRIKE
 
 
 # -- random starts against the oracle ---------------------------------------------------------
@@ -243,7 +243,7 @@ def test_ten_thousand_starts_match_the_dense_oracle(name):
     agree, bad, st, t = compare(name, xs, st_ref, t_ref, LEAN, lanes=1024)
     assert agree == len(xs), [(int(i), int(st[i]), int(st_ref[i]), float(t[i]), float(t_ref[i])) for i in bad[:10]]
     p = params(model)
-    s = jax.jit(jax.vmap(lambda x: gc.stride(model.system, x, p, DIFFRAX)))(jnp.asarray(xs))
+    s = jax.jit(jax.vmap(lambda x: gc.stride(model.system, x, p, integrator=DIFFRAX)))(jnp.asarray(xs))
     st, t = np.asarray(s.status), np.asarray(s.time)
     assert np.array_equal(st, st_ref), np.flatnonzero(st != st_ref)[:10]
     guard = model.system.guard.surface

@@ -142,8 +142,8 @@ def walker():
 
     M = gc.models.simplest
     lean = gc.LeanDOP853()
-    one = jax.jit(lambda x, p: gc.stride(M.system, x, p, lean))
-    batch = jax.jit(lambda xs, p: gc.stride_batch(M.system, xs, p, lean, lanes=4))
+    one = jax.jit(lambda x, p: gc.stride(M.system, x, p, integrator=lean))
+    batch = jax.jit(lambda xs, p: gc.stride_batch(M.system, xs, p, integrator=lean, lanes=4))
     return gc, M, one, batch, jnp
 
 

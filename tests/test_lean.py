@@ -36,12 +36,12 @@ Z_COMPASS = np.array([0.21689, -1.08428, -0.39728])  # Freidovich et al. (29), r
 
 @functools.lru_cache(maxsize=None)
 def jstride(system, integ=LEAN):
-    return jax.jit(lambda x, p: gc.stride(system, x, p, integ))
+    return jax.jit(lambda x, p: gc.stride(system, x, p, integrator=integ))
 
 
 @functools.lru_cache(maxsize=None)
 def jjac(system, integ=LEAN):
-    return jax.jit(lambda x, p: gc.stride_jacobian(system, x, p, integ)[1])
+    return jax.jit(lambda x, p: gc.stride_jacobian(system, x, p, integrator=integ)[1])
 
 
 def with_guard(guard):
@@ -87,7 +87,7 @@ def test_batch_matches_scipy_lane_by_lane():
     rng = np.random.default_rng(1)
     zs = Z["long"] * (1 + 0.05 * rng.standard_normal((48, 2)))
     xs = jax.vmap(lambda z: M.section.lift(z, P))(jnp.asarray(zs))
-    batch = jax.jit(jax.vmap(lambda x, p: gc.stride(M.system, x, p, LEAN), in_axes=(0, None)))(xs, P)
+    batch = jax.jit(jax.vmap(lambda x, p: gc.stride(M.system, x, p, integrator=LEAN), in_axes=(0, None)))(xs, P)
     strikes = np.flatnonzero(np.asarray(batch.status) == gc.StrideStatus.STRIKE)
     assert 10 < len(strikes) < 48  # both outcomes are in the batch
     for i in strikes:
@@ -107,8 +107,8 @@ def test_refilled_batch_matches_vmap_and_scipy(lanes):
     rng = np.random.default_rng(1)
     zs = Z["long"] * (1 + 0.05 * rng.standard_normal((48, 2)))
     xs = jax.vmap(lambda z: M.section.lift(z, P))(jnp.asarray(zs))
-    batch = jax.jit(lambda xs, p: gc.stride_batch(M.system, xs, p, LEAN, lanes=lanes))(xs, P)
-    ref = jax.jit(jax.vmap(lambda x, p: gc.stride(M.system, x, p, LEAN), in_axes=(0, None)))(xs, P)
+    batch = jax.jit(lambda xs, p: gc.stride_batch(M.system, xs, p, integrator=LEAN, lanes=lanes))(xs, P)
+    ref = jax.jit(jax.vmap(lambda x, p: gc.stride(M.system, x, p, integrator=LEAN), in_axes=(0, None)))(xs, P)
     np.testing.assert_array_equal(batch.status, ref.status)
     strikes = np.flatnonzero(np.asarray(batch.status) == gc.StrideStatus.STRIKE)
     assert 10 < len(strikes) < 48
@@ -128,16 +128,16 @@ def test_batch_split_over_cpu_devices_matches_one_device():
     rng = np.random.default_rng(2)
     zs = Z["long"] * (1 + 0.03 * rng.standard_normal((37, 2)))
     xs = jax.vmap(lambda z: M.section.lift(z, P))(jnp.asarray(zs))
-    one = jax.jit(lambda xs: gc.stride_batch(M.system, xs, P, LEAN, lanes=8))(xs)
-    split = gc.stride_batch(M.system, xs, P, LEAN, lanes=8, devices=None)
+    one = jax.jit(lambda xs: gc.stride_batch(M.system, xs, P, integrator=LEAN, lanes=8))(xs)
+    split = gc.stride_batch(M.system, xs, P, integrator=LEAN, lanes=8, devices=None)
     assert split.x_plus.shape == (37, 4)
     np.testing.assert_array_equal(split.status, one.status)
     np.testing.assert_allclose(split.x_plus, one.x_plus, rtol=0, atol=1e-10)  # NaN where both fell
     np.testing.assert_allclose(split.time, one.time, rtol=0, atol=1e-10)
     with pytest.raises(ValueError, match="devices"):
-        gc.stride_batch(M.system, xs, P, LEAN, devices=0)
+        gc.stride_batch(M.system, xs, P, integrator=LEAN, devices=0)
     with pytest.raises(ValueError, match="devices"):
-        gc.stride_batch(M.system, xs, P, LEAN, devices=len(jax.devices("cpu")) + 1)
+        gc.stride_batch(M.system, xs, P, integrator=LEAN, devices=len(jax.devices("cpu")) + 1)
 
 
 def test_one_cpu_device_on_request():
@@ -159,12 +159,12 @@ def test_refilled_batch_compass_and_diffrax_fallback():
     rng = np.random.default_rng(3)
     z0 = COMPASS.model.section.lift(jnp.asarray(Z_COMPASS), p)
     xs = jnp.asarray(np.asarray(z0) * (1 + 0.01 * rng.standard_normal((6, 4))))
-    batch = jax.jit(lambda xs: gc.stride_batch(sys_, xs, p, LEAN, lanes=4))(xs)
+    batch = jax.jit(lambda xs: gc.stride_batch(sys_, xs, p, integrator=LEAN, lanes=4))(xs)
     assert np.all(np.asarray(batch.status) == gc.StrideStatus.STRIKE)
     for i in range(6):
-        x_ref, T_ref, _ = oracle.stride(np.asarray(xs[i]), PSI, c, 1e-13, 1e-14)
+        x_ref, T_ref, _ = oracle.stride(np.asarray(xs[i]), PSI, c, integrator=1e-13, 1e-14)
         np.testing.assert_allclose(batch.x_plus[i], x_ref, rtol=0, atol=1e-8)
-    dfx = jax.jit(lambda xs: gc.stride_batch(sys_, xs, p, gc.Integrator()))(xs[:2])
+    dfx = jax.jit(lambda xs: gc.stride_batch(sys_, xs, p, integrator=gc.Integrator()))(xs[:2])
     assert dfx.x_plus.shape == (2, 4) and dfx.status.shape == (2,)
     np.testing.assert_allclose(dfx.x_plus, batch.x_plus[:2], rtol=0, atol=1e-7)
 
@@ -214,7 +214,7 @@ def test_compass_stride_matches_scipy():
 @pytest.mark.parametrize("name", ["long", "short"])
 def test_jacobian_matches_saltation_and_central_differences(name):
     J = np.asarray(jjac(M.system)(X[name], P))
-    S = np.asarray(gc.saltation_jacobian(M.system, X[name], P, gc.Integrator(rtol=1e-12, atol=1e-14)))
+    S = np.asarray(gc.saltation_jacobian(M.system, X[name], P, integrator=gc.Integrator(rtol=1e-12, atol=1e-14)))
     np.testing.assert_allclose(J, S, atol=2e-6 * np.abs(S).max())
     C = central_jacobian(lambda x: jstride(M.system)(x, P).x_plus, np.asarray(X[name]), 1e-5)
     np.testing.assert_allclose(J, C, atol=5e-5 * np.abs(J).max())
@@ -225,7 +225,7 @@ def test_compass_jacobian_matches_saltation_and_central_differences():
     p = COMPASS.model.make_params()
     x0 = COMPASS.lift(jnp.asarray(Z_COMPASS), p)
     J = np.asarray(jjac(COMPASS.system)(x0, p))
-    S = np.asarray(gc.saltation_jacobian(COMPASS.system, x0, p, gc.Integrator(rtol=1e-12, atol=1e-14)))
+    S = np.asarray(gc.saltation_jacobian(COMPASS.system, x0, p, integrator=gc.Integrator(rtol=1e-12, atol=1e-14)))
     np.testing.assert_allclose(J, S, atol=2e-6 * np.abs(S).max())
     C = central_jacobian(lambda x: jstride(COMPASS.system)(x, p).x_plus, np.asarray(x0), 1e-5)
     np.testing.assert_allclose(J, C, atol=5e-5 * np.abs(J).max())
@@ -234,7 +234,7 @@ def test_compass_jacobian_matches_saltation_and_central_differences():
 def test_parameter_derivative_through_the_event_time():
     """dT/dγ and dx⁺/dγ from jacfwd against central differences in the slope."""
     def out(g):
-        s = gc.stride(M.system, X["long"], {"slope": g}, LEAN)
+        s = gc.stride(M.system, X["long"], {"slope": g}, integrator=LEAN)
         return jnp.concatenate([s.time[None], s.x_plus])
 
     d_ad = np.asarray(jax.jit(jax.jacfwd(out))(P["slope"]))
@@ -249,7 +249,7 @@ def test_parameter_derivative_through_the_event_time():
 
 def test_jit_and_vmap_agree_and_are_deterministic():
     xs = jnp.stack([X["long"], X["short"], X["long"] * 1.01])
-    batch = jax.jit(jax.vmap(lambda x, p: gc.stride(M.system, x, p, LEAN), in_axes=(0, None)))(xs, P)
+    batch = jax.jit(jax.vmap(lambda x, p: gc.stride(M.system, x, p, integrator=LEAN), in_axes=(0, None)))(xs, P)
     for i in range(3):
         one = jstride(M.system)(xs[i], P)
         np.testing.assert_array_equal(batch.status[i], one.status)

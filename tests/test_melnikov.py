@@ -255,7 +255,7 @@ def test_scaled_map_is_conjugate_to_exact():
     d = 0.04
     z = jnp.array([0.97, -1.01])
     Ps = jax.jit(sw.scaled_map, static_argnums=2)(z, d, INTEGRATOR)
-    Pe = return_map(m.system, m.section, z * math.sqrt(d), {"slope": jnp.asarray(d**1.5)}, 1, INTEGRATOR)[0]
+    Pe = return_map(m.system, m.section, z * math.sqrt(d), {"slope": jnp.asarray(d**1.5)}, k=1, integrator=INTEGRATOR)[0]
     np.testing.assert_allclose(np.asarray(Ps) * math.sqrt(d), Pe, rtol=5e-11)  # integration error only
 
 

@@ -51,10 +51,10 @@ def test_the_abstract_integrator_cannot_be_built_and_a_subclass_must_define_flow
 
 
 def test_a_user_integrator_works_in_stride_and_the_default_batch():
-    s = gc.stride(M.system, X_LONG, P, _Halved())
-    ref = gc.stride(M.system, X_LONG, P, gc.Integrator())
+    s = gc.stride(M.system, X_LONG, P, integrator=_Halved())
+    ref = gc.stride(M.system, X_LONG, P, integrator=gc.Integrator())
     np.testing.assert_array_equal(s.x_plus, ref.x_plus)
-    b = gc.stride_batch(M.system, jnp.stack([X_LONG, FALLING]), P, _Halved())
+    b = gc.stride_batch(M.system, jnp.stack([X_LONG, FALLING]), P, integrator=_Halved())
     assert list(np.asarray(b.status)) == [gc.StrideStatus.STRIKE, gc.StrideStatus.FELL]
     np.testing.assert_allclose(b.x_plus[0], ref.x_plus, rtol=0, atol=1e-12)
     assert _Halved(rtol=1e-9).settings() == {"solver": "_Halved", "rtol": 1e-9, "atol": 1e-12, "t_max": 20.0, "max_steps": 4096}
@@ -71,8 +71,8 @@ def test_one_settings_check_for_every_integrator_and_a_bool_is_no_number(cls, na
 
 
 def test_an_object_that_is_not_an_integrator_is_a_usage_error():
-    for call in (lambda: gc.stride(M.system, X_LONG, P, "lean"),
-                 lambda: gc.stride_batch(M.system, X_LONG[None], P, object()),
+    for call in (lambda: gc.stride(M.system, X_LONG, P, integrator="lean"),
+                 lambda: gc.stride_batch(M.system, X_LONG[None], P, integrator=object()),
                  lambda: gc.simulate(M.system, X_LONG, P, 1, integrator=1e-10)):
         with pytest.raises(gc.UsageError, match="integrator must be"):
             call()

@@ -41,7 +41,7 @@ def test_rimless_energy_conserved_between_impacts():
 @pytest.mark.parametrize("x0", [X_LONG, X_SHORT], ids=["long", "short"])
 def test_ad_jacobian_matches_saltation_formula(x0):
     _, J = gc.stride_jacobian(M.system, x0, P)
-    S = gc.saltation_jacobian(M.system, x0, P, gc.Integrator(rtol=1e-12, atol=1e-14))
+    S = gc.saltation_jacobian(M.system, x0, P, integrator=gc.Integrator(rtol=1e-12, atol=1e-14))
     np.testing.assert_allclose(J, S, atol=2e-6 * np.abs(S).max())
 
 
@@ -161,7 +161,7 @@ def test_second_derivatives_of_the_stride_match_differences_of_the_jacobian(inte
     slope = p["slope"]
 
     def P(x, g):
-        return gc.stride(m.system, x, {**p, "slope": g}, integ).x_plus
+        return gc.stride(m.system, x, {**p, "slope": g}, integrator=integ).x_plus
 
     dP = jax.jit(jax.jacfwd(P, 1))
     H = jax.jit(jax.jacfwd(jax.jacfwd(P, 1), 0))(x0, slope)
@@ -184,3 +184,17 @@ def test_dense_samples_are_finite_and_end_where_each_phase_ends(name, integ):
         xi = walk.x[walk.stride_index == i]
         np.testing.assert_allclose(xi[0], walk.post_impact[i], atol=1e-12)
         np.testing.assert_allclose(xi[-1], walk.pre_impact[i], atol=1e-6 * (1 + np.abs(xi).max()))
+
+
+def test_integrator_and_k_are_keywords_with_a_deprecated_positional_form():
+    integ = gc.Integrator()
+    new = gc.stride(M.system, X_LONG, P, integrator=integ)
+    with pytest.warns(DeprecationWarning, match="integrator= by keyword"):
+        old = gc.stride(M.system, X_LONG, P, integ)
+    np.testing.assert_array_equal(new.x_plus, old.x_plus)
+    z = M.section.chart(X_LONG, P)
+    with pytest.warns(DeprecationWarning, match="k=, integrator= by keyword"):
+        old = gc.return_map(M.system, M.section, z, P, 2, integ)
+    np.testing.assert_array_equal(gc.return_map(M.system, M.section, z, P, k=2, integrator=integ)[0], old[0])
+    with pytest.raises(gc.UsageError, match="given twice"):
+        gc.stride_jacobian(M.system, X_LONG, P, integ, integrator=integ)

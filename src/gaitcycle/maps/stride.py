@@ -27,6 +27,35 @@ from .section import Section
 __all__ = ["Iterates", "Stride", "flow_map", "iterate", "return_map", "saltation_jacobian", "stride", "stride_batch", "stride_jacobian"]
 
 
+def _keyword_only(n_fixed: int, *names: str):
+    """The parameters after the first ``n_fixed`` are keyword-only (``names``, in their former
+    order), with one release of grace: passed by position, the former calling shape, they are
+    mapped to their names with a DeprecationWarning. One calling shape per verb."""
+
+    def wrap(fn):
+        @functools.wraps(fn)
+        def call(*args, **kw):
+            extra = args[n_fixed:]
+            if len(extra) > len(names):
+                raise UsageError(f"{fn.__name__}: too many arguments ({len(args)})",
+                                 f"pass {', '.join(n + '=' for n in names)} by keyword")
+            if extra:
+                import warnings
+
+                given = names[: len(extra)]
+                for n in given:
+                    if n in kw:
+                        raise UsageError(f"{fn.__name__}: {n} given twice", f"pass {n}= once, by keyword")
+                warnings.warn(f"{fn.__name__}: pass {', '.join(n + '=' for n in given)} by keyword; by position is "
+                              "deprecated", DeprecationWarning, stacklevel=2)
+                kw.update(zip(given, extra))
+            return fn(*args[:n_fixed], **kw)
+
+        return call
+
+    return wrap
+
+
 class Stride(eqx.Module):
     """One stride: post-impact state, pre-impact state, strike time and status."""
 
@@ -71,7 +100,8 @@ def _missing_key(e: KeyError, who: str) -> UsageError:
     return UsageError(f"{who}: params has no entry {e.args[0]!r}", "build the params with model.make_params({...}), which fills in the defaults")
 
 
-def stride(system: HybridSystem, x, p, integrator: AbstractIntegrator | None = None) -> Stride:
+@_keyword_only(3, "integrator")
+def stride(system: HybridSystem, x, p, *, integrator: AbstractIntegrator | None = None) -> Stride:
     """One stride P(x; p). Works under jit, vmap and jacfwd; never raises on a fall.
 
     Raises ``UsageError`` for a state of the wrong shape or dtype, or params that are not a
@@ -89,7 +119,8 @@ def stride(system: HybridSystem, x, p, integrator: AbstractIntegrator | None = N
     return Stride(x_plus, x_minus, t, status)
 
 
-def stride_batch(system: HybridSystem, xs, p, integrator=None, lanes: int = 1024, devices: int | None = 1) -> Stride:
+@_keyword_only(3, "integrator", "lanes", "devices")
+def stride_batch(system: HybridSystem, xs, p, *, integrator=None, lanes: int = 1024, devices: int | None = 1) -> Stride:
     """P over a batch xs (N, n): a Stride of (N, ...) arrays, values only.
 
     The integrator's ``flow_to_guard_batch`` runs the batch: with ``LeanDOP853``, ``lanes``
@@ -161,7 +192,8 @@ def _stride_batch(system, xs, p, integ: AbstractIntegrator, lanes):
     return Stride(x_plus, x_minus, t, status)
 
 
-def return_map(system: HybridSystem, section: Section, z, p, k: int = 1, integrator=None):
+@_keyword_only(4, "k", "integrator")
+def return_map(system: HybridSystem, section: Section, z, p, *, k: int = 1, integrator=None):
     """The k-stride map in section coordinates, z ↦ c(Pᵏ(ℓ(z))).
 
     Returns ``(z_next, x_next, step_times, status)``, status being the first failure
@@ -208,7 +240,7 @@ def iterate(system: HybridSystem, x, p, *, k, integrator=None, kmax: int | None 
 
     def body(i, c):
         x, status, fell_at, states, times = c
-        s = stride(system, x, p, integ)
+        s = stride(system, x, p, integrator=integ)
         ok = status == StrideStatus.STRIKE
         fell_at = jnp.where(ok & (s.status != StrideStatus.STRIKE), i, fell_at).astype(jnp.int32)
         status = jnp.where(ok, s.status, status)
@@ -228,7 +260,8 @@ def _iterate(system, x, p, k, integrator):
     return it.x, it.times, it.status
 
 
-def stride_jacobian(system: HybridSystem, x, p, integrator=None, k: int = 1):
+@_keyword_only(3, "integrator", "k")
+def stride_jacobian(system: HybridSystem, x, p, *, integrator=None, k: int = 1):
     """(Pᵏ(x), DPᵏ(x)) with DP from jacfwd through the integrator and the event time."""
 
     def f(x):
@@ -239,7 +272,8 @@ def stride_jacobian(system: HybridSystem, x, p, integrator=None, k: int = 1):
     return value, jac
 
 
-def flow_map(system: HybridSystem, x, p, t, integrator=None):
+@_keyword_only(4, "integrator")
+def flow_map(system: HybridSystem, x, p, t, *, integrator=None):
     """φ_t(x; p) for a fixed time t, with no events (for state-transition matrices)."""
     import diffrax
 
@@ -260,7 +294,8 @@ def flow_map(system: HybridSystem, x, p, t, integrator=None):
     return sol.ys[-1]
 
 
-def saltation_jacobian(system: HybridSystem, x, p, integrator=None):
+@_keyword_only(3, "integrator")
+def saltation_jacobian(system: HybridSystem, x, p, *, integrator=None):
     """DP from the variational equations Φ̇ = Df Φ and the saltation matrix (no AD through events).
 
     The strike time T comes from an ordinary stride; Φ(T) is integrated with the state
@@ -271,7 +306,7 @@ def saltation_jacobian(system: HybridSystem, x, p, integrator=None):
     integ = check_integrator(integrator, "saltation_jacobian")
     x = jnp.asarray(x, dtype=float)
     n = x.shape[0]
-    s = stride(system, x, p, integ)
+    s = stride(system, x, p, integrator=integ)
     t_strike = jax.lax.stop_gradient(s.time)
 
     def aug(t, y, args):

@@ -78,7 +78,7 @@ def lemma2(model: Model, cycle: Cycle, speeds=None) -> float:
 def _landing_kernel(system, integ, X, p):
     from ..maps.stride import stride
 
-    s = jax.vmap(lambda x: stride(system, x, p, integ))(X)
+    s = jax.vmap(lambda x: stride(system, x, p, integrator=integ))(X)
     return s.x_minus, s.time, s.status
 
 

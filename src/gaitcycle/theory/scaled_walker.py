@@ -167,18 +167,18 @@ def _p(delta):
 
 def scaled_map(z, delta, integrator: Integrator | None = None):
     """P(θ, ω, δ) of (3.2): the post-impact (Θ, Θ̇) after one stride from (θ, ω). NaN on failure."""
-    return return_map(system, section, z, _p(delta), 1, integrator)[0]
+    return return_map(system, section, z, _p(delta), k=1, integrator=integrator)[0]
 
 
 def strike_time(z, delta, integrator: Integrator | None = None):
     """T(θ, ω, δ) of (3.4), the time of the armed strike (the crossing at T2/2 is skipped)."""
-    return return_map(system, section, z, _p(delta), 1, integrator)[2][0]
+    return return_map(system, section, z, _p(delta), k=1, integrator=integrator)[2][0]
 
 
 def state_at(t, z, delta, integrator: Integrator | None = None):
     """(Θ, Θ̇, Φ, Φ̇)(t, θ, ω, δ): the flow from the lifted (3.3) for a fixed time, no events."""
     p = _p(delta)
-    return flow_map(system, lift(jnp.asarray(z, dtype=float), p), p, t, integrator)
+    return flow_map(system, lift(jnp.asarray(z, dtype=float), p), p, t, integrator=integrator)
 
 
 def to_exact(z, delta):
@@ -226,11 +226,11 @@ section_truncated = PostImpactSection(chart, lift_truncated, ("theta", "omega"))
 
 def truncated_map(z, delta, integrator: Integrator | None = None):
     """P(θ, ω, δ) of the truncated (2.1)-(2.2), o_i = 0."""
-    return return_map(system_truncated, section_truncated, z, _p(delta), 1, integrator)[0]
+    return return_map(system_truncated, section_truncated, z, _p(delta), k=1, integrator=integrator)[0]
 
 
 def truncated_strike_time(z, delta, integrator: Integrator | None = None):
-    return return_map(system_truncated, section_truncated, z, _p(delta), 1, integrator)[2][0]
+    return return_map(system_truncated, section_truncated, z, _p(delta), k=1, integrator=integrator)[2][0]
 
 
 # ---- δ = 0: closed forms of Section 4 --------------------------------------------------------

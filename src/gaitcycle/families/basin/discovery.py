@@ -30,7 +30,7 @@ MAX_NEWTON = 8  # Newton attempts per discovery pass
 @eqx.filter_jit
 def _orbit_kernel(system, section, integ, z, p, k: int):
     def one(zc, _):
-        zn, _, _, _ = return_map(system, section, zc, p, 1, integ)
+        zn, _, _, _ = return_map(system, section, zc, p, k=1, integrator=integ)
         return zn, zc
 
     _, zs = jax.lax.scan(one, z, None, length=k)

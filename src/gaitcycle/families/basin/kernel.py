@@ -35,7 +35,7 @@ def _chunk_kernel(system, section, integ, z0, p, targets, target_label, tol, cyc
     B, m = z0.shape
     lift = jax.vmap(lambda z: section.lift(z, p))
     chart = jax.vmap(lambda x: section.chart(x, p))
-    walk = lambda xs: stride_batch(system, xs, p, integ)  # noqa: E731  (lanes refilled as strides end)
+    walk = lambda xs: stride_batch(system, xs, p, integrator=integ)  # noqa: E731  (lanes refilled as strides end)
 
     # No NaN may enter a max-reduction here: XLA on CPU returns -inf for max(NaN, ...) once the
     # batch is wide enough to vectorise (seen at 72 lanes), so padding is masked, never NaN.

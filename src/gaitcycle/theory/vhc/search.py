@@ -338,7 +338,7 @@ def _stride_kernel(system, section, integ, x, p):
     from ...maps.stride import stride
 
     def one(x):
-        s = stride(system, x, p, integ)
+        s = stride(system, x, p, integrator=integ)
         return s.x_plus, (s.x_plus, s.time, s.status)
 
     J, (x_next, t, status) = jax.jacfwd(one, has_aux=True)(x)
