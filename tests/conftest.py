@@ -1,5 +1,25 @@
+import gc as _gc
 import os
+
+import pytest
 
 os.environ.setdefault("GAITCYCLE_CACHE", os.path.join(os.path.dirname(__file__), "..", ".cache", "jax"))
 
 import gaitcycle  # noqa: E402,F401  (float64 before any test builds arrays)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _fresh_compiled_programs():
+    """Each test module starts with no compiled program held in memory (they come back from the
+    disk caches). The whole suite in one process once held thousands of executables, and XLA's
+    CPU runtime aborted while serializing one of them for the persistent cache, in
+    tests/test_vhc.py, after 25 minutes, on two fresh machines; the module alone passes."""
+    yield
+    import jax
+
+    from gaitcycle import _kernels
+
+    _kernels._memory.clear()
+    _kernels._local.clear()
+    jax.clear_caches()
+    _gc.collect()
