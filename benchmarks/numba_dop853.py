@@ -194,7 +194,7 @@ def make_stride(rhs, surface, fall, directions, max_steps=4096):
     @nb.njit(parallel=True)
     def batch(xs, prm, rtol, atol, t_max, out, status):
         for k in nb.prange(xs.shape[0]):
-            status[k] = stride(xs[k], prm, rtol, integrator=atol, t_max, out[k])
+            status[k] = stride(xs[k], prm, rtol, atol, t_max, out[k])
 
     return stride, batch
 

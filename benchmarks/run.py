@@ -112,7 +112,7 @@ class Walker:
             psi = float(self.p["slope"])
             self.z = np.asarray(gc.find_gait(self.model, gait="stable").section_state)
             c = compass_oracle.coefficients(**compass_oracle.DEFAULTS)
-            self.ref = lambda x, rtol=1e-13, atol=1e-14: compass_oracle.stride(np.asarray(x), psi, c, integrator=rtol, atol)[0]
+            self.ref = lambda x, rtol=1e-13, atol=1e-14: compass_oracle.stride(np.asarray(x), psi, c, rtol, atol)[0]
             self.fparams = floor.compass_params(psi)
             self.fstride, self.fbatch = floor.compass_stride, floor.compass_batch
         self.lift = jax.jit(jax.vmap(lambda z, p: self.model.section.lift(z, p), in_axes=(0, None)))

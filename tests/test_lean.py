@@ -162,7 +162,7 @@ def test_refilled_batch_compass_and_diffrax_fallback():
     batch = jax.jit(lambda xs: gc.stride_batch(sys_, xs, p, integrator=LEAN, lanes=4))(xs)
     assert np.all(np.asarray(batch.status) == gc.StrideStatus.STRIKE)
     for i in range(6):
-        x_ref, T_ref, _ = oracle.stride(np.asarray(xs[i]), PSI, c, integrator=1e-13, 1e-14)
+        x_ref, T_ref, _ = oracle.stride(np.asarray(xs[i]), PSI, c, 1e-13, 1e-14)
         np.testing.assert_allclose(batch.x_plus[i], x_ref, rtol=0, atol=1e-8)
     dfx = jax.jit(lambda xs: gc.stride_batch(sys_, xs, p, integrator=gc.Integrator()))(xs[:2])
     assert dfx.x_plus.shape == (2, 4) and dfx.status.shape == (2,)
