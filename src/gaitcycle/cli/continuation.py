@@ -15,7 +15,7 @@ BRANCH_SUFFIXES = (".csv", ".parquet", ".pq")
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 SECONDS_PER_POINT = 0.05  # one continuation point (predictor, Newton corrector, multipliers), period 1 (an upper estimate)
 
-from .basic import JsonOpt, SetOpt
+from .basic import JsonOpt, KOpt, PeriodOpt, SetOpt, stride_count
 from .common import resolve_model as _model
 
 
@@ -80,7 +80,8 @@ def continue_cmd(
     set_: SetOpt = None,
     guess: Annotated[Optional[str], typer.Option(help="Full-state guess V1,V2,... at the start value.")] = None,
     gait: Annotated[Optional[str], typer.Option(help="Catalogued gait to start from (default: the model's first).")] = None,
-    period: Annotated[Optional[int], typer.Option("--period", help="Period k in strides.")] = None,
+    k: KOpt = None,
+    period: PeriodOpt = None,
     ds: Annotated[float, typer.Option(help="First step (θ-norm for arclength, parameter units for natural).")] = 1e-3,
     ds_max: Annotated[float, typer.Option(help="Largest step.")] = 1e-3,
     max_points: Annotated[int, typer.Option(help="Point budget per branch.")] = 300,
@@ -106,8 +107,7 @@ def continue_cmd(
         check_output(plot, what="--plot", suffixes=FIGURE_SUFFIXES)
     if guess is not None and gait is not None:
         raise CliError("give either --guess or --gait, not both", "--guess starts at a state; --gait picks a catalogued gait")
-    if period is not None:
-        check_int(period, what="--period", low=1, high=1000, example="2")
+    period = stride_count(k, period)
     check_int(max_points, what="--max-points", low=2, high=100_000, example="300")
     check_int(cascade, what="--cascade", low=0, high=12, example="4")
     for name, v in (("--ds", ds), ("--ds-max", ds_max)):
