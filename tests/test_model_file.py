@@ -110,6 +110,10 @@ def test_a_command_without_model_or_file_is_a_usage_error():
 @pytest.fixture
 def fresh_registry(monkeypatch):
     saved = dict(M._REGISTRY)
+    # only the built-in models: a model that an earlier test registered (the user walker, by
+    # tests/test_examples.py, under the name these entry points use) must not answer for them
+    for name in set(M._REGISTRY) - {"simplest", "rimless", "compass", "torso3"}:
+        del M._REGISTRY[name]
     monkeypatch.setattr(M, "_PLUGINS_LOADED", [])
     monkeypatch.setattr(M, "_BROKEN", {})
     yield
