@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import inspect
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
@@ -229,11 +228,6 @@ def _from_seed(model, entry, name, p_target, k, integ, opts, steps=16):
     return end.result if end.reached else None
 
 
-def _accepted(entry, g) -> bool:
-    """Whether the found gait ``g`` is the catalogued ``entry`` (``GaitEntry.admits``)."""
-    return entry.admits(g)
-
-
 def find_gait(
     model: Model,
     guess=None,
@@ -300,7 +294,7 @@ def find_gait(
     z0 = model.section.chart(jnp.asarray(x_guess), p)
     result, hint = _newton(model, z0, p, k, integ, opts)
     if entry is not None:
-        ok = lambda g: g is not None and g.converged and _accepted(entry, g)  # noqa: E731
+        ok = lambda g: g is not None and g.converged and entry.admits(g)  # noqa: E731
         if not ok(result):
             other = _from_seed(model, entry, name, p, k, integ, opts)
             if ok(other):

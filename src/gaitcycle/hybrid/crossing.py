@@ -162,7 +162,6 @@ def first_crossing(u, u0, d0, u1, d1, live, through=None):
     return found, th, through
 
 
-
 def event_time(value, theta):
     """theta*, a root of ``value(theta)`` located without tangents, with its implicit derivatives.
 
