@@ -106,8 +106,7 @@ class Walker:
             self.fparams = floor.simplest_params(0.009)
             self.fstride, self.fbatch = floor.simplest_stride, floor.simplest_batch
         else:
-            C = importlib.import_module("gaitcycle.models.compass")
-            self.model = C.model
+            self.model = gc.models.compass
             self.p = self.model.make_params()
             psi = float(self.p["slope"])
             self.z = np.asarray(gc.find_gait(self.model, gait="stable").section_state)

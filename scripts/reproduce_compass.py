@@ -38,11 +38,8 @@ def both_ways(prob, lo, hi, ds, ds_max):
 
 
 def energies(model, br):
-    import importlib
-
-    compass = importlib.import_module("gaitcycle.models.compass")  # the module: its Walker has the energy
     p = model.make_params(br.params)
-    f = jax.jit(jax.vmap(lambda x, s: compass.walker.energy(x, {**p, "slope": s})))
+    f = jax.jit(jax.vmap(lambda x, s: model.walker.energy(x, {**p, "slope": s})))  # the Walker it is built from
     return np.asarray(f(jnp.asarray(br.state), jnp.asarray(br.param)))
 
 

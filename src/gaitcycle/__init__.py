@@ -8,25 +8,48 @@ hybrid system → stride map → gait (fixed point, multipliers) → branch, bas
     (True, 3.882464)
 """
 
-from . import _config  # noqa: F401  (float64, compilation cache)
-from . import models
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+from . import _config  # noqa: F401  (float64, devices, compilation cache: set before JAX is imported)
 from .errors import ComputationError, GaitcycleError, RefusedResult, UsageError
-from .cycles import Gait, GaitNotFound, Newton, find_gait
-from .hybrid import DOWN, UP, AbstractIntegrator, Crossing, Guard, HybridSystem, Integrator, LeanDOP853, StrideStatus
-from .maps import (
-    FullState,
-    PostImpactSection,
-    Section,
-    Walk,
-    iterate,
-    return_map,
-    saltation_jacobian,
-    simulate,
-    stride,
-    stride_batch,
-    stride_jacobian,
-)
-from .models import Model, Param, Params, get_model, list_models, register
+
+if TYPE_CHECKING:
+    from . import models
+    from .cycles import Gait, GaitNotFound, Newton, find_gait
+    from .hybrid import (DOWN, UP, AbstractIntegrator, Crossing, Guard, HybridSystem, Integrator, LeanDOP853,
+                         StrideStatus)
+    from .maps import (FullState, PostImpactSection, Section, Walk, iterate, return_map, saltation_jacobian, simulate,
+                       stride, stride_batch, stride_jacobian)
+    from .models import Model, Param, Params, get_model, list_models, register
+
+# Nothing that computes is imported with the package: each public name is loaded from the
+# subpackage below on first use (PEP 562), and JAX with it.
+_LAZY = {
+    **dict.fromkeys(("Gait", "GaitNotFound", "Newton", "find_gait"), "cycles"),
+    **dict.fromkeys(("DOWN", "UP", "AbstractIntegrator", "Crossing", "Guard", "HybridSystem", "Integrator",
+                     "LeanDOP853", "StrideStatus"), "hybrid"),
+    **dict.fromkeys(("FullState", "PostImpactSection", "Section", "Walk", "iterate", "return_map",
+                     "saltation_jacobian", "simulate", "stride", "stride_batch", "stride_jacobian"), "maps"),
+    **dict.fromkeys(("Model", "Param", "Params", "get_model", "list_models", "register"), "models"),
+}
+
+
+def __getattr__(name: str):
+    if name == "models":
+        return importlib.import_module(".models", __name__)
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value  # later lookups skip this function
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
 
 __version__ = "0.1.0"
 

@@ -1,38 +1,30 @@
 """Process-wide JAX settings: float64, CPU devices and the persistent compilation cache.
 
-Imported first by ``gaitcycle/__init__.py``. The cache directory is
-``$GAITCYCLE_CACHE`` or ``~/.cache/gaitcycle/jax``; set ``GAITCYCLE_CACHE=off``
-to disable it. The host is split into one JAX CPU device per core (``$GAITCYCLE_CPU_DEVICES``
-to choose the number), so that ``stride_batch(..., devices=None)`` can run a batch on all
-cores; everything else runs on the first device as before. If JAX was already in use
-when gaitcycle was imported, its devices are left as they are.
+Imported first by ``gaitcycle/__init__.py``, so before any engine module, and without
+importing JAX: JAX reads its settings from the environment when it is imported, so they
+are put there (``JAX_ENABLE_X64``, ``JAX_NUM_CPU_DEVICES``, ``JAX_COMPILATION_CACHE_DIR``,
+``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS``, ``JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES``),
+and whoever imports JAX first (an engine module on the first computation, or the user)
+gets them. If JAX was imported before gaitcycle, the same settings are applied with
+``jax.config.update``. Child processes inherit the variables.
+
+- float64 always (``JAX_ENABLE_X64=1``, whatever it was).
+- The host is split into one JAX CPU device per core (``$GAITCYCLE_CPU_DEVICES`` to choose
+  the number), so that ``stride_batch(..., devices=None)`` can run a batch on all cores;
+  everything else runs on the first device. Left alone if the number of devices is already
+  chosen (``JAX_NUM_CPU_DEVICES``, ``XLA_FLAGS=--xla_force_host_platform_device_count``) or
+  JAX already ran something.
+- The cache directory is ``$GAITCYCLE_CACHE`` or ``~/.cache/gaitcycle/jax``; set
+  ``GAITCYCLE_CACHE=off`` to disable it (then the JAX variables are left as they are).
 """
 
 import os
+import sys
 from pathlib import Path
 
 # Equinox runtime checks as NaNs, not host callbacks: callbacks make compiled kernels
 # impossible to cache on disk, and every numerical failure is a status in our results.
 os.environ.setdefault("EQX_ON_ERROR", "nan")
-
-import jax  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)
-
-
-def _split_host() -> None:
-    try:
-        n = int(os.environ.get("GAITCYCLE_CPU_DEVICES", os.cpu_count() or 1))
-    except ValueError:
-        n = 1
-    if n > 1 and jax.config.jax_num_cpu_devices == -1 and "host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-        try:
-            jax.config.update("jax_num_cpu_devices", n)
-        except RuntimeError:  # JAX already ran something: keep its devices
-            pass
-
-
-_split_host()
 
 
 def cache_dir() -> Path | None:
@@ -41,17 +33,63 @@ def cache_dir() -> Path | None:
     return None if where.lower() == "off" else Path(where)
 
 
-def _enable_cache() -> None:
+def _cpu_devices() -> int | None:
+    """How many CPU devices to split the host into, or None to leave JAX's choice."""
+    if "JAX_NUM_CPU_DEVICES" in os.environ or "host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return None
+    try:
+        n = int(os.environ.get("GAITCYCLE_CPU_DEVICES", os.cpu_count() or 1))
+    except ValueError:
+        n = 1
+    return n if n > 1 else None
+
+
+def _cache_settings() -> dict[str, object]:
+    """The persistent-cache settings (config name -> value); none when disabled or not writable."""
     where = cache_dir()
     if where is None:
-        return
+        return {}
     try:
-        Path(where).mkdir(parents=True, exist_ok=True)
+        where.mkdir(parents=True, exist_ok=True)
     except OSError:  # read-only home: run without the cache rather than fail
-        return
-    jax.config.update("jax_compilation_cache_dir", str(where))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+        return {}
+    return {"jax_compilation_cache_dir": str(where), "jax_persistent_cache_min_compile_time_secs": 0.0,
+            "jax_persistent_cache_min_entry_size_bytes": -1}
 
 
-_enable_cache()
+def settings() -> dict[str, object]:
+    """JAX config name -> value that gaitcycle runs with (``jax.config.<name>`` reads them back)."""
+    out: dict[str, object] = {"jax_enable_x64": True}
+    n = _cpu_devices()
+    if n is not None:
+        out["jax_num_cpu_devices"] = n
+    out.update(_cache_settings())
+    return out
+
+
+def _to_environment(values: dict[str, object]) -> None:
+    for name, value in values.items():
+        os.environ[name.upper()] = "1" if value is True else str(value)
+
+
+def _to_running_jax(values: dict[str, object]) -> None:
+    import jax
+
+    for name, value in values.items():
+        if name == "jax_num_cpu_devices" and jax.config.jax_num_cpu_devices != -1:
+            continue  # the user chose already
+        try:
+            jax.config.update(name, value)
+        except RuntimeError:  # JAX already ran something: keep its devices
+            pass
+
+
+def _apply() -> None:
+    values = settings()
+    if "jax" in sys.modules:
+        _to_running_jax(values)
+    else:
+        _to_environment(values)
+
+
+_apply()

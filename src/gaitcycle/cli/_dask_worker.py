@@ -4,7 +4,7 @@ Ctrl-C in a terminal reaches every process of the foreground group, the workers 
 They leave it to the CLI, which stops the run at a chunk boundary and closes them, so a
 Ctrl-C prints one line instead of a traceback and warnings from each worker. (Started
 from the ``gaitcycle`` script, a worker ignores SIGINT from its first line on: see
-``_gaitcycle_entry``; this preload covers ``python -m gaitcycle`` too, once the worker runs.)
+``gaitcycle.cli.main``; this preload covers ``python -m gaitcycle`` too, once the worker runs.)
 """
 
 import logging

@@ -71,12 +71,13 @@ def models_cmd(model_file: ModelFileOpt = None, json: JsonOpt = False):
     """List the models, their parameters (units, defaults, valid ranges) and catalogued gaits.
 
     The registered models: built-in, and those that installed packages declare in the entry-point
-    group ``gaitcycle.models``; with --model-file, the model that file defines.
+    group ``gaitcycle.models``; with --model-file, the model that file defines. The built-in
+    models are described without being built (no JAX import).
     """
-    from ..models import list_models
+    from ..models import describe_models
 
     out = []
-    for m in ([resolve_model(None, model_file)] if model_file is not None else list_models()):
+    for m in ([resolve_model(None, model_file).info] if model_file is not None else describe_models()):
         out.append(
             {
                 "name": m.name,

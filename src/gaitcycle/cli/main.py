@@ -11,14 +11,36 @@ script and under ``typer.testing.CliRunner`` alike.
 
 from __future__ import annotations
 
-import importlib
+import os
 import sys
-from typing import Annotated, Optional
 
-import typer
-from typer.core import TyperGroup
 
-from . import common
+def _spawned_from_script() -> bool:
+    """True in a process that multiprocessing spawned from the ``gaitcycle`` script (a local Dask
+    worker of ``gaitcycle basin``): it reruns the script as ``__mp_main__``, whose first line
+    imports this module, before anything else."""
+    if "multiprocessing.spawn" not in sys.modules:
+        return False
+    main = sys.modules.get("__mp_main__")
+    return os.path.basename(getattr(main, "__file__", None) or "").startswith("gaitcycle")
+
+
+if _spawned_from_script():
+    # Ctrl-C reaches the whole process group; the CLI alone handles it (it stops the run at a
+    # chunk boundary and closes the workers), so its workers ignore it from here on. Under
+    # ``python -m gaitcycle`` multiprocessing does not rerun the main module; the workers'
+    # preload (``cli/_dask_worker``) does the same once they run.
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+import importlib  # noqa: E402
+from typing import Annotated, Optional  # noqa: E402
+
+import typer  # noqa: E402
+from typer.core import TyperGroup  # noqa: E402
+
+from . import common  # noqa: E402
 
 COMMAND_MODULES = ("gaitcycle.cli.basic", "gaitcycle.cli.continuation", "gaitcycle.cli.report", "gaitcycle.cli.melnikov", "gaitcycle.cli.reproduce", "gaitcycle.cli.torso3", "gaitcycle.cli.basin", "gaitcycle.cli.vhc")
 

@@ -2,7 +2,7 @@
 
     >>> import jax.numpy as jnp
     >>> import gaitcycle as gc
-    >>> from gaitcycle.models.compass import walker      # built from point positions only
+    >>> walker = gc.models.compass.walker      # built from point positions only
     >>> p = gc.get_model("compass").make_params()
     >>> walker.mass_matrix(jnp.array([0.2, -0.3]), p)  # the paper's [[p1, -p2 cos(q1 - q2)], [., p3]]
     Array([[16.25     , -2.1939564],
@@ -40,8 +40,8 @@ from .lagrangian import Lagrangian
 __all__ = ["Reset", "StickFigure", "Walker", "builds_models", "planar_walker"]
 
 # The class ``Walker.model`` instantiates (``gaitcycle.models.Model``). Mechanics is an inner
-# ring and never imports models; the models ring hands its class in with ``builds_models``
-# when it is imported, which ``import gaitcycle`` always does first.
+# ring and never imports models at import time; the models ring hands its class in with
+# ``builds_models`` when it is imported, which ``Walker.model`` makes sure of on first use.
 _MODEL_CLASS: type | None = None
 
 
@@ -198,7 +198,11 @@ class Walker:
         ``options`` are those of ``model_fields``; ``geometry(x, p)`` gives the links'
         polylines for drawing (see ``Model.geometry``).
         """
-        if _MODEL_CLASS is None:  # only if gaitcycle.mechanics was loaded without gaitcycle
+        if _MODEL_CLASS is None:  # the models ring registers its class when imported: on first need
+            import importlib
+
+            importlib.import_module("gaitcycle.models.base")
+        if _MODEL_CLASS is None:
             raise RuntimeError("Walker.model: gaitcycle.models is not imported; `import gaitcycle` first")
         return _MODEL_CLASS(**self.model_fields(name, **options))
 

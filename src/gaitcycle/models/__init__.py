@@ -1,44 +1,90 @@
 """Built-in walker models and the model registry.
 
-Models come from three places: the built-in ones below, ``register(model)`` in the
-running process, and installed packages that declare an entry point in the group
+``gaitcycle.models.simplest``, ``rimless``, ``compass`` and ``torso3`` are the built-in
+``Model``\\ s, each built (and JAX imported) the first time it is asked for; the modules
+that build them are private. Their descriptions (``describe_models``, ``Model.info``) are
+known without building them.
+
+Models come from three places: the built-in ones, ``register(model)`` in the running
+process, and installed packages that declare an entry point in the group
 ``gaitcycle.models`` (``ENTRY_POINT_GROUP``), e.g. in their ``pyproject.toml``::
 
     [project.entry-points."gaitcycle.models"]
     my_walker = "my_package.walker:model"
 
 The entry point names a ``Model`` (or a function of no arguments returning one). Entry
-points are loaded once, on the first ``get_model`` or ``list_models``; one that fails to
-load is reported by ``get_model`` under its entry-point name and skipped, with a warning,
-by ``list_models``.
+points are loaded once, on the first ``get_model``, ``list_models`` or
+``describe_models``; loading one runs its package's module, which builds its model and so
+imports JAX. One that fails to load is reported by ``get_model`` under its entry-point
+name and skipped, with a warning, by ``list_models`` and ``describe_models``.
 """
 
-import warnings
+from __future__ import annotations
 
-from .base import GaitEntry, Model, Param, Params
-from .compass import model as compass
-from .rimless import model as rimless
-from .simplest import model as simplest
-from .torso3 import model as torso3
+import importlib
+import warnings
+from typing import TYPE_CHECKING
+
+from ._catalogue import BUILTIN
+from .info import GaitEntry, GaitInfo, ModelInfo, Param, Parts
+
+if TYPE_CHECKING:
+    from .base import Model, Params, SectionCheck
+
+    compass: Model
+    rimless: Model
+    simplest: Model
+    torso3: Model
 
 ENTRY_POINT_GROUP = "gaitcycle.models"
 
-_REGISTRY: dict[str, Model] = {}
+_REGISTRY: dict[str, "Model"] = {}
+_BUILT: dict[str, "Model"] = {}  # built-in name -> its Model, once built
 _BROKEN: dict[str, str] = {}  # entry-point name -> why it did not load
 _PLUGINS_LOADED: list[bool] = []
+_FROM_BASE = ("Model", "Params", "SectionCheck")
 
 
-def register(model: Model) -> Model:
+def _builtin(name: str) -> "Model":
+    """The built-in model ``name``, built on the first call from its description in ``_catalogue``."""
+    if name not in _BUILT:
+        info, module = BUILTIN[name]
+        model = importlib.import_module(module).model
+        if model.info != info:  # the module builds from the description; a mismatch is a bug here
+            raise RuntimeError(f"built-in model {name!r} does not match its description in models/_catalogue.py")
+        _BUILT[name] = model
+        _REGISTRY.setdefault(name, model)
+    return _BUILT[name]
+
+
+def __getattr__(name: str):
+    if name in BUILTIN:
+        return _builtin(name)
+    if name in _FROM_BASE:
+        return getattr(importlib.import_module(".base", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
+
+def register(model: "Model") -> "Model":
     """Add a user model to the registry so the CLI and ``get_model`` can find it."""
+    from .base import Model
+
     if not isinstance(model, Model):
         raise ValueError(f"register expects a Model, got {type(model).__name__}")
     _REGISTRY[model.name] = model
     return model
 
 
-def is_registered(model: Model) -> bool:
+def is_registered(model: "Model") -> bool:
     """True when ``model`` is the registered model of its name (so its name alone finds it)."""
-    return _REGISTRY.get(getattr(model, "name", None)) is model
+    name = getattr(model, "name", None)
+    if name in BUILTIN and name not in _REGISTRY:
+        _builtin(name)
+    return _REGISTRY.get(name) is model
 
 
 def _entry_points():
@@ -57,6 +103,10 @@ def _load_plugins() -> None:
     except Exception as e:  # a broken installation's metadata must not break the built-in models
         warnings.warn(f"gaitcycle: could not read the {ENTRY_POINT_GROUP!r} entry points: {e}", stacklevel=3)
         return
+    if not eps:
+        return
+    from .base import Model
+
     for ep in eps:
         where = f"entry point {ep.name!r} ({ep.value}) of group {ENTRY_POINT_GROUP!r}"
         try:
@@ -69,35 +119,52 @@ def _load_plugins() -> None:
         if not isinstance(obj, Model):
             _BROKEN[ep.name] = f"{where} gives a {type(obj).__name__}, not a gaitcycle Model"
             continue
-        if obj.name in _REGISTRY and _REGISTRY[obj.name] is not obj:
+        taken = _REGISTRY.get(obj.name) or (_builtin(obj.name) if obj.name in BUILTIN else None)
+        if taken is not None and taken is not obj:
             _BROKEN[ep.name] = f"{where} gives a model named {obj.name!r}, a name already taken"
             continue
         register(obj)
 
 
-def get_model(name: str) -> Model:
+def _names() -> list[str]:
+    return sorted(set(_REGISTRY) | set(BUILTIN))
+
+
+def get_model(name: str) -> "Model":
     """The registered model called ``name``; a ValueError lists the known names."""
     _load_plugins()
-    if name not in _REGISTRY:
-        if name in _BROKEN:
-            raise ValueError(_BROKEN[name])
-        known = ", ".join(sorted(_REGISTRY))
-        raise ValueError(f"unknown model {name!r}; known models: {known} (see `gaitcycle models`)")
-    return _REGISTRY[name]
+    if name in _REGISTRY:
+        return _REGISTRY[name]
+    if name in BUILTIN:
+        return _builtin(name)
+    if name in _BROKEN:
+        raise ValueError(_BROKEN[name])
+    raise ValueError(f"unknown model {name!r}; known models: {', '.join(_names())} (see `gaitcycle models`)")
 
 
-def list_models() -> list[Model]:
-    """The registered models by name (built-in, registered and installed by entry points)."""
-    _load_plugins()
+def _warn_broken() -> None:
     for why in _BROKEN.values():
-        warnings.warn(f"gaitcycle: {why}; skipped", stacklevel=2)
-    return [_REGISTRY[k] for k in sorted(_REGISTRY)]
+        warnings.warn(f"gaitcycle: {why}; skipped", stacklevel=3)
 
 
-for _m in (simplest, rimless):
-    register(_m)
-register(compass)
-register(torso3)
+def list_models() -> list["Model"]:
+    """The registered models by name (built-in, registered and installed by entry points); builds them all."""
+    _load_plugins()
+    _warn_broken()
+    return [get_model(k) for k in _names()]
 
-__all__ = ["ENTRY_POINT_GROUP", "compass", "GaitEntry", "Model", "Param", "Params", "get_model", "is_registered", "list_models",
-           "register", "rimless", "simplest"]
+
+def describe_models() -> list[ModelInfo]:
+    """The registered models' descriptions by name (``Model.info``), without building the built-in ones.
+
+    This is what ``gaitcycle models`` prints; it imports no JAX unless an installed
+    entry-point package or a registered model did already.
+    """
+    _load_plugins()
+    _warn_broken()
+    return [_REGISTRY[k].info if k in _REGISTRY else BUILTIN[k][0] for k in _names()]
+
+
+__all__ = ["ENTRY_POINT_GROUP", "GaitEntry", "GaitInfo", "Model", "ModelInfo", "Param", "Params", "Parts",
+           "SectionCheck", "compass", "describe_models", "get_model", "is_registered", "list_models", "register",
+           "rimless", "simplest", "torso3"]

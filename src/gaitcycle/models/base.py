@@ -13,7 +13,8 @@ import jax.numpy as jnp
 from ..errors import UsageError
 from ..hybrid.system import HybridSystem
 from ..hybrid.section import Section
-from ..mechanics.walker import builds_models
+from ..mechanics.walker import Reset, builds_models
+from .info import GaitEntry, ModelInfo, Param, Parts
 
 __all__ = ["Param", "Params", "Model", "GaitEntry", "SectionCheck"]
 
@@ -83,90 +84,6 @@ class Params(Mapping):
         return cls(dict(zip(keys, children)), model)
 
 
-@dataclass(frozen=True)
-class GaitEntry:
-    """A catalogued gait: period k, a guess, and how to recognise and reach it.
-
-    ``guess(params) -> full state``. ``accepts(gait) -> bool``, given the found ``Gait``
-    (its ``step_times``, ``state`` and ``params``), tells this gait from its neighbours,
-    so that Newton landing on another gait is not reported as this one; ask it through
-    ``entry.admits(gait)``. The older forms ``accepts(step_times, state)`` and
-    ``accepts(step_times, state, params)`` (told apart by their number of positional
-    parameters) still work, deprecated. ``seed`` holds parameter values where ``guess`` is accurate; when
-    Newton fails from the guess at the requested parameters, the gait is continued
-    from the seed to them (natural continuation, secant predictor).
-    """
-
-    k: int
-    guess: Callable[[dict], Any]
-    accepts: Callable[[Any, Any], bool] | None = None
-    seed: Mapping[str, float] = field(default_factory=dict)
-    doc: str = ""
-
-    def admits(self, gait) -> bool:
-        """Whether the found ``gait`` is this catalogued gait: ``accepts(gait)`` (True without ``accepts``)."""
-        if self.accepts is None:
-            return True
-        n = _positional_count(self.accepts)
-        if n == 1:
-            return bool(self.accepts(gait))
-        if n == 2:
-            return bool(self.accepts(gait.step_times, gait.state))
-        return bool(self.accepts(gait.step_times, gait.state, gait.params))
-
-
-def _positional_count(fn) -> int:
-    """Positional parameters of ``fn`` (3 for ``*args`` or an unreadable signature: the fullest legacy form)."""
-    import inspect
-
-    try:
-        ps = inspect.signature(fn).parameters.values()
-    except (TypeError, ValueError):
-        return 3
-    if any(q.kind is q.VAR_POSITIONAL for q in ps):
-        return 3
-    return sum(q.kind in (q.POSITIONAL_ONLY, q.POSITIONAL_OR_KEYWORD) for q in ps)
-
-
-@dataclass(frozen=True)
-class Param:
-    """A named model parameter with unit, default and valid range ``low < value < high``.
-
-    ``closed`` says which ends are allowed: "" (open), "low", "high" or "both".
-    ``angle=True`` lets the CLI accept a ``deg`` suffix.
-    """
-
-    name: str
-    default: float
-    unit: str
-    doc: str
-    low: float = -math.inf
-    high: float = math.inf
-    closed: str = ""
-    angle: bool = False
-    symbol: str = ""
-    hint: str = ""
-
-    def check(self, value: float) -> None:
-        if not math.isfinite(value):
-            raise UsageError(f"parameter {self.name} = {value!r} is not a finite number", f"give {self.name} a value in {self.range_text}")
-        lo_ok = value >= self.low if self.closed in ("low", "both") else value > self.low
-        hi_ok = value <= self.high if self.closed in ("high", "both") else value < self.high
-        if not (lo_ok and hi_ok):
-            lb = "[" if self.closed in ("low", "both") else "("
-            rb = "]" if self.closed in ("high", "both") else ")"
-            msg = f"parameter {self.name} = {value:g} {self.unit} is outside its valid range {lb}{self.low:g}, {self.high:g}{rb}"
-            if self.hint:
-                msg += f": {self.hint}"
-            raise UsageError(msg, "see `gaitcycle models` for the valid ranges")
-
-    @property
-    def range_text(self) -> str:
-        lb = "[" if self.closed in ("low", "both") else "("
-        rb = "]" if self.closed in ("high", "both") else ")"
-        return f"{lb}{self.low:g}, {self.high:g}{rb}"
-
-
 @builds_models  # Walker.model builds this class; mechanics does not import models
 @dataclass(frozen=True, eq=False)
 class Model:
@@ -174,6 +91,8 @@ class Model:
 
     ``gaits`` maps a gait name to its ``GaitEntry``.
     ``check`` is an optional extra validation of the whole parameter set (e.g. a + b = l).
+    ``parts`` holds the model's own named pieces that analyses written for it read
+    (``gaitcycle.models.torso3.parts.ground_reaction``); empty for most models.
     """
 
     name: str
@@ -190,10 +109,23 @@ class Model:
     world coordinates (x forward, y up) with the stance foot at the origin, including the
     key ``"swing_foot"`` (a (1, 2) array: where the next stance foot lands). Used by the
     animation and the report; optional."""
+    parts: Parts = field(default_factory=Parts)
 
     @property
     def state_names(self) -> tuple[str, ...]:
         return self.system.state_names
+
+    @property
+    def info(self) -> ModelInfo:
+        """The description ``gaitcycle models`` prints: name, title, parameters, catalogued gaits."""
+        return ModelInfo.of(self)
+
+    @property
+    def walker(self):
+        """The ``mechanics.Walker`` this model's impact map comes from (its energies, mass matrix,
+        impact), or None for a model whose reset is written directly (``simplest``, ``rimless``)."""
+        reset = self.system.reset
+        return reset.walker if isinstance(reset, Reset) else None
 
     def param(self, name: str) -> Param:
         for p in self.params:

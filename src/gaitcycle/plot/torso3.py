@@ -109,14 +109,13 @@ def make_figures(outdir="docs/figures", *, steps: int = 8, start: float = -1.0):
 
     Returns the numbers quoted in docs/torso3.md.
     """
-    import importlib
     from pathlib import Path
 
     import jax.numpy as jnp
 
     from ..theory import torso3 as th
 
-    m = importlib.import_module("gaitcycle.models.torso3")
+    from ..models import torso3 as model
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     p = th.params()
@@ -127,7 +126,7 @@ def make_figures(outdir="docs/figures", *, steps: int = 8, start: float = -1.0):
     pert = th.closed_loop(a["qdot1_0"], p, steps=3, perturb=[0.0, 0.0, 0.02, 0.0, 0.0, 0.2])
     ps = [np.asarray(v) for v in th._samples(jnp.asarray(pert["walk"].x), p)]
     plot_walk(pert, ps, out / "torso3_perturbed.png")
-    plot_return_map(m.zero_dynamics, p, a, out / "torso3_return_map.png")
+    plot_return_map(model.parts.zero_dynamics(), p, a, out / "torso3_return_map.png")
     fixed = th.table_one(p)
     scaled = th.table_one(p, scale_torso_inertia=True)
     plot_table_one(fixed, scaled, th.TABLE_I, out / "torso3_table1.png")

@@ -27,7 +27,7 @@ import numpy as np
 from ..cycles.gait import GaitNotFound, find_gait
 from ..cycles.newton import Newton
 from ..hybrid.integrate import Integrator
-from ..models.simplest import model as simplest
+from ..models import simplest
 
 __all__ = [
     "AsymptoticBranch",

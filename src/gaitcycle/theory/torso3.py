@@ -25,7 +25,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib
 from collections.abc import Mapping, Sequence
 
 import jax
@@ -37,7 +36,9 @@ from ..hybrid.integrate import Integrator
 from ..cycles.solve import NewtonStatus, damped_newton
 from ..maps.simulate import simulate
 
-model_mod = importlib.import_module("gaitcycle.models.torso3")  # the package binds ``torso3`` to the Model
+from ..models import torso3 as model
+
+parts = model.parts  # the biped's zero dynamics, reference, reactions and unilateral system
 
 __all__ = ["PRINTED", "TABLE_I", "READINGS", "LEG_INERTIAS", "assess", "closed_loop", "closed_loop_basin",
            "decomposition", "delta_bound", "delta_model", "equal_velocity_inertia", "printed_misprints", "delta_closed_form", "failure_modes", "identify", "params", "predict",
@@ -74,8 +75,7 @@ TABLE_I = (
     (1e-2, 0.22854679, 2.837449),
 )
 
-model = model_mod.model
-_analyse = jax.jit(model_mod.zero_dynamics.analyse)
+_analyse = jax.jit(parts.zero_dynamics().analyse)
 
 
 def params(overrides: Mapping[str, float] | None = None, **kw) -> dict:
@@ -158,11 +158,11 @@ def identify(I: float, *, reading: str = "tq", targets=None, guess=None, base: M
 
     if reading == "tq":
         def residual(v):
-            a = model_mod.zero_dynamics.analyse({**p0, "I3": v[0], "r3": v[1]})
+            a = parts.zero_dynamics().analyse({**p0, "I3": v[0], "r3": v[1]})
             return jnp.stack([a["step_time"] - targets[0], a["Q_star"] - targets[1]])
     else:
         def residual(v):
-            _, r3, J = model_mod.impact_ratios({**p0, "I3": v[0], "r3": v[1]})
+            _, r3, J = parts.impact_ratios({**p0, "I3": v[0], "r3": v[1]})
             return jnp.stack([J - targets[0], r3 - targets[1]])
 
     sol = _newton(residual, guess, tol, max_iter)
@@ -195,8 +195,8 @@ def reading_params(reading: str = DEFAULT_READING[0], I: float = DEFAULT_READING
     I = float(I)
     key = (reading, I)
     # the stored sets hold for the printed parameters; the gains and the friction do not enter either fit
-    if key in model_mod.IDENTIFIED and set(overrides or ()) <= {"kp", "kd", "friction"}:
-        I3, r3 = model_mod.IDENTIFIED[key]
+    if key in parts.identified and set(overrides or ()) <= {"kp", "kd", "friction"}:
+        I3, r3 = parts.identified[key]
     else:
         r = identify(I, reading=reading, base=overrides)
         I3, r3 = r["I3"], r["r3"]
@@ -225,7 +225,7 @@ def delta_closed_form(p: Mapping, *, hip_mass: float = 0.0) -> float:
 def delta_model(p: Mapping):
     """δ (39) = |J f_σ(q1(0)) / f_σ(q1(T))| computed by the model (impact map and f_σ on the
     reference), without the quadrature. Pure in ``p``: vmap it over many models."""
-    zd = model_mod.zero_dynamics
+    zd = parts.zero_dynamics()
     th0, thT = zd.bounds(p)
     J = zd.impact(p)[0]
     return jnp.abs(J * zd.point(th0, p)[0] / zd.point(thT, p)[0])
@@ -342,7 +342,7 @@ def equal_velocity_inertia(guess=(0.07, 0.25, 0.12)) -> dict:
     p0 = params()
 
     def residual(v):
-        r2, r3, J = model_mod.impact_ratios({**p0, "I": v[0], "I3": v[1], "r3": v[2]})
+        r2, r3, J = parts.impact_ratios({**p0, "I": v[0], "I3": v[1], "r3": v[2]})
         return jnp.stack([J - J_PRINTED, r3 - QDOT3_RATIO_PRINTED, r2 - 1.0])
 
     sol = _newton(residual, guess, 1e-13, 30)
@@ -357,16 +357,16 @@ def equal_velocity_inertia(guess=(0.07, 0.25, 0.12)) -> dict:
 @jax.jit
 def _nominal_forces(p):
     """(R_N, R_T) of the full closed loop at the quadrature nodes of the nominal step (on y = 0)."""
-    zd = model_mod.zero_dynamics
+    zd = parts.zero_dynamics()
     a = zd.analyse(p)
     prof = zd.profile(p)
     v = zd.velocity(a["Q_star"], p, prof)
-    coef = model_mod.reference_coefficients(p)
+    coef = parts.reference_coefficients(p)
 
     def one(theta, thetadot):
         q, nu, _ = zd.config(theta, coef)
         x = jnp.concatenate([q, nu * thetadot])
-        return model_mod.ground_reaction(x, p), model_mod.tangential_reaction(x, p)
+        return parts.ground_reaction(x, p), parts.tangential_reaction(x, p)
 
     return jax.vmap(one)(prof["theta"], v)
 
@@ -395,7 +395,7 @@ def assess(p: Mapping | None = None, *, table: bool = True) -> dict:
         "fixed_point_inside_basin": fm["fixed_point_inside"],
         "regular": f_ratio >= 0.1, "positive_reaction": positive,
         # the reactions along the nominal step, at the quadrature nodes (q1 from q1(0) to q1(T))
-        "reaction_along_step": {"q1": np.asarray(model_mod.zero_dynamics.profile(p)["theta"]).tolist(),
+        "reaction_along_step": {"q1": np.asarray(parts.zero_dynamics().profile(p)["theta"]).tolist(),
                                 "R_N": RN.tolist(), "R_T": RT.tolist()},
     }
     out["valid"] = bool(out["regular"] and positive and fm["basin"] is not None and fm["fixed_point_inside"])
@@ -417,7 +417,7 @@ def start_state(qdot1_0: float, p: Mapping, start: str = "surface"):
     """Post-impact state with stance velocity ``qdot1_0`` under a ``START_PROTOCOLS`` rule."""
     th0 = float(p["q1_0"])
     if start == "surface":
-        r2, r3, _ = (float(v) for v in model_mod.impact_ratios(p))
+        r2, r3, _ = (float(v) for v in parts.impact_ratios(p))
         ratios = (1.0, r2, r3)
     elif start == "printed":
         ratios = (1.0, PRINTED["qdot2_0"] / PRINTED["qdot1_0"], QDOT3_RATIO_PRINTED)
@@ -429,17 +429,17 @@ def start_state(qdot1_0: float, p: Mapping, start: str = "surface"):
 
 def _system(contact: str):
     if contact == "unilateral":
-        return model_mod.system_unilateral
+        return parts.system_unilateral
     if contact == "bilateral":
-        return model_mod.system
+        return model.system
     raise UsageError(f"contact must be 'unilateral' or 'bilateral', got {contact!r}",
                      "unilateral: lift-off or slip ends the walk; bilateral: the foot is pinned")
 
 
 @jax.jit
 def _contact(x, p):
-    return (model_mod.contact_violation(x, p), model_mod.ground_reaction(x, p),
-            model_mod.tangential_reaction(x, p), model_mod.falls_back(x, p))
+    return (parts.contact_violation(x, p), parts.ground_reaction(x, p),
+            parts.tangential_reaction(x, p), parts.falls_back(x, p))
 
 
 def _classify_end(x, p, unilateral: bool = True):
@@ -448,7 +448,7 @@ def _classify_end(x, p, unilateral: bool = True):
     viol, RN, RT, qd1 = (float(v) for v in _contact(jnp.asarray(x), p))
     if unilateral and viol >= -1e-7 and qd1 < 0:
         # slip needs a clearly positive normal force; at R_N ≈ 0 the foot lifts off (the cone's tip)
-        kind = "lift-off" if RN <= 1e-3 * float(model_mod.total_mass(p) * p["g"]) else "slip"
+        kind = "lift-off" if RN <= 1e-3 * float(parts.total_mass(p) * p["g"]) else "slip"
         return "lost contact", {"kind": kind, "R_N": RN, "R_T": RT}
     if qd1 >= -1e-7:
         return "falls back", {"R_N": RN, "R_T": RT}
@@ -561,7 +561,7 @@ def closed_loop_basin(p: Mapping | None = None, qdot1_grid: Sequence[float] | No
 
 @jax.jit
 def _samples(xs, p):
-    one = lambda x: (model_mod.tracking_outputs(x, p)[0], model_mod.control(x, p), model_mod.ground_reaction(x, p))  # noqa: E731
+    one = lambda x: (parts.tracking_outputs(x, p)[0], parts.control(x, p), parts.ground_reaction(x, p))  # noqa: E731
     return jax.vmap(one)(xs)
 
 

@@ -34,9 +34,10 @@ import jax.numpy as jnp
 
 from ..hybrid.system import DOWN, UP, Crossing, Guard, HybridSystem
 from ..hybrid.section import PostImpactSection
-from .base import GaitEntry, Model, Param
+from ._catalogue import SIMPLEST as info
+from .base import Model
 
-NAMES = ("theta", "theta_dot", "phi", "phi_dot")
+NAMES = info.state_names
 
 
 def flow(x, p):
@@ -95,20 +96,14 @@ def _asymptotic(Theta0, tau0, Theta1=0.0, c1=0.0):
 
 
 _MID = 0.5 * (math.pi + 3.812092)  # step times: short gait near π, long gait near 3.81
-_long = GaitEntry(
-    1,
-    _asymptotic(0.970956, 3.812092, -0.270837, 1.062895),
-    accepts=lambda g: float(g.step_times[0]) > _MID,
-    seed={"slope": 1e-5},
-    doc="long-period gait (stable for slope below about 0.015)",
-)
-_short = GaitEntry(
-    1,
-    _asymptotic(0.943976, math.pi),
-    accepts=lambda g: float(g.step_times[0]) < _MID,
-    seed={"slope": 1e-5},
-    doc="short-period gait (unstable)",
-)
+
+
+def _is_long(g):
+    return float(g.step_times[0]) > _MID
+
+
+def _is_short(g):
+    return float(g.step_times[0]) < _MID
 
 
 system = HybridSystem(
@@ -120,25 +115,10 @@ system = HybridSystem(
 )
 
 model = Model(
-    name="simplest",
-    title="Simplest passive walker (Garcia et al. 1998)",
-    citation="Garcia, Chatterjee, Ruina, Coleman, J. Biomech. Eng. 120 (1998); Makarenkov, eqs. (1.1)-(1.2)",
+    name=info.name,
     system=system,
     section=PostImpactSection(chart, lift, ("theta", "theta_dot")),
-    params=(
-        Param(
-            "slope",
-            0.009,
-            "rad",
-            "ground slope γ (downhill positive)",
-            low=0.0,
-            high=0.5,
-            angle=True,
-            symbol="γ",
-            hint="the passive walker gains the energy it loses at impacts only walking downhill, so use 0 < slope (gaits exist up to about 0.019)",
-        ),
-    ),
-    gaits={"long": _long, "short": _short},
-    fall_text="the hip reached the ground (|θ − γ| = π/2)",
     geometry=geometry,
+    **info.fields(long=(_asymptotic(0.970956, 3.812092, -0.270837, 1.062895), _is_long),
+                  short=(_asymptotic(0.943976, math.pi), _is_short)),
 )

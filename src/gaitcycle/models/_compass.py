@@ -47,8 +47,6 @@ the root of smaller |d| (``energy_relation_roots``). Above ψ ≈ 4.4° the stab
 period-doubles into an asymmetric gait (a fixed point of P², ``gait="asymmetric"``).
 """
 
-import math
-
 import jax.numpy as jnp
 import numpy as np
 
@@ -56,9 +54,10 @@ from ..hybrid.system import DOWN, UP, Crossing, Guard
 from ..hybrid.section import PostImpactSection
 from ..mechanics import Walker, point_masses
 from ..mechanics import energy_roots
-from .base import GaitEntry, Param
+from ._catalogue import COMPASS as info
+from .base import Model
 
-NAMES = ("q1", "q2")
+NAMES = info.coordinates
 
 
 def positions(qe, p):
@@ -170,33 +169,9 @@ def _on_branch(i):
     return accepts
 
 
-_PSI0 = math.radians(2.87)
-_PSI2 = math.radians(4.5)
-gaits = {
-    # the paper's (29), rounded, as the starting point
-    "stable": GaitEntry(1, _guess([0.217, -1.084, -0.397]), accepts=_on_branch(0), seed={"slope": _PSI0},
-                        doc="symmetric gait on the larger-|d| root of (22); stable for slope below about 4.4 deg"),
-    # the other root of (22), from a scipy solve of problem (10) at 2.87 deg, rounded
-    "unstable": GaitEntry(1, _guess([0.203, -1.197, -0.721]), accepts=_on_branch(1), seed={"slope": _PSI0},
-                          doc="symmetric gait on the smaller-|d| root of (22); always unstable"),
-    # period-2 gait born at the period doubling near 4.4 deg; its two steps differ
-    "asymmetric": GaitEntry(2, _guess([0.2415, -1.1663, -0.1139]),
-                            accepts=lambda g: abs(float(g.step_times[0]) - float(g.step_times[1])) > 1e-3,
-                            seed={"slope": _PSI2},
-                            doc="asymmetric (period-2) gait past the period doubling, slope above about 4.4 deg"),
-}
+def _asymmetric(g):
+    return abs(float(g.step_times[0]) - float(g.step_times[1])) > 1e-3  # its two steps differ
 
-PARAMS = (
-    Param("hip_mass", 10.0, "kg", "hip mass m_H", low=0.0, symbol="m_H", hint="masses must be positive"),
-    Param("leg_mass", 5.0, "kg", "mass m of each leg", low=0.0, symbol="m", hint="masses must be positive"),
-    Param("a", 0.5, "m", "foot to leg mass", low=0.0, symbol="a", hint="lengths must be positive"),
-    Param("b", 0.5, "m", "leg mass to hip", low=0.0, symbol="b", hint="lengths must be positive"),
-    Param("leg_length", 1.0, "m", "leg length l = a + b", low=0.0, symbol="l", hint="lengths must be positive"),
-    Param("gravity", 9.81, "m/s^2", "gravitational acceleration g", low=0.0, symbol="g",
-          hint="gravity must be positive"),
-    Param("slope", _PSI0, "rad", "ground slope ψ (downhill positive)", low=-0.5 * math.pi, high=0.5 * math.pi,
-          angle=True, symbol="ψ", hint="|slope| must be below 90 deg; passive gaits exist for small downhill slopes"),
-)
 
 def geometry(x, p):
     """Legs as drawn by the animation and the report (stance foot at the origin)."""
@@ -208,17 +183,19 @@ def geometry(x, p):
             "swing_foot": foot[None]}
 
 
-model = walker.model(
-    "compass",
-    guard=guard,
-    params=PARAMS,
-    section=section,
-    fall=fall,
-    gaits=gaits,
-    check=_check,
-    title="Compass-gait biped (Goswami et al. 1998)",
-    citation="Goswami, Thuilot, Espiau, Int. J. Robot. Res. 17 (1998); Freidovich, Mettin, Shiriaev, Spong, eqs. (1)-(4), (10), (22)",
-    fall_text="the hip reached the ground (|q1 + slope| = pi/2)",
-    geometry=geometry,
+model = Model(
+    **walker.model_fields(
+        info.name,
+        guard=guard,
+        section=section,
+        fall=fall,
+        check=_check,
+        geometry=geometry,
+        **info.fields(
+            stable=(_guess([0.217, -1.084, -0.397]), _on_branch(0)),  # the paper's (29), rounded, as the starting point
+            unstable=(_guess([0.203, -1.197, -0.721]), _on_branch(1)),  # the other root of (22), from a scipy solve of (10) at 2.87 deg, rounded
+            asymmetric=(_guess([0.2415, -1.1663, -0.1139]), _asymmetric),  # born at the period doubling near 4.4 deg
+        ),
+    ),
 )
 system = model.system

@@ -59,7 +59,6 @@ default is the impact reading with I = 0.0406, the only physically valid one.
 
 import dataclasses
 import functools
-import math
 
 import jax
 import jax.numpy as jnp
@@ -69,9 +68,12 @@ from ..hybrid.system import DOWN, UP, Crossing, Guard
 from ..mechanics import Walker, point_masses
 from ..mechanics.virtual_constraints import outputs, polynomial, polyval, tracking_control
 from ..mechanics.zero_dynamics import ZeroDynamics
-from .base import GaitEntry, Param
+from . import _catalogue
+from ._catalogue import TORSO3 as info
+from .base import Model
+from .info import Parts
 
-NAMES = ("q1", "q2", "q3")
+NAMES = info.coordinates
 
 
 def _up(a):
@@ -161,16 +163,12 @@ def tracking_outputs(x, p):
 
 
 @functools.cache
-def _zero_dynamics() -> ZeroDynamics:
-    # Built on first use: its quadrature tables are device arrays, and creating them at
-    # import would start the JAX backend for every `gaitcycle` command.
+def zero_dynamics() -> ZeroDynamics:
+    """The reduced model (31) of this biped (``mechanics.zero_dynamics.ZeroDynamics``), built on the first call.
+
+    Its quadrature tables are device arrays: creating them when the model is built would
+    start the JAX backend for every command that only looks at the model."""
     return ZeroDynamics(walker, reference_coefficients, com, total_mass, _gravity, _bounds)
-
-
-def __getattr__(name):
-    if name == "zero_dynamics":  # the reduced model (31) of this biped, ``mechanics.zero_dynamics.ZeroDynamics``
-        return _zero_dynamics()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 control = tracking_control(walker, reference_coefficients)
@@ -255,58 +253,18 @@ section = PostImpactSection(chart, lift, ("q1", "q3", "q1_dot", "q2_dot", "q3_do
 
 def gait_guess(p):
     """The zero dynamics' fixed point (37), lifted onto the constraint surface."""
-    a = _zero_dynamics().analyse(p)
+    a = zero_dynamics().analyse(p)
     th0 = p["q1_0"]
     return jnp.concatenate([jnp.stack([th0, -th0, p["q3_0"]]), a["qdot_0"]])
 
 
-gaits = {
-    "nominal": GaitEntry(1, gait_guess, doc="the reference gait (29)-(30): fixed point Q* of the 1-D map (37)"),
-}
-
-# I3 and r3 are not printed. Two readings identify them (theory.torso3.identify, docs/torso3.md):
-# "tq" fits the printed step time T = 0.2310 s and Q* = 2.4408; "impact" fits the impact group
-# J = q̇1(0)/q̇1(T) = 1.5623/1.8599 and q̇3(0)/q̇1(0) = 0.8015/1.5623, each for both readings of
-# the leg inertia I (printed 0.406; 0.0406 is the physically possible one). The default is the
-# impact reading with I = 0.0406, the only one that is regular (min f_σ / f_σ(q1(0)) = 0.51), keeps
-# a positive ground reaction along the nominal step and has a non-empty basin.
-IDENTIFIED = {
-    ("tq", 0.406): (0.5482937233891627, 0.21450761168692578),
-    ("tq", 0.0406): (0.4986890352792244, 0.2670660372656779),
-    ("impact", 0.406): (0.26339473940905833, 0.12683001067737024),
-    ("impact", 0.0406): (0.23643222257792434, 0.10144810232030556),
-}
-I_PRINTED = 0.406
-I_DEFAULT = 0.0406
-READING_DEFAULT = "impact"
+IDENTIFIED = _catalogue.TORSO3_IDENTIFIED  # (reading, I) -> (I3, r3); see models/_catalogue.py
+I_PRINTED = _catalogue.TORSO3_I_PRINTED
+I_DEFAULT = _catalogue.TORSO3_I_DEFAULT
+READING_DEFAULT = _catalogue.TORSO3_READING_DEFAULT
 I3_ID, R3_ID = IDENTIFIED[(READING_DEFAULT, I_DEFAULT)]
-FRICTION = 0.8  # stated Coulomb coefficient for the unilateral contact (the nominal step needs 0.64)
-
-PARAMS = (
-    Param("m", 0.4, "kg", "mass of each leg", low=0.0, symbol="m", hint="masses must be positive"),
-    Param("I", I_DEFAULT, "kg m^2", "leg inertia about its centre of mass (printed 0.406, read as 0.0406; docs/torso3.md)", low=0.0,
-          closed="low", symbol="I", hint="inertias cannot be negative"),
-    Param("r", 0.215, "m", "hip to leg centre of mass", low=0.0, symbol="r", hint="r must lie on the leg, 0 < r < L"),
-    Param("L", 0.68, "m", "leg length", low=0.0, symbol="L", hint="lengths must be positive"),
-    Param("m3", 10.0, "kg", "torso mass", low=0.0, symbol="m_3", hint="masses must be positive"),
-    Param("I3", I3_ID, "kg m^2", "torso inertia about its centre of mass (identified)", low=0.0, closed="low",
-          symbol="I_3", hint="inertias cannot be negative"),
-    Param("r3", R3_ID, "m", "hip to torso centre of mass (identified)", low=0.0, closed="low", symbol="r_3",
-          hint="the torso's centre of mass is above the hip, r3 >= 0"),
-    Param("g", 9.81, "m/s^2", "gravitational acceleration", low=0.0, symbol="g", hint="gravity must be positive"),
-    Param("q1_0", 0.2269, "rad", "stance-leg angle at the start of a step, q1(0) = -q1(T)", low=0.0,
-          high=0.5 * math.pi, angle=True, symbol="q_1(0)", hint="the step needs 0 < q1_0 < 90 deg"),
-    Param("q3_0", -0.1396, "rad", "torso angle at the start and end of a step", low=-0.5 * math.pi,
-          high=0.5 * math.pi, angle=True, symbol="q_3(0)", hint="|q3_0| must be below 90 deg"),
-    Param("q3_mid", 0.2094, "rad", "torso angle at q1 = 0", low=-0.5 * math.pi, high=0.5 * math.pi, angle=True,
-          symbol="q_3(mid)", hint="|q3_mid| must be below 90 deg"),
-    Param("kp", 2500.0, "1/s^2", "output stiffness of the tracking law", low=0.0, symbol="k_p",
-          hint="the PD gains must be positive"),
-    Param("kd", 100.0, "1/s", "output damping of the tracking law", low=0.0, symbol="k_d",
-          hint="the PD gains must be positive"),
-    Param("friction", FRICTION, "1", "Coulomb friction coefficient at the stance foot (unilateral contact)", low=0.0,
-          symbol="mu_f", hint="the friction coefficient must be positive"),
-)
+FRICTION = _catalogue.TORSO3_FRICTION
+PARAMS = info.params
 
 
 def _check(v):
@@ -324,20 +282,26 @@ def geometry(x, p):
             "stance_torso": jnp.stack([hip, top]), "hip": hip[None], "swing_foot": foot[None]}
 
 
-model = walker.model(
-    "torso3",
+_fields = walker.model_fields(
+    info.name,
     guard=guard,
-    params=PARAMS,
     section=section,
     fall=fall,
-    gaits=gaits,
     check=_check,
     control=control,
-    title="Three-link biped with a heavy torso (Fridman, Aoustin, Plestan)",
-    citation="Fridman, Aoustin, Plestan, model (2), impact (5)-(6), reference (29)-(30), zero dynamics (31)-(39)",
-    fall_text="the biped fell back (the stance leg turned back, qdot1 = 0)",
     geometry=geometry,
+    **info.fields(nominal=(gait_guess, None)),
 )
-system = model.system
+system = _fields["system"]
 #: the same closed loop with unilateral contact: lift-off or slip ends the step (``fall_unilateral``)
 system_unilateral = dataclasses.replace(system, fall=fall_unilateral)
+
+model = Model(
+    **_fields,
+    parts=Parts(
+        zero_dynamics=zero_dynamics, impact_ratios=impact_ratios, reference_coefficients=reference_coefficients,
+        tracking_outputs=tracking_outputs, control=control, total_mass=total_mass, ground_reaction=ground_reaction,
+        tangential_reaction=tangential_reaction, contact_violation=contact_violation, falls_back=falls_back,
+        system_unilateral=system_unilateral, identified=IDENTIFIED,
+    ),
+)

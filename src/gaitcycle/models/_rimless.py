@@ -18,7 +18,8 @@ import jax.numpy as jnp
 
 from ..hybrid.system import UP, Guard, HybridSystem
 from ..hybrid.section import PostImpactSection
-from .base import GaitEntry, Model, Param
+from ._catalogue import RIMLESS as info
+from .base import Model
 
 
 def flow(x, p):
@@ -77,26 +78,13 @@ def _guess(p):
     return lift(jnp.array([1.2 * w]), p)  # energy-balance estimate, perturbed: Newton does the rest
 
 
-system = HybridSystem(
-    flow=flow, guard=Guard(next_spoke, UP), reset=reset, fall=rolls_back, state_names=("theta", "theta_dot")
-)
+system = HybridSystem(flow=flow, guard=Guard(next_spoke, UP), reset=reset, fall=rolls_back, state_names=info.state_names)
 
 model = Model(
-    name="rimless",
-    title="Rimless wheel (McGeer 1990)",
-    citation="McGeer, Int. J. Robot. Res. 9 (1990); Coleman, Chatterjee, Ruina, Dyn. Stab. Syst. 12 (1997)",
+    name=info.name,
     system=system,
     section=PostImpactSection(chart, lift, ("theta_dot",)),
-    params=(
-        Param("slope", 0.08, "rad", "ground slope γ", low=0.0, high=1.5, angle=True, symbol="γ",
-              hint="the wheel rolls steadily only downhill"),
-        Param("alpha", 0.4, "rad", "half the angle between spokes α", low=0.0, high=0.7853981633974483,
-              angle=True, symbol="α", hint="cos 2α must be positive for the wheel to keep rolling"),
-        Param("gravity", 9.81, "m/s^2", "gravitational acceleration g", low=0.0, symbol="g"),
-        Param("leg_length", 1.0, "m", "spoke length l", low=0.0, symbol="l"),
-    ),
-    gaits={"steady": GaitEntry(1, _guess, doc="steady rolling, one spoke per step")},
     check=_check,
-    fall_text="the wheel rolled back onto the spoke it started on",
     geometry=geometry,
+    **info.fields(steady=(_guess, None)),
 )
