@@ -4,7 +4,6 @@ and does catch an upward import; the old locations of moved modules re-export th
 No JAX tracing here: the contract reads the import graph from the source (about a second).
 """
 
-import importlib
 import os
 import pkgutil
 import subprocess
@@ -92,7 +91,7 @@ def test_walker_model_is_built_from_the_mechanics_fields(monkeypatch):
     """mechanics returns a walker's Model fields; the Model class comes from models (registered)."""
     from gaitcycle.mechanics import walker as walker_mod
 
-    compass = importlib.import_module("gaitcycle.models.compass")  # the module (gc.models.compass is its Model)
+    from gaitcycle.models import _compass as compass
 
     fields = compass.walker.model_fields("probe", guard=compass.model.system.guard, params=compass.model.params)
     assert fields["section"].names == compass.model.system.state_names  # default: the full state

@@ -268,24 +268,6 @@ def test_real_entry_point_exit_codes_without_traceback(tmp_path):
             assert json.loads(r.stdout)["kind"] == "computation"
 
 
-def test_version_and_help_do_not_import_jax():
-    probe = (
-        "import sys\n"
-        "import _gaitcycle_entry as e\n"
-        "for argv in (['--version'], ['-h'], ['cycle', '--help']):\n"
-        "    sys.argv = ['gaitcycle', *argv]\n"
-        "    try:\n"
-        "        e.main()\n"
-        "    except SystemExit as x:\n"
-        "        assert x.code in (0, None), x.code\n"
-        "print('JAX' if 'jax' in sys.modules else 'NOJAX')\n"
-    )
-    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.strip().endswith("NOJAX")
-    assert "gaitcycle " in r.stdout and "Usage" in r.stdout and "--guess" in r.stdout
-
-
 # ----------------------------------------------------------------------------- the Python API
 
 M = gc.models.simplest

@@ -4,7 +4,6 @@ Reference: Freidovich, Mettin, Shiriaev & Spong, stable gait (29); the unstable 
 the other root of (22). The scipy oracle (compass_oracle.py) uses the closed forms.
 """
 
-import importlib
 import math
 
 import jax
@@ -15,7 +14,7 @@ import pytest
 import compass_oracle as oracle
 import gaitcycle as gc
 
-C = importlib.import_module("gaitcycle.models.compass")
+from gaitcycle.models import _compass as C
 PSI = math.radians(2.87)
 PAPER_29 = np.array([0.21689, -0.31708, -1.08428, -0.39728])  # q(0+), q̇(0+), 5 decimals
 UNSTABLE_GUESS = np.array([0.203, -1.197, -0.721])  # z = (q1, q̇1, q̇2), rounded

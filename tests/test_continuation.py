@@ -317,5 +317,5 @@ def test_rimless_wheel_in_alpha_matches_the_closed_form_and_loses_its_gait():
 def _rimless(p):
     import importlib
 
-    w, m = importlib.import_module("gaitcycle.models.rimless").fixed_point(p)
+    w, m = importlib.import_module("gaitcycle.models._rimless").fixed_point(p)
     return float(w), float(m)

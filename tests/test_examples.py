@@ -49,7 +49,7 @@ def test_user_walker_mass_matrix_has_the_torso_terms(user_walker):
     import jax.numpy as jnp
 
     p = user_walker.model.make_params({"torso_mass": 1.5, "torso_length": 0.4, "lean": 0.2})
-    C = importlib.import_module("gaitcycle.models.compass")
+    from gaitcycle.models import _compass as C
     q = jnp.array([0.3, -0.2])
     dM = np.asarray(user_walker.walker.mass_matrix(q, p)) - np.asarray(C.walker.mass_matrix(q, {k: p[k] for k in C.model.make_params()}))
     # torso point: hip + r e(σ + β), σ = (q1 + q2)/2; ∂/∂q1 = l d(−sin q1, cos q1) + r/2 e', ∂/∂q2 = r/2 e'

@@ -31,7 +31,7 @@ from gaitcycle.hybrid.lean import LeanDOP853
 LEAN = LeanDOP853()
 DIFFRAX = gc.Integrator()
 SIMPLEST = gc.models.simplest
-COMPASS = importlib.import_module("gaitcycle.models.compass").model
+COMPASS = importlib.import_module("gaitcycle.models._compass").model
 RIMLESS = gc.models.rimless
 T_TOL = 1e-7
 
@@ -70,7 +70,7 @@ def starts(model, n, seed=0):
         near = [np.array([0.21689, -1.08428, -0.39728]), np.array([0.203, -1.197, -0.721])]
         lo, hi = np.array([0.05, -2.0, -2.0]), np.array([0.4, -0.5, 1.0])
     else:
-        w = float(importlib.import_module("gaitcycle.models.rimless").fixed_point(p)[0])
+        w = float(importlib.import_module("gaitcycle.models._rimless").fixed_point(p)[0])
         near = [np.array([w]), np.array([0.5 * w])]
         lo, hi = np.array([-1.0]), np.array([4.0])
     k = n // 3

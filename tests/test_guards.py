@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import pytest
 
 import gaitcycle as gc
-from gaitcycle.models.simplest import heel_strike
+from gaitcycle.models._simplest import heel_strike
 
 M = gc.models.simplest
 P = M.make_params({"slope": 0.009})

@@ -7,7 +7,6 @@ agreement; the guard traps; falls and the other statuses; find_gait and simulate
 """
 
 import functools
-import importlib
 
 import compass_oracle as oracle
 import jax
@@ -20,8 +19,8 @@ from scipy.integrate import solve_ivp
 import gaitcycle as gc
 from gaitcycle.hybrid.integrate import flow_to_guard
 from gaitcycle.hybrid.lean import LeanDOP853
-from gaitcycle.models.rimless import fixed_point
-from gaitcycle.models.simplest import heel_strike
+from gaitcycle.models._rimless import fixed_point
+from gaitcycle.models._simplest import heel_strike
 
 LEAN = LeanDOP853()
 M = gc.models.simplest
@@ -29,7 +28,7 @@ P = M.make_params({"slope": 0.009})
 Z = {"long": np.array([0.2003109005, -0.1998324730]), "short": np.array([0.1939373698, -0.2038669274])}
 X = {k: M.section.lift(jnp.asarray(z), P) for k, z in Z.items()}
 T = {"long": 3.882464, "short": 3.096106}
-COMPASS = importlib.import_module("gaitcycle.models.compass")
+from gaitcycle.models import _compass as COMPASS
 PSI = float(COMPASS.model.make_params()["slope"])
 Z_COMPASS = np.array([0.21689, -1.08428, -0.39728])  # Freidovich et al. (29), rounded
 

@@ -15,7 +15,7 @@ import compass_oracle as oracle
 import gaitcycle as gc
 from gaitcycle.mechanics import Lagrangian, Walker, plastic_impact, point_masses
 
-C = importlib.import_module("gaitcycle.models.compass")
+from gaitcycle.models import _compass as C
 RNG = np.random.default_rng(20261213)
 
 
@@ -233,7 +233,7 @@ def test_point_mass_inertia_terms_equal_the_lagrangian_derivatives(name):
     """PointKinetic.inertia_terms (Σ m JᵀJ and Σ m Jᵀ r''[q̇, q̇], forward mode only), which the
     flow uses, against M = ∂²T/∂q̇² and c = (∂²T/∂q̇∂q) q̇ − ∂T/∂q differentiated from T, for the
     free walker and the pinned stance (torso3 with rigid-body inertias)."""
-    mod = importlib.import_module(f"gaitcycle.models.{name}")
+    mod = importlib.import_module(f"gaitcycle.models._{name}")
     p = mod.model.make_params()
     rng = np.random.default_rng(7)
     for lag in (mod.walker.free, mod.walker.stance):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import gaitcycle as gc
-from gaitcycle.models.rimless import fixed_point
+from gaitcycle.models._rimless import fixed_point
 
 
 @pytest.mark.parametrize("alpha,slope,g,l", [(0.4, 0.08, 9.81, 1.0), (0.3, 0.1, 9.81, 0.7), (0.6, 0.3, 1.0, 1.0)])

@@ -1,6 +1,5 @@
 """Three-link biped with a heavy torso (Fridman, Aoustin & Plestan): reference, zero dynamics, closed loop."""
 
-import importlib
 import json
 
 import jax
@@ -13,8 +12,8 @@ from gaitcycle.cli.main import app
 from gaitcycle.theory import torso3 as th
 from gaitcycle.mechanics.virtual_constraints import polyder, polyval
 
-m = importlib.import_module("gaitcycle.models.torso3")
-zd = m.zero_dynamics
+from gaitcycle.models import _torso3 as m
+zd = m.zero_dynamics()
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,6 @@ The δ bound over random physical models, the two identifications side by side, 
 misprints, the unilateral contact of the closed loop and its basin.
 """
 
-import importlib
 import json
 
 import jax
@@ -17,8 +16,8 @@ from gaitcycle.cli.main import app
 from gaitcycle.report.reproduce import EXPLAINED, MATCH, UNEXPLAINED
 from gaitcycle.theory import torso3 as th
 
-m = importlib.import_module("gaitcycle.models.torso3")
-zd = m.zero_dynamics
+from gaitcycle.models import _torso3 as m
+zd = m.zero_dynamics()
 runner = CliRunner()
 
 READINGS = {"tq": ("tq", 0.406), "impact406": ("impact", 0.406), "impact0406": ("impact", 0.0406)}

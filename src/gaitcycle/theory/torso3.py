@@ -188,7 +188,7 @@ def reading_params(reading: str = DEFAULT_READING[0], I: float = DEFAULT_READING
     """Parameters of one reading: leg inertia ``I`` and the torso (I3, r3) identified for it.
 
     The four sets for I in ``LEG_INERTIAS`` at the printed parameters are stored in
-    ``models.torso3.IDENTIFIED`` (a test re-identifies them); another I, or ``overrides`` of
+    ``models.torso3.parts.identified`` (a test re-identifies them); another I, or ``overrides`` of
     parameters that enter the fit, are identified here (I3, r3 are then fitted again).
     """
     _targets(reading)

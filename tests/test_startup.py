@@ -1,0 +1,136 @@
+"""No work at import: the package, the help, the version and the model list load no JAX (nor
+numpy), and the process-wide settings (float64, the persistent compilation cache) still hold
+for every computation, whoever imports JAX first. Each case runs in a fresh interpreter; what
+is loaded is read from its ``sys.modules``, never from timings."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ENGINE = ("jax", "jaxlib", "numpy", "equinox", "diffrax", "scipy")
+
+
+def _run(code: str, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    """``python -c code args`` without the JAX variables this process's own gaitcycle import set."""
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300,
+                          env={**clean, **(env or {})})
+
+
+def _cli_in_process(*argv: str) -> tuple[int, str, list[str]]:
+    """Run the installed script's entry point ``gaitcycle.cli.main:main`` in a fresh interpreter;
+    its exit code, stdout, and which engine modules it loaded (printed on stderr at exit)."""
+    probe = (
+        "import atexit, json, sys\n"
+        f"atexit.register(lambda: print(json.dumps([m for m in {ENGINE!r} if m in sys.modules]), file=sys.stderr))\n"
+        "sys.argv = ['gaitcycle', *sys.argv[1:]]\n"
+        "from gaitcycle.cli.main import main\n"
+        "main()\n"
+    )
+    r = _run(probe, *argv)
+    return r.returncode, r.stdout, json.loads(r.stderr.strip().splitlines()[-1])
+
+
+def test_the_script_is_the_real_entry_point():
+    from importlib.metadata import entry_points
+
+    (ep,) = [e for e in entry_points(group="console_scripts") if e.name == "gaitcycle"]
+    assert ep.value == "gaitcycle.cli.main:main"
+
+
+def test_import_gaitcycle_loads_no_engine():
+    r = _run(f"import sys, gaitcycle\nprint([m for m in {ENGINE!r} if m in sys.modules])")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("argv, code, expect", [
+    (["--help"], 0, "Usage"),
+    (["--version"], 0, "gaitcycle "),
+    (["models"], 0, "torso3: Three-link biped"),
+    (["cycle", "--help"], 0, "--guess"),
+    (["models", "--help"], 0, "--model-file"),
+    ([], 2, "Usage"),
+])
+def test_help_version_and_models_load_no_jax(argv, code, expect):
+    rc, out, loaded = _cli_in_process(*argv)
+    assert rc == code
+    assert expect in out
+    assert loaded == [], f"gaitcycle {' '.join(argv)} loaded {loaded}"
+
+
+def test_models_lists_the_catalogue_equal_to_the_built_models():
+    """`gaitcycle models --json` (no JAX) against the descriptions of the models built in this process."""
+    import gaitcycle as gc
+
+    rc, out, loaded = _cli_in_process("models", "--json")
+    assert rc == 0 and loaded == []
+    listed = {m["name"]: m for m in json.loads(out)}
+    for name in ("simplest", "rimless", "compass", "torso3"):
+        m = gc.get_model(name)
+        assert listed[name]["state"] == list(m.state_names)
+        assert [(p["name"], p["default"], p["unit"], p["range"]) for p in listed[name]["params"]] == [
+            (p.name, p.default, p.unit, p.range_text) for p in m.params]
+        assert listed[name]["gaits"] == {k: {"k": e.k, "doc": e.doc} for k, e in m.gaits.items()}
+
+
+def test_builtin_models_are_built_from_their_catalogue_entry():
+    from gaitcycle.models import _catalogue, describe_models, get_model
+
+    for name, (info, _) in _catalogue.BUILTIN.items():
+        assert get_model(name).info == info
+    assert [m.name for m in describe_models()] == sorted(m.name for m in describe_models())
+
+
+def test_model_modules_are_private():
+    """`gaitcycle.models.compass` is the Model; no public module of that name exists."""
+    import importlib
+
+    import gaitcycle as gc
+
+    for name in ("simplest", "rimless", "compass", "torso3"):
+        assert isinstance(getattr(gc.models, name), gc.Model)
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(f"gaitcycle.models.{name}")
+
+
+def test_a_computation_after_import_gaitcycle_runs_in_float64(tmp_path):
+    code = (
+        "import gaitcycle as gc\n"
+        "import jax, jax.numpy as jnp\n"
+        "m = gc.models.simplest\n"
+        "x = gc.stride(m.system, m.guess('long', m.make_params()), m.make_params()).x_plus\n"
+        "print(jnp.asarray(x).dtype, jnp.ones(1).dtype, jax.config.jax_enable_x64,\n"
+        "      jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs)\n"
+    )
+    cache = tmp_path / "cache"
+    r = _run(code, env={"GAITCYCLE_CACHE": str(cache), "JAX_ENABLE_X64": "0"})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["float64", "float64", "True", str(cache), "0.0"]
+
+
+def test_jax_imported_first_still_gets_float64_and_the_cache(tmp_path):
+    code = (
+        "import jax, jax.numpy as jnp\n"
+        "before = jnp.ones(1).dtype\n"
+        "import gaitcycle as gc\n"
+        "from gaitcycle.hybrid import HybridSystem  # an engine subpackage imported directly\n"
+        "print(before, jnp.ones(1).dtype, jax.config.jax_compilation_cache_dir,\n"
+        "      jax.config.jax_persistent_cache_min_compile_time_secs, jax.config.jax_persistent_cache_min_entry_size_bytes)\n"
+    )
+    cache = tmp_path / "cache"
+    r = _run(code, env={"GAITCYCLE_CACHE": str(cache)})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["float32", "float64", str(cache), "0.0", "-1"]
+
+
+def test_the_cache_can_be_switched_off(tmp_path):
+    r = _run("import gaitcycle, jax\nprint(jax.config.jax_compilation_cache_dir, jax.config.jax_enable_x64)",
+             env={"GAITCYCLE_CACHE": "off"})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["None", "True"]
