@@ -134,3 +134,42 @@ def test_the_cache_can_be_switched_off(tmp_path):
              env={"GAITCYCLE_CACHE": "off"})
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["None", "True"]
+
+
+def test_every_public_name_resolves_and_star_import_works():
+    code = (
+        "import gaitcycle as gc\n"
+        "names = {n: getattr(gc, n) for n in gc.__all__}\n"
+        "ns = {}\n"
+        "exec('from gaitcycle import *', ns)\n"
+        "assert set(gc.__all__) <= set(ns) and set(gc.__all__) <= set(dir(gc))\n"
+        "assert gc.Model is gc.models.Model and gc.Param is gc.models.Param and gc.find_gait is ns['find_gait']\n"
+        "assert isinstance(gc.models.compass, gc.Model) and gc.get_model('compass') is gc.models.compass\n"
+        "print('ok')\n"
+    )
+    r = _run(code)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "ok"
+
+
+def test_the_script_ignores_ctrl_c_only_in_its_own_spawned_workers():
+    """The SIGINT guard of ``cli/main.py`` acts in a process that multiprocessing spawned from the
+    ``gaitcycle`` script (a local Dask worker), not in the CLI itself nor under another main."""
+    from gaitcycle.cli.main import _spawned_from_script
+
+    assert not _spawned_from_script()
+
+
+def test_a_child_of_a_gaitcycle_process_follows_its_own_settings(tmp_path):
+    """The JAX variables a gaitcycle process set are inherited by its children, marked as
+    gaitcycle's: a child with GAITCYCLE_CPU_DEVICES=1 or GAITCYCLE_CACHE=off gets what it asks for."""
+    code = (
+        "import os, subprocess, sys\n"
+        "import gaitcycle\n"
+        "child = 'import gaitcycle, jax; print(len(jax.devices(\"cpu\")), jax.config.jax_compilation_cache_dir, jax.config.jax_enable_x64)'\n"
+        "env = {**os.environ, 'GAITCYCLE_CPU_DEVICES': '1', 'GAITCYCLE_CACHE': 'off'}\n"
+        "print(subprocess.run([sys.executable, '-c', child], env=env, capture_output=True, text=True, check=True).stdout)\n"
+    )
+    r = _run(code, env={"GAITCYCLE_CACHE": str(tmp_path / "cache"), "GAITCYCLE_CPU_DEVICES": "2"})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["1", "None", "True"]

@@ -6,7 +6,9 @@ are put there (``JAX_ENABLE_X64``, ``JAX_NUM_CPU_DEVICES``, ``JAX_COMPILATION_CA
 ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS``, ``JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES``),
 and whoever imports JAX first (an engine module on the first computation, or the user)
 gets them. If JAX was imported before gaitcycle, the same settings are applied with
-``jax.config.update``. Child processes inherit the variables.
+``jax.config.update``. Child processes inherit the variables (and ``GAITCYCLE_SET_JAX_VARIABLES``,
+which names them, so that a child that imports gaitcycle recomputes them from its own
+``GAITCYCLE_*`` variables).
 
 - float64 always (``JAX_ENABLE_X64=1``, whatever it was).
 - The host is split into one JAX CPU device per core (``$GAITCYCLE_CPU_DEVICES`` to choose
@@ -67,9 +69,22 @@ def settings() -> dict[str, object]:
     return out
 
 
+# The JAX variables gaitcycle itself put in the environment. A child process inherits them
+# with this list, and recomputes them from its own GAITCYCLE_* variables instead of taking
+# them for the user's choice (GAITCYCLE_CPU_DEVICES=1 or GAITCYCLE_CACHE=off in a child of
+# a gaitcycle process still count).
+_MARK = "GAITCYCLE_SET_JAX_VARIABLES"
+
+
+def _forget_inherited() -> None:
+    for var in os.environ.pop(_MARK, "").split():
+        os.environ.pop(var, None)
+
+
 def _to_environment(values: dict[str, object]) -> None:
     for name, value in values.items():
         os.environ[name.upper()] = "1" if value is True else str(value)
+    os.environ[_MARK] = " ".join(name.upper() for name in values)
 
 
 def _to_running_jax(values: dict[str, object]) -> None:
@@ -85,6 +100,7 @@ def _to_running_jax(values: dict[str, object]) -> None:
 
 
 def _apply() -> None:
+    _forget_inherited()
     values = settings()
     if "jax" in sys.modules:
         _to_running_jax(values)
