@@ -31,7 +31,7 @@ from gaitcycle.hybrid.lean import LeanDOP853
 LEAN = LeanDOP853()
 DIFFRAX = gc.Integrator()
 SIMPLEST = gc.models.simplest
-COMPASS = importlib.import_module("gaitcycle.models._compass").model
+COMPASS = gc.models.compass
 RIMLESS = gc.models.rimless
 T_TOL = 1e-7
 

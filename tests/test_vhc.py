@@ -154,9 +154,8 @@ def test_coefficients_13_14_match_the_papers_closed_forms(prob, p, coef):
 
 
 def test_reset_relations_9_f_and_the_energy_roots_22(prob, p, coef, model):
-    import importlib
-
     from gaitcycle.models import _compass as compass
+
     a, b = 0.21, -1.1
     roots = np.asarray(V.energy_roots(prob, a, b, p))
     # the same roots (mechanics.energy_roots) from the compass's closed-form configurations (8)-(9)

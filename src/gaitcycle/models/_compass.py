@@ -45,6 +45,9 @@ relation (22): given (a, b) = (q1(0+), q̇1(0+)), (22) is quadratic in the pre-i
 stance velocity d, and the stable gait takes the root of larger |d|, the unstable gait
 the root of smaller |d| (``energy_relation_roots``). Above ψ ≈ 4.4° the stable gait
 period-doubles into an asymmetric gait (a fixed point of P², ``gait="asymmetric"``).
+
+The parameters (units, defaults, valid ranges), the catalogued gaits' descriptions and the
+title are in ``_catalogue.COMPASS`` (readable without JAX); this module builds the model from it.
 """
 
 import jax.numpy as jnp

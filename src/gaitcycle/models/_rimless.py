@@ -10,6 +10,9 @@ Reset:    θ⁺ = θ⁻ − 2α,  θ̇⁺ = cos 2α · θ̇⁻   (angular moment
 Fall:     the wheel rolls back to θ = γ − α (it stops and rocks backward).
 
 Closed form: ω* = cot 2α · √(4 (g/l) sin α sin γ), multiplier cos² 2α.
+
+The parameters (units, defaults, valid ranges), the catalogued gaits' descriptions and the
+title are in ``_catalogue.RIMLESS`` (readable without JAX); this module builds the model from it.
 """
 
 import math

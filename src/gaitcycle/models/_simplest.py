@@ -26,6 +26,9 @@ Gaits at small γ follow Garcia's asymptotics θ* ≈ Θ0 γ^{1/3} + Θ1 γ,
 long gait τ0 = 3.812092, Θ0 = 0.970956, Θ1 = −0.270837, c1 = 1.062895 (Garcia et al.
 1998, Table 1); short gait τ0 = π, Θ0 = 0.943976 (leading order only). Where the guess
 is not good enough, the gait is continued from slope 1e-5, where it is.
+
+The parameters (units, defaults, valid ranges), the catalogued gaits' descriptions and the
+title are in ``_catalogue.SIMPLEST`` (readable without JAX); this module builds the model from it.
 """
 
 import math

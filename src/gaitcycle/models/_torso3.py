@@ -55,6 +55,9 @@ have (a mass on the segment with its centre at r from one end has I â‰¤ m r (L â
 readings (``theory.torso3.identify``, docs/torso3.md): from the printed step time and
 fixed point ("tq", near-singular), or from the printed impact ratios ("impact"). The
 default is the impact reading with I = 0.0406, the only physically valid one.
+
+The parameters (units, defaults, valid ranges), the catalogued gaits' descriptions and the
+title are in ``_catalogue.TORSO3`` (readable without JAX); this module builds the model from it.
 """
 
 import dataclasses
