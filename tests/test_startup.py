@@ -152,12 +152,36 @@ def test_every_public_name_resolves_and_star_import_works():
     assert r.stdout.strip() == "ok"
 
 
-def test_the_script_ignores_ctrl_c_only_in_its_own_spawned_workers():
-    """The SIGINT guard of ``cli/main.py`` acts in a process that multiprocessing spawned from the
-    ``gaitcycle`` script (a local Dask worker), not in the CLI itself nor under another main."""
-    from gaitcycle.cli.main import _spawned_from_script
+SPAWNER = """
+import multiprocessing as mp
+import signal
+import gaitcycle.cli.main  # the script's first line
 
-    assert not _spawned_from_script()
+
+def child(q):
+    q.put(signal.getsignal(signal.SIGINT) is signal.SIG_IGN)
+
+
+if __name__ == "__main__":
+    q = mp.get_context("spawn").Queue()
+    p = mp.get_context("spawn").Process(target=child, args=(q,))
+    p.start()
+    print(q.get(), signal.getsignal(signal.SIGINT) is signal.SIG_IGN)
+    p.join()
+"""
+
+
+@pytest.mark.parametrize("script, expect", [("gaitcycle", ["True", "False"]), ("other", ["False", "False"])])
+def test_the_script_ignores_ctrl_c_only_in_its_own_spawned_workers(tmp_path, script, expect):
+    """A process that multiprocessing spawns from the ``gaitcycle`` script (a local Dask worker)
+    reruns the script, whose first line imports ``cli/main.py``: from then on it ignores SIGINT,
+    which the CLI handles for the whole group. The CLI itself, and a child spawned from another
+    main, keep the default handler."""
+    path = tmp_path / script
+    path.write_text(SPAWNER)
+    r = subprocess.run([sys.executable, str(path)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == expect
 
 
 def test_a_child_of_a_gaitcycle_process_follows_its_own_settings(tmp_path):

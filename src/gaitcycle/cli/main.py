@@ -21,6 +21,10 @@ def _spawned_from_script() -> bool:
     imports this module, before anything else."""
     if "multiprocessing.spawn" not in sys.modules:
         return False
+    from multiprocessing import process
+
+    if not getattr(process.current_process(), "_inheriting", False):  # set only while a child prepares its main
+        return False
     main = sys.modules.get("__mp_main__")
     return os.path.basename(getattr(main, "__file__", None) or "").startswith("gaitcycle")
 
