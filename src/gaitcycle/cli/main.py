@@ -20,7 +20,7 @@ from typer.core import TyperGroup
 
 from . import common
 
-COMMAND_MODULES = ("gaitcycle.cli.basic", "gaitcycle.cli.continuation", "gaitcycle.cli.report", "gaitcycle.cli.melnikov", "gaitcycle.cli.reproduce", "gaitcycle.cli.torso3", "gaitcycle.cli.basin", "gaitcycle.cli.vhc")
+COMMAND_MODULES = ("gaitcycle.cli.basic", "gaitcycle.cli.continuation", "gaitcycle.cli.report", "gaitcycle.cli.melnikov", "gaitcycle.cli.reproduce", "gaitcycle.cli.torso3", "gaitcycle.cli.basin", "gaitcycle.cli.vhc", "gaitcycle.cli.design")
 
 
 class _Group(TyperGroup):

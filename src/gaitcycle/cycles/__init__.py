@@ -5,6 +5,7 @@ from .floquet import order_multipliers, section_jacobian
 from .gait import Gait, GaitNotFound, find_gait, multipliers
 from .natural import march, secant_predict
 from .newton import Newton
+from .sensitivity import NotDifferentiable, Sensitivity, sensitivity
 from .solve import NewtonSolution, NewtonStatus, damped_newton
 
 __all__ = [
@@ -13,6 +14,8 @@ __all__ = [
     "Newton",
     "NewtonSolution",
     "NewtonStatus",
+    "NotDifferentiable",
+    "Sensitivity",
     "damped_newton",
     "find_gait",
     "march",
@@ -20,4 +23,5 @@ __all__ = [
     "order_multipliers",
     "secant_predict",
     "section_jacobian",
+    "sensitivity",
 ]

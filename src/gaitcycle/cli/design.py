@@ -1,0 +1,93 @@
+"""Design by gradients: ``sensitivity`` (exact derivatives of a gait with respect to parameters)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from .basic import MAX_ITER, MAX_PERIOD, JsonOpt, KOpt, ModelArg, ModelFileOpt, PeriodOpt, SetOpt, _minimal, stride_count
+from .common import CliError, check_int, emit_json, parse_list, parse_sets, parse_vector, resolve_model
+
+
+def _gait(m, set_, guess, gait, k, period, max_iter, tol):
+    """The gait of ``cycle`` for the same options (its checks, its ``find_gait``, its minimal period)."""
+    from ..cycles.gait import find_gait
+    from ..cycles.newton import Newton
+
+    k = stride_count(k, period, MAX_PERIOD)
+    params = parse_sets(m, set_)
+    x0 = None
+    if guess is not None:
+        if gait is not None:
+            raise CliError("give either --guess or --gait, not both", "--guess starts Newton at a state; --gait picks a catalogued gait")
+        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
+    check_int(max_iter, what="--max-iter", low=1, high=MAX_ITER, example="30")
+    if not (0 < tol < 1):
+        raise CliError(f"--tol must be a number in (0, 1), got {tol!r}", "e.g. --tol 1e-10")
+    newton = Newton(tol=tol, max_iter=max_iter)
+    g = find_gait(m, x0, params=params, gait=gait, k=k, newton=newton)
+    return _minimal(m, g, params, newton)
+
+
+def sensitivity_cmd(
+    model: ModelArg = None,
+    wrt: Annotated[Optional[str], typer.Option("--wrt", help="Parameter names NAME[,NAME...] to differentiate with respect to.")] = None,
+    set_: SetOpt = None,
+    guess: Annotated[Optional[str], typer.Option(help="Full-state guess V1,V2,... in the model's coordinates.")] = None,
+    gait: Annotated[Optional[str], typer.Option(help="Catalogued gait (default: the model's first).")] = None,
+    k: KOpt = None,
+    period: PeriodOpt = None,
+    model_file: ModelFileOpt = None,
+    max_iter: Annotated[int, typer.Option("--max-iter", help="Newton iteration limit.")] = 30,
+    tol: Annotated[float, typer.Option("--tol", help="Newton residual tolerance.")] = 1e-10,
+    json: JsonOpt = False,
+):
+    """Exact derivatives of a gait (state, period, multipliers, spectral radius) with respect to parameters.
+
+    The gait is found as by `cycle` (same options); the derivatives come from implicit
+    differentiation of P(z*, p) = z* with autodiff through the stride map. At a fold the
+    command fails (exit 1); a multiplier or spectral radius without a derivative (repeated,
+    or tied for the largest modulus) is null, with the reason under `refused`.
+    """
+    from ..cycles.sensitivity import sensitivity
+
+    m = resolve_model(model, model_file)
+    if wrt is None:
+        raise CliError("give --wrt NAME[,NAME...], the parameters to differentiate with respect to",
+                       f"one or more of: {', '.join(p.name for p in m.params)}")
+    names = parse_list(wrt, what="--wrt", example=",".join(p.name for p in m.params[:2]))
+    for n in names:
+        try:
+            m.param(n)
+        except ValueError as e:  # a UsageError naming the model's parameters
+            raise CliError(getattr(e, "reason", str(e)), getattr(e, "hint", "") or "see `gaitcycle models`") from None
+    if len(set(names)) != len(names):
+        raise CliError(f"--wrt names a parameter twice: {wrt}", "name each parameter once")
+    g, note = _gait(m, set_, guess, gait, k, period, max_iter, tol)
+    s = sensitivity(g, wrt=tuple(names), model=m)
+    if json:
+        out = {"model": m.name, **s.to_dict()}
+        if note:
+            out["note"] = note
+        emit_json(out)
+        return
+    print(f"{m.title}: derivatives of the period-{g.k} gait ({'stable' if g.stable else 'unstable'})")
+    print("  params:  " + ", ".join(f"{a}={b:.10g}" for a, b in g.params.items()))
+    for j, n in enumerate(s.wrt):
+        print(f"  d/d{n}:")
+        print("    state:   " + ", ".join(f"{a}={v:+.8g}" for a, v in zip(m.state_names, s.state[j])))
+        print(f"    period:  {s.period[j]:+.8g}")
+        print("    multipliers: " + ", ".join("refused" if v != v else f"{v.real:+.6g}{v.imag:+.6g}i" for v in s.multipliers[j]))
+        print(f"    spectral radius: {'refused' if s.spectral_radius[j] != s.spectral_radius[j] else f'{s.spectral_radius[j]:+.8g}'}")
+    for i, why in enumerate(s.multiplier_reasons):
+        if why:
+            print(f"  multiplier {i}: {why}")
+    if s.spectral_radius_reason:
+        print(f"  spectral radius: {s.spectral_radius_reason}")
+    if note:
+        print(f"  note: {note}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("sensitivity")(sensitivity_cmd)

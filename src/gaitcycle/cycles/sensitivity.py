@@ -1,0 +1,366 @@
+"""Exact sensitivities of a gait to the model's parameters, by implicit differentiation.
+
+A period-k gait is a fixed point z* of the k-stride map in section coordinates,
+P(z*, p) = z* with P = c ∘ Pᵏ ∘ ℓ (``maps.stride.return_map``). Where I − A is invertible,
+A = D_zP(z*, p), the implicit function theorem gives z*(p) near p, with
+
+    dz*/dp = (I − A)⁻¹ D_pP                                       (fixed point)
+    dx*/dp = D_zℓ · dz*/dp + D_pℓ                                (post-impact state, x* = ℓ(z*, p))
+    dT/dp  = D_zT · dz*/dp + D_pT                                (step times T(z, p) and the period)
+    dA/dp  = D_zA[dz*/dp] + D_pA                                 (the Jacobian along the solution)
+    dμ     = wᴴ (dA) v / (wᴴ v)                                  (a simple multiplier μ, A v = μ v, wᴴ A = μ wᴴ)
+    dρ     = Re(μ̄₀ dμ₀) / |μ₀|                                  (spectral radius ρ = |μ₀|, μ₀ the leading multiplier)
+    dg/dp  = g_x dx*/dp + g_T dT/dp + g_p                        (a user function g(x*, T, p))
+
+Every partial derivative comes from forward-mode autodiff through the integrator and the
+event time (``hybrid.crossing.event_time``, differentiable to every order): one compiled
+pass of ``jacfwd`` over u = (z, θ), θ the chosen parameters, of (P, D_zP, T, ℓ), so the
+second derivatives D_uA come with the first at one integration (frozen step sizes: the
+derivatives are exact for the discrete map that ``find_gait`` solves).
+
+Where a derivative does not exist it is refused, not returned. Let δ be the relative
+accuracy of the stride map and of A (the integrator's ``rtol``: autodiff runs through the
+same steps, so A is as accurate as P), and s = max(1, ‖A‖₂) the scale of A's errors.
+
+- **Fold** (I − A singular: a multiplier at +1). The computed dz*/dp has relative error
+  about δ s / σ_min(I − A) to first order. When that bound exceeds √δ (fewer than half of
+  A's correct digits would be left: ``cond_fold`` = s / σ_min(I − A) > δ^(−1/2), 10⁵ for
+  the default rtol 1e-10), nothing that depends on dz*/dp is returned: ``NotDifferentiable``
+  is raised, naming the margin. Exactly at a fold σ_min = 0 and the solution z*(p) has a
+  square-root end: no derivative exists.
+- **Repeated multiplier** (two eigenvalues of A colliding: a double real one, or the
+  point where two real multipliers meet and leave as a complex pair). To first order an
+  error E of A moves a simple μᵢ by at most rᵢ = κᵢ ‖E‖₂, κᵢ = ‖wᵢ‖ ‖vᵢ‖ / |wᵢᴴ vᵢ| its
+  condition number (Wilkinson); with ‖E‖₂ ≤ δ s, μᵢ is refused unless its disc of radius
+  rᵢ stays clear of every other multiplier's disc: rᵢ + rⱼ < |μᵢ − μⱼ| for all j ≠ i
+  (then the perturbed μᵢ stays alone in its disc, a simple eigenvalue). Near a Jordan block of size two, κᵢ grows like 1/gap, so the refusal starts at a
+  gap of order √δ, where A's error can no longer tell the pair from a double root.
+- **Spectral radius** ρ = maxᵢ |μᵢ| is differentiable where the maximum is attained by one
+  simple real multiplier or one simple complex pair (μ₀, μ̄₀ have one modulus). It is
+  refused when μ₀ is refused, when another multiplier's modulus ties with ρ within
+  r₀ + rⱼ (two distinct multipliers on the circle of radius ρ: a corner of the maximum),
+  or when ρ ≤ r₀ (|μ| has no derivative at μ = 0).
+
+Each refusal of a multiplier or of ρ is a per-quantity reason, its value NaN (``null``
+in JSON); a fold raises, as no other quantity survives it.
+
+    >>> import gaitcycle as gc
+    >>> g = gc.find_gait(gc.models.simplest, params={"slope": 0.009})
+    >>> s = gc.sensitivity(g, wrt=("slope",))
+    >>> s.period.shape, s.state.shape, s.multipliers.shape
+    ((1,), (1, 4), (1, 2))
+
+The parameters are the model's named parameters (``Model.make_params``). A model with a
+constraint among them (the compass gait's a + b = leg_length) is differentiated with the
+other names held fixed; the derivative along the constraint (a up, b down) is the
+difference of the two columns, d/da − d/db.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..errors import RefusedResult, UsageError
+from ..hybrid.integrate import AbstractIntegrator, Integrator, StrideStatus, check_integrator
+from ..maps.stride import return_map
+from ..models.base import Model
+from .._kernels import disk_jit
+from .floquet import order_multipliers
+from .gait import Gait
+
+__all__ = ["NotDifferentiable", "Sensitivity", "sensitivity"]
+
+
+class NotDifferentiable(RefusedResult):
+    """The gait has no derivative with respect to the parameters here (a fold: I − D_zP singular); CLI exit 1."""
+
+
+@dataclass(frozen=True)
+class Sensitivity:
+    """Derivatives of a gait with respect to the parameters ``wrt``; the first axis of every array is the name.
+
+    ``section_state`` (q, m) dz*/dp; ``state`` (q, n) dx*/dp of the post-impact state
+    (``Gait.state``); ``step_times`` (q, k) and ``period`` (q,); ``multipliers`` (q, m)
+    complex, in the order of ``Gait.multipliers``; ``spectral_radius`` (q,);
+    ``functions`` {name: (q, ...)} the derivatives of the user functions and
+    ``function_values`` their values at the gait. A refused multiplier or spectral
+    radius is NaN, with its reason in ``multiplier_reasons`` (one per multiplier, ""
+    if none) or ``spectral_radius_reason``. ``cond_fold`` = max(1, ‖A‖₂)/σ_min(I − A)
+    and ``multiplier_conditions`` (κᵢ) say how close the refusals were; ``delta`` is
+    the accuracy δ they were judged with (see the module docstring).
+    """
+
+    model: str
+    wrt: tuple[str, ...]
+    params: dict
+    k: int
+    section_state: np.ndarray
+    state: np.ndarray
+    step_times: np.ndarray
+    period: np.ndarray
+    multipliers: np.ndarray
+    spectral_radius: np.ndarray
+    values: np.ndarray  # the gait's multipliers, recomputed from A at the gait (the order of the derivatives)
+    multiplier_reasons: tuple[str, ...]
+    spectral_radius_reason: str
+    cond_fold: float
+    multiplier_conditions: np.ndarray
+    delta: float
+    functions: dict = field(default_factory=dict)
+    function_values: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The CLI's JSON form: one entry per name in every list; NaN (refused) stays NaN (strict JSON: null)."""
+        pairs = lambda row: [[float(np.real(v)), float(np.imag(v))] for v in row]  # noqa: E731
+        out = {
+            "wrt": list(self.wrt),
+            "params": {a: float(b) for a, b in self.params.items()},
+            "k": self.k,
+            "state": [[float(v) for v in row] for row in self.state],
+            "section_state": [[float(v) for v in row] for row in self.section_state],
+            "period": [float(v) for v in self.period],
+            "step_times": [[float(v) for v in row] for row in self.step_times],
+            "multipliers": [pairs(row) for row in self.multipliers],
+            "spectral_radius": [float(v) for v in self.spectral_radius],
+            "refused": {
+                "multipliers": list(self.multiplier_reasons),
+                "spectral_radius": self.spectral_radius_reason,
+            },
+            "cond_fold": float(self.cond_fold),
+        }
+        if self.functions:
+            out["functions"] = {a: np.asarray(b).tolist() for a, b in self.functions.items()}
+        return out
+
+
+def _kernel(system, section, k, integ, names, z, p):
+    """One jacfwd over u = (z, θ) of (A = D_zP, P, T, ℓ) at (z, p): first and second derivatives at once."""
+    m = z.shape[0]
+
+    def at(theta):
+        return p.replace(**{n: theta[i] for i, n in enumerate(names)})
+
+    def inner(u):
+        zz, pp = u[:m], at(u[m:])
+
+        def fz(w):
+            zn, _, times, status = return_map(system, section, w, pp, k=k, integrator=integ)
+            return zn, (zn, times, status)
+
+        A, (zn, times, status) = jax.jacfwd(fz, has_aux=True)(zz)
+        out = (A, zn, times, section.lift(zz, pp))
+        return out, (out, status)
+
+    u0 = jnp.concatenate([z, jnp.stack([jnp.asarray(p[n], dtype=float) for n in names])])
+    d_out, (out, status) = jax.jacfwd(inner, has_aux=True)(u0)
+    A, zn, times, x0 = out
+    dA, dzn, dtimes, dx0 = d_out
+    return A, zn, times, x0, dA, dzn, dtimes, dx0, status
+
+
+def _names(model: Model, wrt) -> tuple[str, ...]:
+    if isinstance(wrt, str):
+        wrt = (wrt,)
+    if not isinstance(wrt, Sequence) or not wrt:
+        raise UsageError(f"sensitivity: wrt must name at least one parameter, got {wrt!r}",
+                         f"e.g. wrt=({model.params[0].name!r},)" if model.params else "")
+    names = []
+    for n in wrt:
+        if not isinstance(n, str):
+            raise UsageError(f"sensitivity: parameter names must be strings, got {n!r}", "see `gaitcycle models`")
+        model.param(n)  # an unknown name raises a UsageError listing the model's parameters
+        if n in names:
+            raise UsageError(f"sensitivity: parameter {n!r} is named twice in wrt", "name each parameter once")
+        names.append(n)
+    return tuple(names)
+
+
+def _functions(functions) -> dict[str, Callable]:
+    if functions is None:
+        return {}
+    if callable(functions):
+        return {getattr(functions, "__name__", "function"): functions}
+    if not isinstance(functions, Mapping) or not all(isinstance(a, str) and callable(b) for a, b in functions.items()):
+        raise UsageError("sensitivity: functions must be a callable g(state, period, params) or a mapping name -> callable",
+                         'e.g. functions={"speed": lambda x, T, p: step_length(x, p) / T}')
+    return dict(functions)
+
+
+def _eig_refusals(A, delta):
+    """Eigenvalues of A in ``order_multipliers``' order, right and left eigenvectors, the
+    conditions κᵢ, the first-order error radii rᵢ = κᵢ δ max(1, ‖A‖₂) and a reason per eigenvalue."""
+    import scipy.linalg
+
+    lam, wl, vr = scipy.linalg.eig(A, left=True, right=True)
+    ordered = order_multipliers(lam)
+    idx, used = [], set()
+    for v in ordered:  # the permutation order_multipliers applied (values are copied exactly)
+        j = next(j for j in range(lam.size) if j not in used and lam[j] == v)
+        used.add(j)
+        idx.append(j)
+    lam, wl, vr = lam[idx], wl[:, idx], vr[:, idx]
+    scale = max(1.0, float(np.linalg.norm(A, 2))) if A.size else 1.0
+    dots = np.einsum("ij,ij->j", wl.conj(), vr)
+    norms = np.linalg.norm(wl, axis=0) * np.linalg.norm(vr, axis=0)
+    kappa = np.where(np.abs(dots) > 0, norms / np.where(np.abs(dots) > 0, np.abs(dots), 1.0), np.inf)
+    r = kappa * delta * scale
+    reasons = []
+    for i in range(lam.size):
+        close = [j for j in range(lam.size) if j != i and not (abs(lam[i] - lam[j]) > r[i] + r[j])]
+        if not np.isfinite(kappa[i]):
+            reasons.append(f"multiplier {_fmt(lam[i])} is defective (its left and right eigenvectors are orthogonal)")
+        elif close:
+            reasons.append(f"multiplier {_fmt(lam[i])} is not simple: it is within its error radius {r[i]:.1e} "
+                           f"(condition {kappa[i]:.1e}, δ = {delta:.0e}) of {_fmt(lam[close[0]])}")
+        else:
+            reasons.append("")
+    return lam, wl, vr, kappa, r, reasons
+
+
+def _fmt(v) -> str:
+    v = complex(v)
+    return f"{v.real:+.6g}{v.imag:+.6g}i" if v.imag != 0 else f"{v.real:+.6g}"
+
+
+def sensitivity(
+    gait: Gait,
+    wrt: Sequence[str] | str,
+    functions: Mapping[str, Callable] | Callable | None = None,
+    *,
+    model: Model | None = None,
+    integrator: AbstractIntegrator | None = None,
+) -> Sensitivity:
+    """Derivatives of ``gait`` (fixed point, post-impact state, step times, period, multipliers,
+    spectral radius, and ``functions``) with respect to the parameters named in ``wrt``.
+
+    ``gait``: a converged ``Gait`` (``find_gait``), of any period k. ``functions``: a
+    mapping name -> g(state, period, params), pure JAX in the post-impact state x*, the
+    period T and the model's ``Params``, returning a number or an array. ``model``: the
+    gait's model, looked up by ``gait.model`` when not given (pass it for an unregistered
+    model). ``integrator``: the one the gait was found with (default ``Integrator()``).
+
+    Raises ``UsageError`` for an unknown or repeated name, a gait that did not converge or
+    a model that is not the gait's; ``NotDifferentiable`` at a fold (see the module
+    docstring for the thresholds). A repeated multiplier, or a tie for the spectral radius,
+    is a per-quantity refusal (NaN with a reason), not an exception.
+    """
+    if not isinstance(gait, Gait):
+        raise UsageError(f"sensitivity: gait must be a Gait (from find_gait), got {type(gait).__name__}",
+                         "find one with gc.find_gait(model, ...)")
+    if model is None:
+        from ..models import get_model
+
+        try:
+            model = get_model(gait.model)
+        except ValueError:
+            raise UsageError(f"sensitivity: the gait's model {gait.model!r} is not registered", "pass model=") from None
+    if not isinstance(model, Model) or model.name != gait.model:
+        raise UsageError(f"sensitivity: model must be the gait's Model ({gait.model!r}), got {model!r}",
+                         "pass the model the gait was found on")
+    if not gait.converged:
+        raise UsageError(f"sensitivity: the gait did not converge ({gait.reason})", "pass a converged gait")
+    names = _names(model, wrt)
+    fns = _functions(functions)
+    integ = check_integrator(integrator, "sensitivity") if integrator is not None else Integrator()
+    delta = float(getattr(integ, "rtol", 1e-10))
+    p = model.make_params(gait.params)
+    z = jnp.asarray(gait.section_state, dtype=float)
+    m, k = z.shape[0], gait.k
+
+    A, zn, times, x0, dA, dzn, dtimes, dx0, status = map(
+        np.asarray, disk_jit(_kernel, (model.system, model.section, k, integ, names), (z, p)))
+    if int(status) != StrideStatus.STRIKE or not (np.all(np.isfinite(A)) and np.all(np.isfinite(dA))
+                                                  and np.all(np.isfinite(dzn)) and np.all(np.isfinite(dtimes))):
+        raise RefusedResult(f"sensitivity: the {k} stride(s) from the gait's state did not all end in a strike "
+                            f"({StrideStatus(int(status)).describe()})", "check that the gait and the integrator match")
+    q = len(names)
+    scale = max(1.0, float(np.linalg.norm(A, 2)))
+    M = np.eye(m) - A
+    smin = float(np.linalg.svd(M, compute_uv=False)[-1])
+    cond_fold = scale / smin if smin > 0 else math.inf
+    if not (cond_fold <= delta ** -0.5):
+        raise NotDifferentiable(
+            f"the gait is at (or within the accuracy of) a fold: I - D_zP is singular to working accuracy "
+            f"(sigma_min = {smin:.2e}, max(1, |A|) / sigma_min = {cond_fold:.2e} > delta^(-1/2) = {delta ** -0.5:.0e}), "
+            "so the gait has no derivative with respect to the parameters here",
+            "move the parameters away from the fold, or follow the branch round it with continuation",
+        )
+    B = dzn[:, m:]
+    dz = np.linalg.solve(M, B)  # (m, q)
+    D = np.vstack([dz, np.eye(q)])  # the tangent directions in u = (z, θ)
+    d_times = dtimes @ D  # (k, q)
+    d_x = dx0 @ D  # (n, q)
+    d_A = np.einsum("abu,uq->qab", dA, D)  # (q, m, m)
+
+    lam, wl, vr, kappa, r, reasons = _eig_refusals(A, delta)
+    dmu = np.full((q, m), np.nan + 0j)
+    for i in range(m):
+        if reasons[i]:
+            continue
+        w, v = wl[:, i], vr[:, i]
+        dmu[:, i] = np.einsum("a,qab,b->q", w.conj(), d_A, v) / (w.conj() @ v)
+    rho_reason = ""
+    drho = np.full(q, np.nan)
+    if m:
+        mu0 = lam[0]
+        partner = [j for j in range(1, m) if mu0.imag != 0 and abs(lam[j] - np.conj(mu0)) <= r[0] + r[j]]
+        ties = [j for j in range(1, m) if j not in partner and abs(abs(mu0) - abs(lam[j])) <= r[0] + r[j]]
+        if reasons[0]:
+            rho_reason = f"the leading multiplier is refused: {reasons[0]}"
+        elif abs(mu0) <= r[0]:
+            rho_reason = f"the spectral radius {abs(mu0):.2e} is within its error radius of 0, where |mu| has no derivative"
+        elif ties:
+            rho_reason = (f"the spectral radius is attained by two distinct multipliers, {_fmt(mu0)} and {_fmt(lam[ties[0]])} "
+                          f"(moduli within {r[0] + r[ties[0]]:.1e}): a corner of max |mu|, no derivative")
+        else:
+            drho = np.real(np.conj(mu0) * dmu[:, 0]) / abs(mu0)
+    dfun, fvals = {}, {}
+    if fns:
+        T = float(np.sum(times))
+        dT = np.sum(d_times, axis=0)
+        for name, g in fns.items():
+            dfun[name], fvals[name] = _function_derivative(g, name, p, names, x0, T, d_x, dT)
+    return Sensitivity(
+        model=model.name,
+        wrt=names,
+        params=p.as_floats(),
+        k=k,
+        section_state=dz.T.copy(),
+        state=d_x.T.copy(),
+        step_times=d_times.T.copy(),
+        period=np.sum(d_times, axis=0),
+        multipliers=dmu,
+        spectral_radius=drho,
+        values=lam,
+        multiplier_reasons=tuple(reasons),
+        spectral_radius_reason=rho_reason,
+        cond_fold=cond_fold,
+        multiplier_conditions=kappa,
+        delta=delta,
+        functions=dfun,
+        function_values=fvals,
+    )
+
+
+def _function_derivative(g, name, p, names, x0, T, d_x, dT):
+    """dg/dθⱼ = jvp of g at (x*, T, p) along (dx*/dθⱼ, dT/dθⱼ, e_j): one forward pass per name."""
+    zero = jax.tree.map(jnp.zeros_like, p)
+    x0, T = jnp.asarray(x0), jnp.asarray(T)
+    try:
+        value = g(x0, T, p)
+        rows = []
+        for j, n in enumerate(names):
+            dp = zero.replace(**{n: 1.0})
+            _, t = jax.jvp(g, (x0, T, p), (jnp.asarray(d_x[:, j]), jnp.asarray(dT[j]), dp))
+            rows.append(np.asarray(t, dtype=float))
+    except (TypeError, KeyError, ValueError) as e:
+        raise UsageError(f"sensitivity: function {name!r} failed on (state, period, params): {type(e).__name__}: {e}",
+                         "a function takes (state, period, params) and returns a number or an array, in JAX") from None
+    return np.stack(rows), np.asarray(value, dtype=float)
