@@ -300,7 +300,7 @@ def sensitivity(
     d_A = np.einsum("abu,uq->qab", dA, D)  # (q, m, m)
 
     lam, wl, vr, kappa, r, reasons = _eig_refusals(A, delta)
-    dmu = np.full((q, m), np.nan + 0j)
+    dmu = np.full((q, m), complex(np.nan, np.nan))  # refused: NaN in both parts (JSON [null, null])
     for i in range(m):
         if reasons[i]:
             continue
