@@ -299,3 +299,46 @@ def test_cli_errors(args, code, words):
     assert r.exit_code == code, r.output
     out = json.loads(r.stdout)
     assert words in out["error"] and "Traceback" not in r.output
+
+
+# ------------------------------------------------------------------ identification
+
+
+def test_identify_recovers_the_slope_of_a_synthetic_gait():
+    m = gc.models.simplest
+    target = gc.find_gait(m, params={"slope": 0.012})
+    fit = gc.identify(m, {"period": target.period}, ["slope"], params={"slope": 0.009})
+    assert fit.success and fit.fitted["slope"] == pytest.approx(0.012, rel=1e-7)
+    assert fit.path[0] == {"slope": 0.009} and len(fit.path) >= 2
+    assert abs(fit.residuals["period"]) < 1e-9
+
+
+def test_identify_recovers_two_compass_parameters():
+    """Hip mass and slope from the period and the post-impact stance angle of a synthetic gait."""
+    m = gc.models.compass
+    t = gc.find_gait(m, params={"hip_mass": 12.0, "slope": 0.06})
+    fit = gc.identify(m, {"period": t.period, "q1": float(t.state[0])}, ["hip_mass", "slope"])
+    assert fit.success
+    assert fit.fitted["hip_mass"] == pytest.approx(12.0, rel=1e-7)
+    assert fit.fitted["slope"] == pytest.approx(0.06, rel=1e-7)
+    assert fit.params["leg_mass"] == 5.0  # the others kept
+
+
+def test_identify_bad_arguments():
+    m = gc.models.compass
+    with pytest.raises(gc.UsageError, match="unknown target 'speed'"):
+        gc.identify(m, {"speed": 1.0}, ["slope"])
+    with pytest.raises(gc.UsageError, match="no parameter"):
+        gc.identify(m, {"period": 1.0}, ["mass"])
+    with pytest.raises(gc.UsageError, match="parameter rules"):  # a alone breaks a + b = leg_length
+        gc.identify(m, {"period": 0.8}, ["a"])
+
+
+def test_docstring_examples():
+    import doctest
+
+    import importlib
+
+    mod = importlib.import_module("gaitcycle.cycles.sensitivity")
+
+    assert doctest.testmod(mod).failed == 0

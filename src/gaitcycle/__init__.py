@@ -12,7 +12,7 @@ from . import _config  # noqa: F401  (float64, compilation cache)
 from . import models
 from .errors import ComputationError, GaitcycleError, RefusedResult, UsageError
 from .cycles import Gait, GaitNotFound, Newton, find_gait
-from .cycles.sensitivity import NotDifferentiable, Sensitivity, sensitivity
+from .cycles.sensitivity import Identification, NotDifferentiable, Sensitivity, identify, sensitivity
 from .hybrid import DOWN, UP, AbstractIntegrator, Crossing, Guard, HybridSystem, Integrator, LeanDOP853, StrideStatus
 from .maps import (
     FullState,
@@ -56,6 +56,8 @@ __all__ = [
     "UP",
     "Walk",
     "find_gait",
+    "Identification",
+    "identify",
     "NotDifferentiable",
     "Sensitivity",
     "sensitivity",

@@ -5,12 +5,13 @@ from .floquet import order_multipliers, section_jacobian
 from .gait import Gait, GaitNotFound, find_gait, multipliers
 from .natural import march, secant_predict
 from .newton import Newton
-from .sensitivity import NotDifferentiable, Sensitivity, sensitivity
+from .sensitivity import Identification, NotDifferentiable, Sensitivity, identify, sensitivity
 from .solve import NewtonSolution, NewtonStatus, damped_newton
 
 __all__ = [
     "Gait",
     "GaitNotFound",
+    "Identification",
     "Newton",
     "NewtonSolution",
     "NewtonStatus",
@@ -18,6 +19,7 @@ __all__ = [
     "Sensitivity",
     "damped_newton",
     "find_gait",
+    "identify",
     "march",
     "multipliers",
     "order_multipliers",

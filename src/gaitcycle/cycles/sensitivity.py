@@ -75,7 +75,7 @@ from .._kernels import disk_jit
 from .floquet import order_multipliers
 from .gait import Gait
 
-__all__ = ["NotDifferentiable", "Sensitivity", "sensitivity"]
+__all__ = ["Identification", "NotDifferentiable", "Sensitivity", "identify", "sensitivity"]
 
 
 class NotDifferentiable(RefusedResult):
@@ -364,3 +364,179 @@ def _function_derivative(g, name, p, names, x0, T, d_x, dT):
         raise UsageError(f"sensitivity: function {name!r} failed on (state, period, params): {type(e).__name__}: {e}",
                          "a function takes (state, period, params) and returns a number or an array, in JAX") from None
     return np.stack(rows), np.asarray(value, dtype=float)
+
+
+# ---------------------------------------------------------------------------- identification
+
+_BUILT_IN = ("period", "step_time", "spectral_radius")
+
+
+@dataclass(frozen=True)
+class Identification:
+    """What ``identify`` found: the fitted ``params`` (all of them; ``fitted`` the varied
+    ones), the gait there, each target's ``values`` beside ``targets``, the relative
+    ``residuals`` (value − target)/scale, the least-squares ``cost`` (½ Σ residual²),
+    scipy's ``status`` and ``message``, the evaluation counts, and ``path``: the
+    parameters of every iterate at which the gait was solved, in order."""
+
+    model: str
+    params: dict
+    fitted: dict
+    gait: Gait
+    targets: dict
+    values: dict
+    residuals: dict
+    cost: float
+    status: int
+    message: str
+    nfev: int
+    njev: int
+    path: tuple
+
+    @property
+    def success(self) -> bool:
+        return self.status > 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"model": self.model, "params": dict(self.params), "fitted": dict(self.fitted), "targets": dict(self.targets),
+                "values": dict(self.values), "residuals": dict(self.residuals), "cost": self.cost, "status": self.status,
+                "message": self.message, "nfev": self.nfev, "njev": self.njev, "path": [dict(p) for p in self.path],
+                "gait": self.gait.to_dict()}
+
+
+def _quantities(model: Model, names, fns) -> None:
+    known = (*_BUILT_IN, *model.state_names, *fns)
+    for n in names:
+        if n not in known:
+            raise UsageError(f"identify: unknown target {n!r}", f"one of: {', '.join(known)} (or pass functions={{{n!r}: g}})")
+
+
+def _quantity(name, model, gait, s):
+    """(value, d value / d wrt) of a target quantity at ``gait``, from its sensitivity ``s``."""
+    if name == "period":
+        return gait.period, s.period
+    if name == "step_time":  # the mean step time of the period
+        return gait.period / gait.k, s.period / gait.k
+    if name == "spectral_radius":
+        if s.spectral_radius_reason:
+            raise NotDifferentiable(f"identify: the spectral radius has no derivative at {gait.params}: "
+                                    f"{s.spectral_radius_reason}", "fit other quantities, or start elsewhere")
+        return float(np.max(np.abs(gait.multipliers))), s.spectral_radius
+    if name in s.functions:
+        v = np.asarray(s.function_values[name], dtype=float)
+        if v.shape != ():
+            raise UsageError(f"identify: function {name!r} must return a number, got shape {v.shape}", "return a scalar")
+        return float(v), s.functions[name].reshape(-1)
+    i = model.state_names.index(name)
+    return float(gait.state[i]), s.state[:, i]
+
+
+def identify(
+    model: Model,
+    targets: Mapping[str, float],
+    vary: Sequence[str],
+    *,
+    params: Mapping[str, float] | None = None,
+    guess=None,
+    gait: str | None = None,
+    k: int | None = None,
+    functions: Mapping[str, Callable] | None = None,
+    integrator: AbstractIntegrator | None = None,
+    tol: float = 1e-10,
+    max_nfev: int = 100,
+) -> Identification:
+    """Parameters ``vary`` that make a gait's quantities meet ``targets``, by least squares
+    with exact Jacobians (scipy.optimize.least_squares, trust-region reflective, within the
+    parameters' valid ranges).
+
+    Minimises ½ Σᵢ ((yᵢ(p) − yᵢ*) / sᵢ)², sᵢ = |yᵢ*| (1 where the target is 0), over the
+    varied parameters. Each yᵢ is a gait quantity: ``period``, ``step_time`` (period / k),
+    ``spectral_radius``, a post-impact state coordinate by name (e.g. ``q1``), or a key of
+    ``functions`` (g(state, period, params) -> number, in JAX); its Jacobian row is the
+    gait's exact sensitivity (``sensitivity``). The gait is first found as by ``find_gait``
+    (``params``, ``guess``, ``gait``, ``k``), then re-solved at each iterate from the last one.
+
+    Raises ``UsageError`` for an unknown target or parameter; ``ComputationError`` when
+    the gait is lost at an iterate (it names the parameters there), ``NotDifferentiable``
+    at a fold. A fit that stops short (iteration limit) is returned with ``status`` 0.
+
+        >>> import gaitcycle as gc
+        >>> target = gc.find_gait(gc.models.simplest, params={"slope": 0.012}).period
+        >>> fit = gc.identify(gc.models.simplest, {"period": target}, ["slope"], params={"slope": 0.009})
+        >>> round(fit.fitted["slope"], 8), fit.success
+        (0.012, True)
+    """
+    from scipy.optimize import least_squares
+
+    from ..errors import ComputationError
+    from .gait import find_gait
+
+    if not isinstance(model, Model):
+        raise UsageError(f"identify: model must be a Model, got {type(model).__name__}", "e.g. gc.models.compass")
+    if not isinstance(targets, Mapping) or not targets:
+        raise UsageError(f"identify: targets must be a non-empty mapping name -> value, got {targets!r}",
+                         'e.g. targets={"period": 1.2}')
+    fns = _functions(functions)
+    _quantities(model, list(targets), fns)
+    goal = {}
+    for n, v in targets.items():
+        try:
+            goal[n] = float(v)
+        except (TypeError, ValueError):
+            raise UsageError(f"identify: target {n} must be a number, got {v!r}", f"e.g. {n}=1.0") from None
+        if not math.isfinite(goal[n]):
+            raise UsageError(f"identify: target {n} must be finite, got {v!r}", f"e.g. {n}=1.0")
+    names = _names(model, list(vary) if not isinstance(vary, str) else vary)
+    p0 = model.make_params(params)
+    g = find_gait(model, guess, params=p0, gait=gait, k=k, integrator=integrator)
+    scale = np.array([abs(v) if v != 0 else 1.0 for v in goal.values()])
+    y_goal = np.array(list(goal.values()))
+    low = np.array([model.param(n).low for n in names], dtype=float)
+    high = np.array([model.param(n).high for n in names], dtype=float)
+    x0 = np.array([float(p0[n]) for n in names])
+    last = {"gait": g}
+    cache: dict[bytes, tuple] = {}
+    path = []
+
+    def solve(x):
+        key = np.asarray(x, dtype=float).tobytes()
+        if key not in cache:
+            values = {**p0.as_floats(), **{n: float(v) for n, v in zip(names, x)}}
+            try:
+                p = model.make_params(values)
+            except ValueError as e:  # a UsageError, or a model check's ValueError (e.g. a + b = leg_length)
+                raise UsageError(f"identify: an iterate broke the model's parameter rules ({getattr(e, 'reason', e)})",
+                                 "vary the parameters that the rule ties together (e.g. a and b with leg_length), "
+                                 "or fix them") from None
+            h = find_gait(model, last["gait"].state, params=p, k=last["gait"].k, integrator=integrator, throw=False)
+            if not h.converged:
+                at = ", ".join(f"{n}={values[n]:.10g}" for n in names)
+                raise ComputationError(f"identify: the gait was lost at {at}: {h.reason}",
+                                       "start closer to the targets, or narrow the parameters varied")
+            s = sensitivity(h, wrt=names, functions=fns, model=model, integrator=integrator)
+            rows = [_quantity(n, model, h, s) for n in goal]
+            y = np.array([v for v, _ in rows])
+            J = np.stack([np.asarray(d, dtype=float) for _, d in rows])
+            last["gait"] = h
+            path.append({n: values[n] for n in names})
+            cache[key] = ((y - y_goal) / scale, J / scale[:, None], h, y)
+        return cache[key]
+
+    res = least_squares(lambda x: solve(x)[0], x0, jac=lambda x: solve(x)[1], bounds=(low, high), method="trf",
+                        x_scale="jac", xtol=tol, ftol=tol, gtol=tol, max_nfev=max_nfev)
+    r, _, h, y = solve(res.x)
+    return Identification(
+        model=model.name,
+        params=dict(h.params),
+        fitted={n: float(v) for n, v in zip(names, res.x)},
+        gait=h,
+        targets=dict(goal),
+        values={n: float(v) for n, v in zip(goal, y)},
+        residuals={n: float(v) for n, v in zip(goal, r)},
+        cost=float(0.5 * np.sum(r * r)),
+        status=int(res.status),
+        message=str(res.message),
+        nfev=int(res.nfev),
+        njev=int(res.njev or 0),
+        path=tuple(path),
+    )
