@@ -342,3 +342,14 @@ def test_docstring_examples():
     mod = importlib.import_module("gaitcycle.cycles.sensitivity")
 
     assert doctest.testmod(mod).failed == 0
+
+
+def test_cli_identify():
+    target = gc.find_gait(gc.models.simplest, params={"slope": 0.012}).period
+    r = _cli("identify", "simplest", "--target", f"period={target!r}", "--vary", "slope", "--json")
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    assert out["fitted"]["slope"] == pytest.approx(0.012, rel=1e-7)
+    assert out["path"][0] == {"slope": 0.009} and out["status"] > 0
+    r = _cli("identify", "simplest", "--target", "speed=1", "--vary", "slope", "--json")
+    assert r.exit_code == 2 and "unknown target" in json.loads(r.stdout)["error"]

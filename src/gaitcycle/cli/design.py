@@ -1,4 +1,5 @@
-"""Design by gradients: ``sensitivity`` (exact derivatives of a gait with respect to parameters)."""
+"""Design by gradients: ``sensitivity`` (exact derivatives of a gait with respect to parameters) and
+``identify`` (parameters that make a gait meet targets, by least squares with those derivatives)."""
 
 from __future__ import annotations
 
@@ -89,5 +90,73 @@ def sensitivity_cmd(
         print(f"  note: {note}")
 
 
+def _targets(items) -> dict[str, float]:
+    from .common import parse_number
+
+    out: dict[str, float] = {}
+    for item in items or ():
+        if "=" not in item:
+            raise CliError(f"--target expects NAME=VALUE, got {item!r}", "e.g. --target period=0.75")
+        name, text = (s.strip() for s in item.split("=", 1))
+        if name in out:
+            raise CliError(f"--target {name} is given twice", "give each target once")
+        out[name] = parse_number(text, what=f"--target {name}")
+    if not out:
+        raise CliError("give at least one --target NAME=VALUE", "e.g. --target period=0.75 (names: period, step_time, "
+                       "spectral_radius, or a state coordinate)")
+    return out
+
+
+def identify_cmd(
+    model: ModelArg = None,
+    target: Annotated[Optional[list[str]], typer.Option("--target", help="A gait quantity NAME=VALUE to meet: period, "
+                                                        "step_time, spectral_radius or a state coordinate. Repeatable.")] = None,
+    vary: Annotated[Optional[str], typer.Option("--vary", help="Parameters NAME[,NAME...] to fit.")] = None,
+    set_: SetOpt = None,
+    guess: Annotated[Optional[str], typer.Option(help="Full-state guess of the starting gait.")] = None,
+    gait: Annotated[Optional[str], typer.Option(help="Catalogued gait to start from (default: the model's first).")] = None,
+    k: KOpt = None,
+    model_file: ModelFileOpt = None,
+    max_nfev: Annotated[int, typer.Option("--max-evaluations", help="Gaits solved at most.")] = 100,
+    json: JsonOpt = False,
+):
+    """Fit parameters so that a gait's quantities meet targets (least squares, exact Jacobians).
+
+    Progress (each iterate) goes to stderr; the JSON carries the fit and the `path` of iterates.
+    """
+    import sys
+
+    from ..cycles.sensitivity import identify
+
+    m = resolve_model(model, model_file)
+    goal = _targets(target)
+    if vary is None:
+        raise CliError("give --vary NAME[,NAME...], the parameters to fit", f"one or more of: {', '.join(p.name for p in m.params)}")
+    names = parse_list(vary, what="--vary", example=m.params[0].name if m.params else "slope")
+    params = parse_sets(m, set_)
+    x0 = None
+    if guess is not None:
+        if gait is not None:
+            raise CliError("give either --guess or --gait, not both", "--guess starts at a state; --gait picks a catalogued gait")
+        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
+    check_int(max_nfev, what="--max-evaluations", low=1, high=10_000, example="100")
+
+    def show(p, v):
+        print("  " + ", ".join(f"{a}={b:.10g}" for a, b in p.items()) + "  ->  "
+              + ", ".join(f"{a}={b:.10g}" for a, b in v.items()), file=sys.stderr)
+
+    fit = identify(m, goal, names, params=params, guess=x0, gait=gait, k=stride_count(k, None, MAX_PERIOD),
+                   max_nfev=max_nfev, progress=show)
+    if json:
+        emit_json(fit.to_dict())
+        return
+    print(f"{m.title}: {fit.message} ({fit.nfev} gaits solved)")
+    for n, v in fit.fitted.items():
+        print(f"  {n} = {v:.10g}")
+    for n, v in fit.values.items():
+        print(f"  {n}: {v:.10g} (target {fit.targets[n]:.10g}, relative residual {fit.residuals[n]:+.2e})")
+
+
 def register(app: typer.Typer) -> None:
     app.command("sensitivity")(sensitivity_cmd)
+    app.command("identify")(identify_cmd)

@@ -444,6 +444,7 @@ def identify(
     integrator: AbstractIntegrator | None = None,
     tol: float = 1e-10,
     max_nfev: int = 100,
+    progress: Callable[[dict, dict], None] | None = None,
 ) -> Identification:
     """Parameters ``vary`` that make a gait's quantities meet ``targets``, by least squares
     with exact Jacobians (scipy.optimize.least_squares, trust-region reflective, within the
@@ -459,6 +460,8 @@ def identify(
     Raises ``UsageError`` for an unknown target or parameter; ``ComputationError`` when
     the gait is lost at an iterate (it names the parameters there), ``NotDifferentiable``
     at a fold. A fit that stops short (iteration limit) is returned with ``status`` 0.
+    ``progress(params, values)`` is called after each gait solved (the varied parameters
+    and the target quantities there).
 
         >>> import gaitcycle as gc
         >>> target = gc.find_gait(gc.models.simplest, params={"slope": 0.012}).period
@@ -519,6 +522,8 @@ def identify(
             J = np.stack([np.asarray(d, dtype=float) for _, d in rows])
             last["gait"] = h
             path.append({n: values[n] for n in names})
+            if progress is not None:
+                progress(path[-1], {n: float(v) for n, v in zip(goal, y)})
             cache[key] = ((y - y_goal) / scale, J / scale[:, None], h, y)
         return cache[key]
 
