@@ -130,6 +130,7 @@ def test_compass_gait_along_the_leg_constraint(compass):
     _check(diff, 0, fd)
 
 
+@pytest.mark.slow  # about 80 s on a loaded 2-core machine, mostly compiling the 6-state torso biped's kernels
 def test_torso_biped_against_central_differences():
     m = gc.models.torso3
     g = gc.find_gait(m)
