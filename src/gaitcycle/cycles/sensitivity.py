@@ -54,6 +54,9 @@ The parameters are the model's named parameters (``Model.make_params``). A model
 constraint among them (the compass gait's a + b = leg_length) is differentiated with the
 other names held fixed; the derivative along the constraint (a up, b down) is the
 difference of the two columns, d/da − d/db.
+
+``identify`` fits parameters to target gait quantities by least squares (scipy's
+``least_squares``), with these derivatives as its exact Jacobian.
 """
 
 from __future__ import annotations
