@@ -19,6 +19,7 @@ from .errors import ComputationError, GaitcycleError, RefusedResult, UsageError
 if TYPE_CHECKING:
     from . import models
     from .cycles import Gait, GaitNotFound, Newton, find_gait
+    from .cycles.sensitivity import Identification, NotDifferentiable, Sensitivity, identify, sensitivity
     from .hybrid import (DOWN, UP, AbstractIntegrator, Crossing, Guard, HybridSystem, Integrator, LeanDOP853,
                          StrideStatus)
     from .maps import (FullState, PostImpactSection, Section, Walk, iterate, return_map, saltation_jacobian, simulate,
@@ -29,6 +30,8 @@ if TYPE_CHECKING:
 # subpackage below on first use (PEP 562), and JAX with it.
 _LAZY = {
     **dict.fromkeys(("Gait", "GaitNotFound", "Newton", "find_gait"), "cycles"),
+    **dict.fromkeys(("Identification", "NotDifferentiable", "Sensitivity", "identify", "sensitivity"),
+                    "cycles.sensitivity"),
     **dict.fromkeys(("DOWN", "UP", "AbstractIntegrator", "Crossing", "Guard", "HybridSystem", "Integrator",
                      "LeanDOP853", "StrideStatus"), "hybrid"),
     **dict.fromkeys(("FullState", "PostImpactSection", "Section", "Walk", "iterate", "return_map",
@@ -78,6 +81,11 @@ __all__ = [
     "UP",
     "Walk",
     "find_gait",
+    "Identification",
+    "identify",
+    "NotDifferentiable",
+    "Sensitivity",
+    "sensitivity",
     "get_model",
     "iterate",
     "list_models",

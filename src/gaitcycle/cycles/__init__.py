@@ -5,19 +5,25 @@ from .floquet import order_multipliers, section_jacobian
 from .gait import Gait, GaitNotFound, find_gait, multipliers
 from .natural import march, secant_predict
 from .newton import Newton
+from .sensitivity import Identification, NotDifferentiable, Sensitivity, identify, sensitivity
 from .solve import NewtonSolution, NewtonStatus, damped_newton
 
 __all__ = [
     "Gait",
     "GaitNotFound",
+    "Identification",
     "Newton",
     "NewtonSolution",
     "NewtonStatus",
+    "NotDifferentiable",
+    "Sensitivity",
     "damped_newton",
     "find_gait",
+    "identify",
     "march",
     "multipliers",
     "order_multipliers",
     "secant_predict",
     "section_jacobian",
+    "sensitivity",
 ]
