@@ -72,15 +72,19 @@ def _run(cmd):
 def _kill_and_resume(tmp_path, kills: int, shape, chunk, seed):
     rng = np.random.default_rng(seed)
     ref, store = tmp_path / "ref.zarr", tmp_path / "killed.zarr"
-    t0 = time.perf_counter()
     full = _run(_cli(ref, shape, chunk))
-    t_ref = time.perf_counter() - t0
     block = (1, chunk) if chunk <= shape[1] else (chunk // shape[1], shape[1])
     total = -(-shape[0] // block[0]) * -(-shape[1] // block[1])
     assert full["chunks_computed"] == total
     t_chunks = full["timings_s"]["chunks"]
     t_chunk = t_chunks / total
-    t_start = max(0.5, t_ref - full["wall_time_s"]) + full["timings_s"]["gaits"]  # process start-up, gaits
+    # Process start-up and gaits, measured warm: the reference run compiled the kernels (the
+    # first test to run them in a fresh cache pays a compile of a minute under load), and
+    # the killed runs find them on disk. A rerun of the finished reference computes nothing,
+    # so its wall time is exactly the start-up a killed run goes through before its first chunk.
+    t0 = time.perf_counter()
+    assert _run(_cli(ref, shape, chunk))["chunks_computed"] == 0
+    t_start = max(0.5, time.perf_counter() - t0)
 
     interrupted = 0
     for k in range(kills):
