@@ -10,9 +10,18 @@ and a potential V(q, p), the equations of motion are
     G(q)    = ∂V/∂q                          gravity vector,
 
 the first two from d/dt ∂T/∂q̇ = (∂²T/∂q̇ ∂q) q̇ + M q̈. Nothing here is specific to a
-walker; ``point_masses`` writes T and V for a chain of point masses and rigid bodies, and
-for those T the flow takes M and c from the positions' Jacobians by forward mode only
-(``PointKinetic.inertia_terms``: the same matrices, tested against the ones above).
+walker; ``point_masses`` writes T and V for a chain of point masses and rigid bodies.
+
+Two derivations of the same M, c, G, chosen by ``derivation``:
+
+- ``"symbolic"`` (the default): T and V are traced once and derived with SymPy into
+  generated JAX code, common subexpressions eliminated (``mechanics.symbolic``): for the
+  compass gait the size of its closed form. Where that declines (an operation it cannot
+  read), it warns (``SymbolicFallbackWarning``) and the autodiff derivation is used.
+- ``"autodiff"``: the methods ``mass_matrix``, ``coriolis``, ``gravity`` below, with M and
+  c of a ``point_masses`` T from the positions' Jacobians by forward mode only
+  (``PointKinetic.inertia_terms``). These are the reference the symbolic one is tested
+  against (tests/test_symbolic.py).
 """
 
 from __future__ import annotations
@@ -23,7 +32,10 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
-__all__ = ["Flow", "Lagrangian", "ParamValue", "PointKinetic", "PointPotential", "point_masses", "spd_solve"]
+__all__ = ["DERIVATIONS", "Flow", "Lagrangian", "ParamValue", "PointKinetic", "PointPotential", "point_masses",
+           "spd_solve"]
+
+DERIVATIONS = ("symbolic", "autodiff")
 
 _UNROLL = 6  # up to this size the Cholesky solve is unrolled into scalar operations
 
@@ -57,7 +69,9 @@ class Lagrangian:
     """The mechanics of ``kinetic(q, qdot, p)`` and ``potential(q, p)`` with n coordinates.
 
     ``input_matrix(q, p) -> (n, k)`` is B, the map from inputs u to generalized forces
-    (None for a passive system). Frozen and made of functions only, so that compiled
+    (None for a passive system). ``derivation`` ("symbolic" or "autodiff", see the module
+    docstring) is how the flow gets M, c and G; ``mass_matrix``, ``coriolis`` and ``gravity``
+    are always the autodiff ones. Frozen and made of functions only, so that compiled
     kernels can be keyed on it (``gaitcycle._kernels``).
     """
 
@@ -65,6 +79,7 @@ class Lagrangian:
     potential: Callable
     n: int
     input_matrix: Callable | None = None
+    derivation: str = "symbolic"
 
     def __post_init__(self):
         if not callable(self.kinetic):
@@ -75,6 +90,8 @@ class Lagrangian:
             raise ValueError(f"n (number of coordinates) must be an int >= 1, got {self.n!r}")
         if self.input_matrix is not None and not callable(self.input_matrix):
             raise ValueError(f"input_matrix must be a function B(q, p) or None, got {self.input_matrix!r}")
+        if self.derivation not in DERIVATIONS:
+            raise ValueError(f"derivation must be one of {DERIVATIONS}, got {self.derivation!r}")
 
     def mass_matrix(self, q, p):
         """M(q) = ∂²T/∂q̇² (exact for T quadratic in q̇, so evaluated at q̇ = 0)."""
@@ -91,14 +108,32 @@ class Lagrangian:
         """G(q) = ∂V/∂q."""
         return jax.grad(self.potential, argnums=0)(q, p)
 
-    def accelerations(self, q, qdot, p, u=None):
-        """q̈ solving M q̈ = B u − c − G (M and c from ``PointKinetic.inertia_terms`` when T is
-        a sum over points and bodies: the same matrices by forward mode only, ~10x cheaper)."""
+    def equations(self, q, p):
+        """The symbolic derivation (``mechanics.symbolic.Equations``) for arguments shaped as
+        ``q`` and ``p``, or None (autodiff) when ``derivation="autodiff"`` or it declined."""
+        if self.derivation != "symbolic":
+            return None
+        from . import symbolic
+
+        return symbolic.derive(self.kinetic, self.potential, self.n, q, p)
+
+    def mass_and_forces(self, q, qdot, p):
+        """(M, c + G) by this Lagrangian's ``derivation`` (autodiff: M and c from
+        ``PointKinetic.inertia_terms`` when T is a sum over points and bodies, the same
+        matrices by forward mode only, ~10x cheaper than differentiating T)."""
+        eqs = self.equations(q, p)
+        if eqs is not None:
+            return eqs.mass_and_forces(q, qdot, p)
         if callable(getattr(self.kinetic, "inertia_terms", None)):
             M, c = self.kinetic.inertia_terms(q, qdot, p)
         else:
             M, c = self.mass_matrix(q, p), self.coriolis(q, qdot, p)
-        rhs = -c - self.gravity(q, p)
+        return M, c + self.gravity(q, p)
+
+    def accelerations(self, q, qdot, p, u=None):
+        """q̈ solving M q̈ = B u − c − G (``mass_and_forces``; the unrolled Cholesky ``spd_solve``)."""
+        M, f = self.mass_and_forces(q, qdot, p)
+        rhs = -f
         if u is not None:
             if self.input_matrix is None:
                 raise ValueError("an input u was given but the Lagrangian has no input_matrix B(q, p)")

@@ -90,9 +90,9 @@ def tracking_control(walker, coefficients: Callable) -> Callable:
         ref, dref, ddref = (jax.vmap(polyval, (0, None))(c, q[0]) for c in (a, da, polyder(da)))
         y = q[1:] - ref
         yd = qd[1:] - dref * qd[0]
-        M = stance.mass_matrix(q, p)
+        M, f = stance.mass_and_forces(q, qd, p)  # M and c + G, by the walker's derivation
         B = stance.input_matrix(q, p)
-        free = -stance.coriolis(q, qd, p) - stance.gravity(q, p)
+        free = -f
         Jh = jnp.concatenate([-dref[:, None], jnp.eye(n - 1, dtype=x.dtype)], axis=1)
         kappa = -ddref * qd[0] ** 2  # d/dt(J_h) q̇
         v = -p["kp"] * y - p["kd"] * yd

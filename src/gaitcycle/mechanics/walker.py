@@ -59,7 +59,9 @@ class Walker:
 
     ``coordinates`` names the n angles. ``input_matrix(q, p) -> (n, k)`` maps inputs
     (joint torques) to generalized forces; internal torques do not act on (x₀, y₀).
-    Frozen and made of functions, so compiled kernels can be keyed on it.
+    ``derivation`` ("symbolic", the default, or "autodiff") is how the flow and the impact
+    get M, c, G, D_e and J_c (``Lagrangian``; ``mechanics.symbolic``). Frozen and made of
+    functions, so compiled kernels can be keyed on it.
     """
 
     kinetic: Callable
@@ -68,6 +70,7 @@ class Walker:
     relabel: Callable
     coordinates: tuple[str, ...]
     input_matrix: Callable | None = None
+    derivation: str = "symbolic"
 
     def __post_init__(self):
         for name in ("kinetic", "potential", "swing_foot", "relabel"):
@@ -84,9 +87,9 @@ class Walker:
         n = len(coordinates)
         B_e = None if self.input_matrix is None else _ExtendedInput(self.input_matrix, n)
         # derived, not fields: they follow from the fields above
-        object.__setattr__(self, "free", Lagrangian(self.kinetic, self.potential, n + 2, B_e))
+        object.__setattr__(self, "free", Lagrangian(self.kinetic, self.potential, n + 2, B_e, self.derivation))
         object.__setattr__(self, "stance", Lagrangian(_PinnedKinetic(self.kinetic), _PinnedPotential(self.potential),
-                                                      n, self.input_matrix))
+                                                      n, self.input_matrix, self.derivation))
 
     @property
     def n(self) -> int:
@@ -124,17 +127,28 @@ class Walker:
         """Extended velocities after the strike and the ground impulse: ``(qdot_e_plus, I)``.
 
         Fridman et al. (5)–(6); ``w`` is an optional torque impulse (entering as B_e w).
+        D_e and J_c by ``derivation`` (the autodiff ones where the symbolic one declines).
         """
         q, qdot = x_minus[: self.n], x_minus[self.n :]
         qe = self.extend(q)
-        D_e = self.free.mass_matrix(qe, p)
-        J_c = contact_jacobian(self.swing_foot, qe, p)
+        D_e, J_c = self.impact_matrices(qe, p)
         gen = None
         if w is not None:
             if self.free.input_matrix is None:
                 raise ValueError("a torque impulse w was given but the Walker has no input_matrix")
             gen = self.free.input_matrix(qe, p) @ w
         return plastic_impact(D_e, J_c, self.extend(qdot), gen)
+
+    def impact_matrices(self, qe, p):
+        """(D_e(q_e), J_c(q_e)): the extended inertia and the swing-foot Jacobian ∂r_swing/∂q_e."""
+        if self.derivation == "symbolic":
+            from . import symbolic
+
+            eqs = symbolic.derive(self.free.kinetic, self.free.potential, self.n + 2, qe, p, forces=False)
+            jac = symbolic.derive_jacobian(self.swing_foot, qe, p)
+            if eqs is not None and jac is not None:
+                return eqs.mass_matrix(qe, p), jac(qe, p)
+        return self.free.mass_matrix(qe, p), contact_jacobian(self.swing_foot, qe, p)
 
     def reset(self, impulse: Callable | None = None) -> Callable:
         """Δ(x⁻, p): plastic impact, then relabelling; optional torque impulse w = impulse(x⁻, p)."""
@@ -214,6 +228,7 @@ def planar_walker(
     guard: Guard,
     params: Sequence,
     input_matrix: Callable | None = None,
+    derivation: str = "symbolic",
     **model_options,
 ):
     """Build the ``Walker`` and its ``Model`` in one call; returns ``(walker, model)``.
@@ -221,7 +236,8 @@ def planar_walker(
     ``model_options`` are those of ``Walker.model`` (section, fall, gaits, check, title,
     citation, fall_text, control, impulse, geometry).
     """
-    walker = Walker(kinetic, potential, swing_foot, relabel, tuple(coordinates), input_matrix=input_matrix)
+    walker = Walker(kinetic, potential, swing_foot, relabel, tuple(coordinates), input_matrix=input_matrix,
+                    derivation=derivation)
     return walker, walker.model(name, guard=guard, params=params, **model_options)
 
 
