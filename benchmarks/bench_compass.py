@@ -131,15 +131,74 @@ def measure(name, model, p, x0, perturb, scipy_stride, scipy_ref, batch, rounds)
     )
 
 
+def compass_closed_form(x, p):
+    """The paper's (5) in jnp, coefficients p1..p5 of (1) from the parameters: the closed form."""
+    mH, m, a, b, l, g = (p[k] for k in ("hip_mass", "leg_mass", "a", "b", "leg_length", "gravity"))
+    p1, p2, p3 = (mH + m) * l**2 + m * a**2, m * l * b, m * b**2
+    p4, p5 = (mH * l + m * a + m * l) * g, m * b * g
+    q1, q2, w1, w2 = x[0], x[1], x[2], x[3]
+    c, s = jnp.cos(q1 - q2), jnp.sin(q1 - q2)
+    r1 = p2 * s * w2 * w2 + p4 * jnp.sin(q1)
+    r2 = -p2 * s * w1 * w1 - p5 * jnp.sin(q2)
+    m12 = -p2 * c
+    det = p1 * p3 - m12 * m12
+    return jnp.stack([w1, w2, (p3 * r1 - m12 * r2) / det, (p1 * r2 - m12 * r1) / det])
+
+
+def vector_field(batch, rounds):
+    """ns per batched evaluation of ẋ = f(x, p): autodiff and symbolic derivations beside the
+    closed form (compass), and autodiff beside symbolic (torso3's passive swing flow), one
+    jit(vmap) over ``batch`` states each, timed interleaved; plus each kernel's first call
+    (trace and compile; for the symbolic rows also the SymPy derivation, and for the first
+    of them SymPy's import)."""
+    import dataclasses
+    import importlib
+
+    cmod, tmod = (importlib.import_module(f"gaitcycle.models.{m}") for m in ("compass", "torso3"))
+
+    rows = []
+    for name, mod, extra in (("compass", cmod, {"closed form (5)": compass_closed_form}), ("torso3", tmod, {})):
+        p = gc.get_model(name).make_params()
+        n = mod.walker.n
+        fields = {"autodiff": dataclasses.replace(mod.walker, derivation="autodiff").flow(),
+                  "symbolic": dataclasses.replace(mod.walker, derivation="symbolic").flow(), **extra}
+        rng = np.random.default_rng(1)
+        xs = jnp.asarray(np.concatenate([0.3 * rng.standard_normal((batch, n)), rng.standard_normal((batch, n))], 1))
+        fns, compile_s = {}, {}
+        for label, f in fields.items():
+            fn = jax.jit(jax.vmap(f, in_axes=(0, None)))
+            t = time.perf_counter()
+            jax.block_until_ready(fn(xs, p))
+            compile_s[label] = time.perf_counter() - t
+            fns[label] = fn
+        ref = np.asarray(fns["autodiff"](xs, p))
+        times = race({k: (lambda fn=fn: jax.block_until_ready(fn(xs, p)), 5) for k, fn in fns.items()}, rounds)
+        for label in fns:
+            err = float(np.max(np.abs(np.asarray(fns[label](xs, p)) - ref)))
+            rows.append((name, label, times[label] / batch * 1e9, compile_s[label], err))
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=10_000)
     ap.add_argument("--rounds", type=int, default=7, help="interleaved timing rounds")
     ap.add_argument("--no-simplest", action="store_true", help="skip the simplest walker's rows")
     ap.add_argument("--median", action="store_true", help="report medians of the rounds instead of the best")
+    ap.add_argument("--field-batch", type=int, default=100_000, help="states per batched vector-field evaluation")
+    ap.add_argument("--field-only", action="store_true", help="only the vector-field rows")
     args = ap.parse_args()
     global MEDIAN
     MEDIAN = args.median
+
+    field = vector_field(args.field_batch, args.rounds)
+    print(f"vector field ẋ = f(x, p), jit(vmap) over {args.field_batch} states; "
+          "error = max |f - f_autodiff|")
+    print(f"{'model':<10}{'derivation':<22}{'per evaluation':>16}{'1st call':>10}{'error':>11}")
+    for name, label, ns, comp, err in field:
+        print(f"{name:<10}{label:<22}{ns:>13.1f} ns{comp:>9.2f}s{err:>11.1e}")
+    if args.field_only:
+        return
 
     rows = []
     compass = gc.get_model("compass")

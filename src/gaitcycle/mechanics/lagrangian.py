@@ -131,7 +131,13 @@ class Lagrangian:
         return M, c + self.gravity(q, p)
 
     def accelerations(self, q, qdot, p, u=None):
-        """q̈ solving M q̈ = B u − c − G (``mass_and_forces``; the unrolled Cholesky ``spd_solve``)."""
+        """q̈ solving M q̈ = B u − c − G: without input, by the symbolic solve where there is one
+        (``symbolic.Equations.accelerations``, smaller than a numeric one); otherwise
+        ``mass_and_forces`` and the unrolled Cholesky ``spd_solve``."""
+        if u is None:
+            eqs = self.equations(q, p)
+            if eqs is not None and eqs.solved is not None:
+                return eqs.accelerations(q, qdot, p)
         M, f = self.mass_and_forces(q, qdot, p)
         rhs = -f
         if u is not None:

@@ -312,12 +312,19 @@ class Equations:
     forces: bool
     fn: Callable          # scalars (q, q̇, p leaves) -> [M upper triangle row by row, *f]
     source: str
+    solved: Callable | None = None   # scalars (q, q̇, p leaves) -> q̈ = −M⁻¹ f, solved symbolically
+    solved_source: str = ""
 
-    def _call(self, q, qdot, p):
+    def _call(self, q, qdot, p, fn=None):
         leaves = [jnp.reshape(leaf, (-1,)) for leaf in jax.tree.leaves(p)]
         args = [q[i] for i in range(self.n)] + [qdot[i] for i in range(self.n)]
         args += [leaf[k] for leaf in leaves for k in range(leaf.shape[0])]
-        return self.fn(*args)
+        return (fn or self.fn)(*args)
+
+    def accelerations(self, q, qdot, p):
+        """q̈ = −M⁻¹ (c + G), the solve written out symbolically (LDLᵀ, no square roots)."""
+        dtype = jnp.result_type(q, float)
+        return jnp.stack([jnp.broadcast_to(jnp.asarray(v, dtype), ()) for v in self._call(q, qdot, p, self.solved)])
 
     def _split(self, out, dtype):
         n = self.n
@@ -355,6 +362,7 @@ class Jacobian:
         return jnp.reshape(jnp.stack([jnp.broadcast_to(jnp.asarray(v, dtype), ()) for v in out]), self.shape)
 
 
+SOLVE_MAX = 3  # up to this n, q̈ = −M⁻¹ f is also written out symbolically (``Equations.accelerations``)
 _LOCK = threading.RLock()
 _CACHE: dict = {}
 _WARNED: set = set()
@@ -412,11 +420,32 @@ def _cached(key, build, keep):
         return value
 
 
+_PRINTER = []
+
+
+def _printer():
+    """SymPy's JAX printer, but 1/x for x**-1: the NumPy printers write negative integer powers
+    as float powers (x**(-1.0)), which JAX lowers to pow = exp(y log x), ~10x a division."""
+    if not _PRINTER:
+        from sympy.printing.numpy import JaxPrinter
+
+        class Printer(JaxPrinter):
+            def _print_Pow(self, expr, rational=False):
+                if expr.exp.is_Integer and expr.exp < 0:
+                    base = _sympy().Pow(expr.base, -expr.exp)
+                    return f"(1/{self.parenthesize(base, 100)})"
+                return super()._print_Pow(expr, rational=rational)
+
+        _PRINTER.append(Printer({"fully_qualified_modules": False, "inline": True, "allow_unknown_functions": True,
+                                 "user_functions": {}}))
+    return _PRINTER[0]
+
+
 def _lambdify(args, exprs):
     sp = _sympy()
     import inspect
 
-    fn = sp.lambdify(args, exprs, modules="jax", cse=True, docstring_limit=0)
+    fn = sp.lambdify(args, exprs, modules="jax", printer=_printer(), cse=True, docstring_limit=0)
     return fn, inspect.getsource(fn)
 
 
@@ -475,7 +504,12 @@ def _derive(kinetic, potential, n, p, forces):
         c.append(ci)
     f = [_reduce_trig(c[i] + sp.diff(V, qs[i]), qs) for i in range(n)]
     fn, source = _lambdify([*qs, *dqs, *pflat], tri + f)
-    return Equations(n, True, fn, source)
+    solved = solved_source = None
+    if n <= SOLVE_MAX:
+        A = sp.Matrix(n, n, lambda i, j: M[min(i, j)][max(i, j)])
+        qdd = list(A.LDLsolve(-sp.Matrix(f)))
+        solved, solved_source = _lambdify([*qs, *dqs, *pflat], qdd)
+    return Equations(n, True, fn, source, solved, solved_source or "")
 
 
 def derive_jacobian(point: Callable, x, p) -> Jacobian | None:
