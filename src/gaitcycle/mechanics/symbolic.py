@@ -184,7 +184,7 @@ def _dot_general(x, y, *, dimension_numbers, **_):
         lfs, rfs = xb.shape[: len(lf)], yb.shape[k:]
         for i in np.ndindex(lfs):
             for j in np.ndindex(rfs):
-                terms = (xb[i][c] * yb[c][j] for c in np.ndindex(xb.shape[len(lf):]))
+                terms = (xb[i + c] * yb[c + j] for c in np.ndindex(xb.shape[len(lf):]))
                 out[b + i + j] = sum(terms, _number(0))
     return [out]
 
@@ -274,6 +274,8 @@ def _eval_jaxpr(jaxpr, consts, args):
             outs = _eval_jaxpr(inner_jaxpr, getattr(inner, "consts", ()), invals)
         elif name in _RULE_TABLE:
             outs = _RULE_TABLE[name](*invals, **eqn.params)
+        elif invals and all(_is_number(x) for x in invals):
+            outs = _fold(eqn, invals)
         else:
             raise Declined(f"the primitive {name!r} has no symbolic rule")
         for v, o in zip(eqn.outvars, outs):
@@ -283,6 +285,15 @@ def _eval_jaxpr(jaxpr, consts, args):
                     raise Declined(f"internal: {name} gave shape {o.shape}, expected {v.aval.shape}")
                 env[v] = o
     return [read(v) for v in jaxpr.outvars]
+
+
+def _fold(eqn, invals):
+    """A primitive without a rule on numbers only (e.g. max in relu(2.0)): evaluated by JAX itself."""
+    args = [np.vectorize(_py, otypes=[object])(x).astype(v.aval.dtype) for x, v in zip(invals, eqn.invars)]
+    with jax.ensure_compile_time_eval():
+        outs = eqn.primitive.bind(*args, **eqn.params)
+    outs = outs if eqn.primitive.multiple_results else [outs]
+    return [_const(np.asarray(o)) for o in outs]
 
 
 def to_sympy(fn: Callable, args: tuple, symbols: tuple) -> list[np.ndarray]:
