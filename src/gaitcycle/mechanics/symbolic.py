@@ -473,6 +473,19 @@ def _reduce_trig(expr, qs):
     return sp.expand(expr)
 
 
+TRIGSIMP_MAX_OPS = 400  # entries of M up to this many operations are trig-simplified
+
+
+def _simplify(expr):
+    """``sympy.trigsimp`` (exact identities: sin a sin b + cos a cos b = cos(a − b), ...) for
+    entries small enough that it is quick; a point's |∂r/∂q_i · ∂r/∂q_j| becomes the cosine of
+    a relative angle, as in the closed forms, and c, differentiated from M, follows."""
+    sp = _sympy()
+    if not expr.has(sp.sin, sp.cos) or sp.count_ops(expr) > TRIGSIMP_MAX_OPS:
+        return expr
+    return sp.trigsimp(sp.factor_terms(expr))
+
+
 def derive(kinetic: Callable, potential: Callable, n: int, q, p, *, forces: bool = True) -> Equations | None:
     """M, c + G of T = ``kinetic(q, qdot, p)``, V = ``potential(q, p)`` as generated JAX code
     (only M with ``forces=False``), or None (after a ``SymbolicFallbackWarning``) where the
@@ -499,7 +512,8 @@ def _derive(kinetic, potential, n, p, forces):
     if any(M[i][j].has(*dqs) for i in range(n) for j in range(n)) or any(
             sp.expand(t.subs(zero)) != 0 for t in dT):
         raise Declined("the kinetic energy is not a quadratic form in the velocities")
-    M = [[_reduce_trig(M[i][j], qs) for j in range(n)] for i in range(n)]
+    M = [[_simplify(_reduce_trig(M[i][j], qs)) if j >= i else None for j in range(n)] for i in range(n)]
+    M = [[M[min(i, j)][max(i, j)] for j in range(n)] for i in range(n)]
     tri = [M[i][j] for i in range(n) for j in range(i, n)]
     if not forces:
         fn, source = _lambdify([*qs, *dqs, *pflat], tri)
