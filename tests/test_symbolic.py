@@ -236,20 +236,28 @@ def test_the_reader_on_array_operations():
     np.testing.assert_allclose(got, np.asarray(fn(jnp.asarray(v), p)), rtol=1e-14)
 
 
-def test_generated_code_is_the_same_in_another_process():
-    """SymPy's output must not depend on the string hash seed: the kernels' disk keys do not
-    contain the generated code, so two processes must generate the same code."""
+def test_generated_code_is_the_same_in_another_process_and_kept_on_disk(tmp_path):
+    """SymPy's output must not depend on the string hash seed (the kernels' disk keys do not
+    contain the generated code, so two processes must generate the same code); a second
+    process with the same cache reads the code from disk without importing SymPy."""
+    import os
+
     C = importlib.import_module("gaitcycle.models.compass")
     p = C.model.make_params()
     here = symbolic.derive(C.walker.stance.kinetic, C.walker.stance.potential, 2, jnp.zeros(2), p).solved_source
-    code = ("import jax.numpy as jnp, gaitcycle as gc, importlib\n"
+    code = ("import sys, jax.numpy as jnp, gaitcycle as gc, importlib\n"
             "from gaitcycle.mechanics import symbolic\n"
             "C = importlib.import_module('gaitcycle.models.compass'); p = C.model.make_params()\n"
             "print(symbolic.derive(C.walker.stance.kinetic, C.walker.stance.potential, 2, jnp.zeros(2), p)"
-            ".solved_source, end='')\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         env={**__import__("os").environ, "PYTHONHASHSEED": "12345"})
-    assert out.stdout == here
+            ".solved_source, end='')\n"
+            "print('|sympy' if 'sympy' in sys.modules else '|no sympy', end='')\n")
+    env = {**os.environ, "PYTHONHASHSEED": "12345", "GAITCYCLE_CACHE": str(tmp_path)}
+    first = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    assert first.stdout == here + "|sympy"
+    assert list((tmp_path / "symbolic").glob("*.json"))
+    second = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                            env={**env, "PYTHONHASHSEED": "1"})
+    assert second.stdout == here + "|no sympy"
 
 
 def test_import_does_not_import_sympy():

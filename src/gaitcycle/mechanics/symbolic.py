@@ -19,19 +19,24 @@ None with the reason in a ``SymbolicFallbackWarning``, and ``Lagrangian`` uses t
 autodiff derivation, which stays the reference (tests/test_symbolic.py compares both).
 
 SymPy is imported at the first derivation, never by ``import gaitcycle``. A derivation
-is made once per process for each (energies, parameter structure) and kept in memory;
-a kernel found in the disk cache (``gaitcycle._kernels``) is not traced, so a warm
-process derives nothing.
+is looked up in memory by (energies, parameter structure), then on disk (the generated
+code under ``GAITCYCLE_CACHE``/symbolic, keyed by the traced jaxprs, this module's source
+and SymPy's version), and only then made. A kernel found in the disk cache
+(``gaitcycle._kernels``) is not traced at all, so a warm process derives nothing, and a
+process that traces a new kernel reads the code without importing SymPy.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import operator
+import os
 import threading
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -303,10 +308,112 @@ def to_sympy(fn: Callable, args: tuple, symbols: tuple) -> list[np.ndarray]:
     read), ``symbols`` the same pytrees with an object array of SymPy symbols (or numbers)
     in place of each leaf. Raises ``Declined`` with the reason when a primitive has no rule.
     """
+    return _read(_trace(fn, args), symbols)
+
+
+def _trace(fn, args):
     specs = jax.tree.map(lambda a: jax.ShapeDtypeStruct(jnp.shape(a), jnp.result_type(a)), args)
-    closed = jax.make_jaxpr(fn)(*specs)
+    return jax.make_jaxpr(fn)(*specs)
+
+
+def _read(closed, symbols):
     flat_syms = [_obj(s) for s in jax.tree.leaves(symbols, is_leaf=lambda s: isinstance(s, np.ndarray))]
     return _eval_jaxpr(closed.jaxpr, closed.consts, flat_syms)
+
+
+# -- generated code on disk --------------------------------------------------------------
+# The derivation depends only on the traced jaxprs (their text, literals and constants), this
+# module's source and SymPy's version; the generated code is kept under that key, so a process
+# that must trace a kernel again (a new shape, a new command) neither imports SymPy nor derives.
+
+def _jaxpr_digest(h, closed):
+    import jax.extend.core as jc
+
+    h.update(str(closed.jaxpr).encode())
+    for c in closed.consts:
+        h.update(np.asarray(c).tobytes())
+
+    def walk(jaxpr):
+        for eqn in jaxpr.eqns:
+            for v in eqn.invars:
+                if isinstance(v, jc.Literal):  # the text rounds long literals; their bytes do not
+                    h.update(np.asarray(v.val).tobytes())
+            for val in eqn.params.values():
+                for sub in (val if isinstance(val, (tuple, list)) else (val,)):
+                    if isinstance(sub, jc.ClosedJaxpr):
+                        _jaxpr_digest(h, sub)
+                    elif isinstance(sub, jc.Jaxpr):
+                        walk(sub)
+
+    walk(closed.jaxpr)
+
+
+def _disk_path(kind, closed_jaxprs, extra):
+    import hashlib
+    import importlib.metadata
+
+    from .._config import cache_dir
+
+    root = cache_dir()
+    if root is None:
+        return None
+    h = hashlib.sha256()
+    try:
+        h.update(Path(__file__).read_bytes())
+        h.update(importlib.metadata.version("sympy").encode())
+    except (OSError, importlib.metadata.PackageNotFoundError):
+        return None
+    h.update(repr((kind, extra)).encode())
+    for closed in closed_jaxprs:
+        _jaxpr_digest(h, closed)
+    return root / "symbolic" / f"{h.hexdigest()[:32]}.json"
+
+
+def _load(path):
+    if path is None or not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _store(path, record):
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(record))
+        tmp.replace(path)
+    except OSError:  # a read-only cache: derive again next time
+        pass
+
+
+def _on_disk(path, derive_sources):
+    """The record at ``path`` (sources, or the reason it declined), else derived and stored."""
+    record = _load(path)
+    if record is None:
+        try:
+            record = derive_sources()
+        except Declined as e:
+            record = {"declined": e.args[0] if e.args else "declined"}
+        _store(path, record)
+    if "declined" in record:
+        raise Declined(record["declined"])
+    return record
+
+
+_NAMESPACE: dict = {}
+
+
+def _compile(source):
+    """The function defined by generated ``source``, with jax.numpy's names (as lambdify's "jax")."""
+    if not _NAMESPACE:
+        _NAMESPACE.update({k: getattr(jnp, k) for k in dir(jnp) if not k.startswith("_")})
+    ns = dict(_NAMESPACE)
+    exec(compile(source, "<gaitcycle.mechanics.symbolic>", "exec"), ns)
+    return ns["_lambdifygenerated"]
 
 
 # -- equations of motion ----------------------------------------------------------------
@@ -457,7 +564,7 @@ def _lambdify(args, exprs):
     import inspect
 
     fn = sp.lambdify(args, exprs, modules="jax", printer=_printer(), cse=True, docstring_limit=0)
-    return fn, inspect.getsource(fn)
+    return inspect.getsource(fn)
 
 
 def _reduce_trig(expr, qs):
@@ -497,12 +604,21 @@ def derive(kinetic: Callable, potential: Callable, n: int, q, p, *, forces: bool
 
 
 def _derive(kinetic, potential, n, p, forces):
+    q = jnp.zeros((n,), float)
+    cT, cV = _trace(kinetic, (q, q, p)), _trace(potential, (q, p))
+    path = _disk_path("equations", (cT, cV), (n, forces, str(jax.tree.structure(p))))
+    rec = _on_disk(path, lambda: _equation_sources(cT, cV, n, p, forces))
+    solved = rec.get("solved")
+    return Equations(n, forces, _compile(rec["source"]), rec["source"],
+                     None if solved is None else _compile(solved), solved or "")
+
+
+def _equation_sources(cT, cV, n, p, forces):
     sp = _sympy()
     qs, dqs = _vector("q", n), _vector("dq", n)
-    psym, pflat, treedef = _param_symbols(p)
-    q = jnp.zeros((n,), float)
-    (T,) = to_sympy(kinetic, (q, q, p), (qs, dqs, psym))
-    (V,) = to_sympy(potential, (q, p), (qs, psym))
+    psym, pflat, _ = _param_symbols(p)
+    (T,) = _read(cT, (qs, dqs, psym))
+    (V,) = _read(cV, (qs, psym))
     if T.shape != () or V.shape != ():
         raise Declined(f"the energies must be scalars, got shapes {T.shape} and {V.shape}")
     T, V = T.item(), V.item()
@@ -515,9 +631,9 @@ def _derive(kinetic, potential, n, p, forces):
     M = [[_simplify(_reduce_trig(M[i][j], qs)) if j >= i else None for j in range(n)] for i in range(n)]
     M = [[M[min(i, j)][max(i, j)] for j in range(n)] for i in range(n)]
     tri = [M[i][j] for i in range(n) for j in range(i, n)]
+    args = [*qs, *dqs, *pflat]
     if not forces:
-        fn, source = _lambdify([*qs, *dqs, *pflat], tri)
-        return Equations(n, False, fn, source)
+        return {"source": _lambdify(args, tri)}
     dM = [[[sp.diff(M[i][j], qs[k]) for k in range(n)] for j in range(n)] for i in range(n)]
     c = []
     for i in range(n):
@@ -528,13 +644,11 @@ def _derive(kinetic, potential, n, p, forces):
                 ci += (g / 2 if j == k else g) * dqs[j] * dqs[k]
         c.append(ci)
     f = [_reduce_trig(c[i] + sp.diff(V, qs[i]), qs) for i in range(n)]
-    fn, source = _lambdify([*qs, *dqs, *pflat], tri + f)
-    solved = solved_source = None
+    record = {"source": _lambdify(args, tri + f)}
     if n <= SOLVE_MAX:
         A = sp.Matrix(n, n, lambda i, j: M[min(i, j)][max(i, j)])
-        qdd = list(A.LDLsolve(-sp.Matrix(f)))
-        solved, solved_source = _lambdify([*qs, *dqs, *pflat], qdd)
-    return Equations(n, True, fn, source, solved, solved_source or "")
+        record["solved"] = _lambdify(args, list(A.LDLsolve(-sp.Matrix(f))))
+    return record
 
 
 def derive_jacobian(point: Callable, x, p) -> Jacobian | None:
@@ -545,11 +659,17 @@ def derive_jacobian(point: Callable, x, p) -> Jacobian | None:
 
 
 def _derive_jacobian(point, x, p):
-    sp = _sympy()
     N = jnp.shape(x)[0]
+    closed = _trace(point, (jnp.zeros((N,), float), p))
+    path = _disk_path("jacobian", (closed,), (N, str(jax.tree.structure(p))))
+    rec = _on_disk(path, lambda: _jacobian_source(closed, N, p))
+    return Jacobian(tuple(rec["shape"]), _compile(rec["source"]), rec["source"])
+
+
+def _jacobian_source(closed, N, p):
+    sp = _sympy()
     xs = _vector("x", N)
     psym, pflat, _ = _param_symbols(p)
-    (r,) = to_sympy(point, (jnp.zeros((N,), float), p), (xs, psym))
+    (r,) = _read(closed, (xs, psym))
     J = [sp.diff(r_k, x_i) for r_k in r.reshape(-1) for x_i in xs]
-    fn, source = _lambdify([*xs, *pflat], J)
-    return Jacobian((*r.shape, N), fn, source)
+    return {"source": _lambdify([*xs, *pflat], J), "shape": [*r.shape, N]}
