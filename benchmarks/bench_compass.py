@@ -12,6 +12,11 @@ The candidates are timed interleaved, round by round, and the best round is kept
 (``--median`` for medians); the ratio is scipy time / gaitcycle time (> 1: gaitcycle faster).
 At the same nominal tolerance scipy's DOP853 lands closer to the reference, so a
 gaitcycle row at 100x tighter tolerance is printed too, for an accuracy-matched ratio.
+
+First, a table of the vector field alone (``vector_field``): ns per batched evaluation
+of the compass's field derived by autodiff, derived symbolically (the default,
+``gaitcycle.mechanics.symbolic``) and written in closed form, and torso3's by both
+derivations (``--field-only`` prints just this table).
 """
 
 from __future__ import annotations
