@@ -40,7 +40,7 @@ def _case(name):
     if name == "user_walker":
         mod = _user_walker()
         return mod.walker, mod.model
-    mod = importlib.import_module(f"gaitcycle.models.{name}")
+    mod = importlib.import_module(f"gaitcycle.models._{name}")
     return mod.walker, mod.model
 
 
@@ -96,7 +96,7 @@ def test_M_c_G_flow_and_impact_agree_with_autodiff(case):
        st.floats(0.5, 20.0), st.floats(0.5, 20.0), st.floats(0.1, 0.9), st.floats(0.5, 2.0))
 def test_compass_field_agrees_for_any_state_and_parameters(q, qd, mH, m, frac, l):
     """The parameters are symbols in the generated code, so one derivation serves all of them."""
-    C = importlib.import_module("gaitcycle.models.compass")
+    C = importlib.import_module("gaitcycle.models._compass")
     ad = dataclasses.replace(C.walker, derivation="autodiff")
     p = C.model.make_params({"hip_mass": mH, "leg_mass": m, "a": frac * l, "b": (1 - frac) * l, "leg_length": l})
     x = jnp.asarray(q + qd, dtype=float)
@@ -111,7 +111,7 @@ def test_torso3_closed_loop_flow_agrees(case):
         pytest.skip("passive walker")
     from gaitcycle.mechanics.virtual_constraints import tracking_control
 
-    T = importlib.import_module("gaitcycle.models.torso3")
+    T = importlib.import_module("gaitcycle.models._torso3")
     f_sym = sym.flow(tracking_control(sym, T.reference_coefficients))
     f_ad = ad.flow(tracking_control(ad, T.reference_coefficients))
     rng = np.random.default_rng(3)
@@ -143,7 +143,7 @@ def test_compass_stride_agrees_between_the_derivations():
     follow them, so there the agreement is bounded by the tolerance, not by 1e-12."""
     from gaitcycle._kernels import KernelCacheWarning
 
-    C = importlib.import_module("gaitcycle.models.compass")
+    C = importlib.import_module("gaitcycle.models._compass")
     ad = dataclasses.replace(C.walker, derivation="autodiff")
     model_ad = dataclasses.replace(C.model, name="compass_autodiff",
                                    system=dataclasses.replace(C.model.system, flow=ad.flow(), reset=ad.reset()))
@@ -169,7 +169,7 @@ def test_compass_gait_agrees_between_the_derivations():
     this one that nothing in Newton, the section or the multipliers tells the two apart."""
     from gaitcycle._kernels import KernelCacheWarning
 
-    C = importlib.import_module("gaitcycle.models.compass")
+    C = importlib.import_module("gaitcycle.models._compass")
     ad = dataclasses.replace(C.walker, derivation="autodiff")
     model_ad = dataclasses.replace(C.model, name="compass_autodiff",
                                    system=dataclasses.replace(C.model.system, flow=ad.flow(), reset=ad.reset()))
@@ -242,12 +242,12 @@ def test_generated_code_is_the_same_in_another_process_and_kept_on_disk(tmp_path
     process with the same cache reads the code from disk without importing SymPy."""
     import os
 
-    C = importlib.import_module("gaitcycle.models.compass")
+    C = importlib.import_module("gaitcycle.models._compass")
     p = C.model.make_params()
     here = symbolic.derive(C.walker.stance.kinetic, C.walker.stance.potential, 2, jnp.zeros(2), p).solved_source
     code = ("import sys, jax.numpy as jnp, gaitcycle as gc, importlib\n"
             "from gaitcycle.mechanics import symbolic\n"
-            "C = importlib.import_module('gaitcycle.models.compass'); p = C.model.make_params()\n"
+            "C = importlib.import_module('gaitcycle.models._compass'); p = C.model.make_params()\n"
             "print(symbolic.derive(C.walker.stance.kinetic, C.walker.stance.potential, 2, jnp.zeros(2), p)"
             ".solved_source, end='')\n"
             "print('|sympy' if 'sympy' in sys.modules else '|no sympy', end='')\n")
