@@ -109,14 +109,14 @@ def multipliers(J_z, J_full):
 _DEFAULT_INTEGRATOR = Deferred("gaitcycle.hybrid.integrate.Integrator()", Integrator)
 
 
-def _flat_kernel(system, section, k, integ, opts, z0, p):
-    z, ev, it, status, last = newton_kernel(system, section, z0, p, k, integ, opts)
+def _flat_kernel(system, section, k, integ, z0, p, limits):
+    z, ev, it, status, last = newton_kernel(system, section, z0, p, k, integ, limits)
     return z, ev.R, ev.J_z, ev.J_full, ev.x, ev.times, ev.status, it, status, last
 
 
 def _solve(system, section, z0, p, k, integ, opts):
     z, R, J_z, J_full, x, times, st, it, status, last = disk_jit(
-        _flat_kernel, (system, section, k, integ, opts), (z0, p)
+        _flat_kernel, (system, section, k, integ), (z0, p, opts.limits())
     )
     return z, _Eval(R, J_z, J_full, x, times, st), it, status, last
 

@@ -28,7 +28,11 @@ __all__ = ["Newton", "NewtonStatus", "newton_kernel"]
 
 
 class Newton(eqx.Module):
-    """Options of the gait finder's damped Newton method."""
+    """Options of the gait finder's damped Newton method.
+
+    The options are checked here, once; they reach the compiled loop as runtime values
+    (``limits``), so that a change of tolerance or iteration limit never recompiles.
+    """
 
     tol: float = eqx.field(static=True, default=1e-10)
     max_iter: int = eqx.field(static=True, default=30)
@@ -42,6 +46,17 @@ class Newton(eqx.Module):
             raise UsageError(f"Newton: max_iter must be an int ≥ 1, got {self.max_iter!r}", "e.g. Newton(max_iter=30)")
         if not (isinstance(self.min_damping, (int, float)) and 0 < self.min_damping <= 1):
             raise UsageError(f"Newton: min_damping must be in (0, 1], got {self.min_damping!r}", "e.g. Newton(min_damping=1/1024)")
+        if not (isinstance(self.max_cond, (int, float)) and not isinstance(self.max_cond, bool) and self.max_cond > 1):
+            raise UsageError(f"Newton: max_cond must be a number > 1, got {self.max_cond!r}", "e.g. Newton(max_cond=1e13)")
+
+    def limits(self) -> dict:
+        """The options as arrays (tol, max_iter, min_damping, max_cond): traced kernel arguments."""
+        return {
+            "tol": jnp.asarray(float(self.tol), dtype=jnp.float64),
+            "max_iter": jnp.asarray(int(self.max_iter), dtype=jnp.int32),
+            "min_damping": jnp.asarray(float(self.min_damping), dtype=jnp.float64),
+            "max_cond": jnp.asarray(float(self.max_cond), dtype=jnp.float64),
+        }
 
 
 class _Eval(eqx.Module):
@@ -67,15 +82,16 @@ def evaluate(system, section, z, p, k: int, integ: Integrator) -> _Eval:
     return _Eval(R, J_z, J_full, x_end, times, status)
 
 
-def newton_kernel(system, section, z0, p, k: int, integ: Integrator, opts: Newton):
+def newton_kernel(system, section, z0, p, k: int, integ: Integrator, limits: dict):
     """Run the whole Newton loop (``solve.damped_newton`` on R(z) = Pᵏ_z(z) − z, J = DPᵏ_z − I);
-    returns (z, evaluation at z, iterations, NewtonStatus, stride status of the last trial)."""
+    ``limits`` is ``Newton.limits()`` (traced). Returns (z, evaluation at z, iterations,
+    NewtonStatus, stride status of the last trial)."""
     eye = jnp.eye(z0.shape[0])
 
     def fn(z):
         ev = evaluate(system, section, z, p, k, integ)
         return ev.R, ev.J_z - eye, ev.status == StrideStatus.STRIKE, ev
 
-    sol = damped_newton(fn, z0, tol=opts.tol, max_iter=opts.max_iter, min_damping=opts.min_damping,
-                        max_cond=opts.max_cond, noise_floor=True)
+    sol = damped_newton(fn, z0, tol=limits["tol"], max_iter=limits["max_iter"], min_damping=limits["min_damping"],
+                        max_cond=limits["max_cond"], noise_floor=True)
     return sol.u, sol.aux, sol.iterations, sol.status, sol.last_aux.status

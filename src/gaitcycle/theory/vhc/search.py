@@ -57,7 +57,7 @@ def _evaluate(prob, integ, u, r, p):
     return R, J, T, d, f
 
 
-def _newton_kernel(prob, integ, tol, max_iter, u0, r, p):
+def _newton_kernel(prob, integ, u0, r, p, tol, max_iter):
     """Damped Newton (``cycles.solve.damped_newton``) on the residuals of (28) in u = (a, b):
     the Armijo factor 1 − λ/4, |R| ≤ tol absolute, at most ``max_iter`` evaluations, the
     guess included. Returns (u, |R|, evaluations, converged, T, d, f) at the last accepted point."""
@@ -206,8 +206,9 @@ def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, i
         raise ValueError(f"guess must be two finite numbers (a, b) = (q1(0+), q1_dot(0+)), got {guess!r}")
     p = _params(model, params)
     t0 = time.perf_counter()
-    u, rn, it, done, T, d, f = disk_jit(_newton_kernel, (prob, integrator, float(tol), int(max_iter)),
-                                        (jnp.asarray(g), jnp.asarray(d_root, dtype=jnp.int32), p))
+    u, rn, it, done, T, d, f = disk_jit(_newton_kernel, (prob, integrator),
+                                        (jnp.asarray(g), jnp.asarray(d_root, dtype=jnp.int32), p,
+                                         jnp.asarray(float(tol)), jnp.asarray(int(max_iter), dtype=jnp.int32)))
     seconds = time.perf_counter() - t0 if bool(done) else math.nan
     if not bool(done):
         if throw:
