@@ -187,13 +187,21 @@ def _static_key(static, fn=None) -> str | None:
         return None
 
 
+def _spec(a) -> jax.ShapeDtypeStruct:
+    """Shape and dtype of a kernel argument. Arrays (numpy or JAX) are read as they are:
+    ``jnp.asarray`` on a numpy array would run a small program of its own per shape."""
+    if not (hasattr(a, "shape") and hasattr(a, "dtype")):
+        a = jax.numpy.asarray(a)
+    return jax.ShapeDtypeStruct(a.shape, a.dtype)
+
+
 def disk_jit(fn: Callable, static: tuple, args: tuple):
     """``fn(*static, *args)`` compiled once per static key; ``args`` are pytrees of arrays.
 
     ``fn`` must return a flat tuple of arrays.
     """
     flat, tree = jax.tree.flatten(args)
-    specs = [jax.ShapeDtypeStruct(a.shape, a.dtype) for a in map(jax.numpy.asarray, flat)]
+    specs = [_spec(a) for a in flat]
     skey = _static_key(static, fn)
     key = None
     if skey is not None:

@@ -24,7 +24,7 @@ from ..models.base import Model
 from .._kernels import Deferred, disk_jit
 from .floquet import order_multipliers
 from .natural import march
-from .newton import Newton, NewtonStatus, _Eval, newton_kernel
+from .newton import Newton, NewtonStatus, newton_kernel
 
 __all__ = ["Gait", "GaitNotFound", "find_gait", "multipliers"]
 
@@ -109,16 +109,32 @@ def multipliers(J_z, J_full):
 _DEFAULT_INTEGRATOR = Deferred("gaitcycle.hybrid.integrate.Integrator()", Integrator)
 
 
-def _flat_kernel(system, section, k, integ, z0, p, limits):
+def _flat_kernel(system, section, k, integ, start, p, limits):
+    """The whole gait solve as one compiled program: the start's chart (from a full state
+    ``x`` when ``from_state``, else the section state ``z`` as given), the Newton loop, the
+    lift of the result and ‖R‖, so that no small eager program runs before or after it.
+
+    R and the end state x are returned though unused: XLA's fusion (and so the last bits of
+    a result at the map's noise floor) depends on the outputs, and with them the answers
+    are bit-identical to those of the separate programs this kernel replaced."""
+    z0 = jnp.where(start["from_state"], section.chart(start["x"], p), start["z"])
     z, ev, it, status, last = newton_kernel(system, section, z0, p, k, integ, limits)
-    return z, ev.R, ev.J_z, ev.J_full, ev.x, ev.times, ev.status, it, status, last
+    return (z, ev.R, ev.J_z, ev.J_full, ev.x, ev.times, ev.status, it, status, last,
+            section.lift(z, p), jnp.linalg.norm(ev.R))
 
 
-def _solve(system, section, z0, p, k, integ, opts):
-    z, R, J_z, J_full, x, times, st, it, status, last = disk_jit(
-        _flat_kernel, (system, section, k, integ), (z0, p, opts.limits())
-    )
-    return z, _Eval(R, J_z, J_full, x, times, st), it, status, last
+def _solve(system, section, start, p, k, integ, opts):
+    """``_flat_kernel`` through the disk cache; ``start`` = {"x", "z", "from_state"} (numpy)."""
+    out = disk_jit(_flat_kernel, (system, section, k, integ), (start, p, opts.limits()))
+    return tuple(np.asarray(v) for v in out)
+
+
+def _start(model, *, x=None, z=None) -> dict:
+    """The kernel's start: a full state x (charted in the kernel) or a section state z."""
+    n, m = len(model.state_names), len(model.section.names)
+    if x is not None:
+        return {"x": np.asarray(x, dtype=np.float64), "z": np.zeros(m), "from_state": np.asarray(True)}
+    return {"x": np.zeros(n), "z": np.asarray(z, dtype=np.float64), "from_state": np.asarray(False)}
 
 
 _REASONS = {
@@ -155,9 +171,9 @@ def _defect(z, times, nontrivial, trivial, residual) -> str:
     return ""
 
 
-def _newton(model, z0, p, k, integ, opts) -> tuple[Gait, str]:
-    section = model.section
-    z, ev, it, status, last = _solve(model.system, section, z0, p, int(k), integ, opts)
+def _newton(model, start: dict, p, k, integ, opts) -> tuple[Gait, str]:
+    z, _, J_z, J_full, _, times, _, it, status, last, x, residual = _solve(model.system, model.section, start, p, int(k),
+                                                                      integ, opts)
     status = NewtonStatus(int(status))
     converged = status == NewtonStatus.CONVERGED
     reason, hint = "converged", ""
@@ -167,26 +183,26 @@ def _newton(model, z0, p, k, integ, opts) -> tuple[Gait, str]:
             why = f"{why}: {model.fall_text}"
         template, hint = _REASONS[status]
         reason = template.format(k=int(k), why=why)
-    nontrivial, trivial = multipliers(ev.J_z, ev.J_full)
+    nontrivial, trivial = multipliers(J_z, J_full)
     if converged:  # the result against its own definition, before it is returned
-        defect = _defect(np.asarray(z), np.asarray(ev.times), nontrivial, trivial, float(jnp.linalg.norm(ev.R)))
+        defect = _defect(z, times, nontrivial, trivial, float(residual))
         if defect:
             converged, reason = False, f"Newton's result is refused: {defect}"
             hint = "try another guess; this point is not a gait of the model"
     gait = Gait(
         model=model.name,
         params={k_: float(v) for k_, v in p.items()},
-        state=np.asarray(section.lift(z, p)),
-        section_state=np.asarray(z),
+        state=x,
+        section_state=z,
         k=int(k),
-        step_times=np.asarray(ev.times),
+        step_times=times,
         multipliers=nontrivial,
         trivial_multipliers=trivial,
-        residual=float(jnp.linalg.norm(ev.R)),
+        residual=float(residual),
         iterations=int(it),
         converged=bool(converged),
         reason=reason,
-        jacobian=np.asarray(ev.J_z),
+        jacobian=J_z,
     )
     return gait, hint
 
@@ -209,8 +225,7 @@ def _from_seed(model, entry, name, p_target, k, integ, opts, steps=16):
         return {**{a: float(b) for a, b in p_target.items()}, **{n: paths[n][i] for n in names}}
 
     p0 = model.make_params(params_at(0))
-    z = model.section.chart(model.guess(name, p0), p0)
-    gait, _ = _newton(model, z, p0, k, integ, opts)
+    gait, _ = _newton(model, _start(model, x=model.guess(name, p0)), p0, k, integ, opts)
     if not gait.converged:
         return None
 
@@ -221,7 +236,7 @@ def _from_seed(model, entry, name, p_target, k, integ, opts, steps=16):
         if frac > 0:
             nxt = params_at(min(i0 + 1, steps - 1))
             vals = {a: (1 - frac) * vals[a] + frac * nxt[a] for a in vals}
-        trial, _ = _newton(model, jnp.asarray(z_pred), model.make_params(vals), k, integ, opts)
+        trial, _ = _newton(model, _start(model, z=z_pred), model.make_params(vals), k, integ, opts)
         return (trial, trial.section_state, "") if trial.converged else (None, None, trial.reason)
 
     end = march(solve, [(0.0, gait.section_state)], steps - 1.0, step=1.0, min_step=1.0 / 32, max_step=2.0)
@@ -291,8 +306,7 @@ def find_gait(
         k = k if k is not None else 1
     if not (isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1):
         raise UsageError(f"period k must be an integer ≥ 1, got {k!r}", "e.g. k=2")
-    z0 = model.section.chart(jnp.asarray(x_guess), p)
-    result, hint = _newton(model, z0, p, k, integ, opts)
+    result, hint = _newton(model, _start(model, x=x_guess), p, k, integ, opts)
     if entry is not None:
         ok = lambda g: g is not None and g.converged and entry.admits(g)  # noqa: E731
         if not ok(result):

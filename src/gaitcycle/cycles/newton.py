@@ -17,6 +17,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..errors import UsageError
 from ..hybrid.integrate import Integrator, StrideStatus
@@ -50,12 +51,13 @@ class Newton(eqx.Module):
             raise UsageError(f"Newton: max_cond must be a number > 1, got {self.max_cond!r}", "e.g. Newton(max_cond=1e13)")
 
     def limits(self) -> dict:
-        """The options as arrays (tol, max_iter, min_damping, max_cond): traced kernel arguments."""
+        """The options as arrays (tol, max_iter, min_damping, max_cond): traced kernel arguments
+        (numpy, so that building them runs no program of its own)."""
         return {
-            "tol": jnp.asarray(float(self.tol), dtype=jnp.float64),
-            "max_iter": jnp.asarray(int(self.max_iter), dtype=jnp.int32),
-            "min_damping": jnp.asarray(float(self.min_damping), dtype=jnp.float64),
-            "max_cond": jnp.asarray(float(self.max_cond), dtype=jnp.float64),
+            "tol": np.asarray(float(self.tol), dtype=np.float64),
+            "max_iter": np.asarray(int(self.max_iter), dtype=np.int32),
+            "min_damping": np.asarray(float(self.min_damping), dtype=np.float64),
+            "max_cond": np.asarray(float(self.max_cond), dtype=np.float64),
         }
 
 
