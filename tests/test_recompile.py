@@ -1,0 +1,133 @@
+"""Changing a value never recompiles (issue 17): a parameter, a tolerance, an iteration
+limit, a guess, a range. Only a change of shape or model may.
+
+Each case runs one CLI command three times in this process (typer's CliRunner on the
+real app) with three different values. The first call may trace and compile; the second
+and the third must trace nothing and compile nothing: every kernel they run must already
+be in memory. The counter listens to JAX's own monitoring events:
+
+- ``/jax/core/compile/jaxpr_trace_duration``: a Python function traced to a jaxpr;
+- ``/jax/core/compile/backend_compile_duration``: an XLA executable obtained for a lowered
+  program. It fires for a real compilation *and* for a hit in the persistent (disk)
+  compilation cache, since both go through the same compile step (jax's
+  ``pxla._cached_compilation``); only a kernel found in memory skips it. A value made
+  static therefore shows up here even when its executable is already on disk, and
+  ``test_counter_sees_a_static_value`` checks that it does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import jax
+import jax.numpy as jnp
+import pytest
+from jax import monitoring
+from typer.testing import CliRunner
+
+from gaitcycle.cli.main import app
+
+TRACE = "/jax/core/compile/jaxpr_trace_duration"
+COMPILE = "/jax/core/compile/backend_compile_duration"
+
+_events: list[tuple[str, str]] = []
+_listening = [False]
+
+
+def _listener(event: str, duration: float, **kw) -> None:
+    if _listening[0] and event in (TRACE, COMPILE):
+        _events.append((event, str(kw.get("fun_name", "?"))))
+
+
+monitoring.register_event_duration_secs_listener(_listener)
+
+
+def test_event_names_are_jax_own():
+    """The two names are the ones the installed JAX records (else the counter would count nothing)."""
+    from jax._src import dispatch
+
+    assert dispatch.JAXPR_TRACE_EVENT == TRACE
+    assert dispatch.BACKEND_COMPILE_EVENT == COMPILE
+
+
+@contextlib.contextmanager
+def counting():
+    """Collect (event, function) pairs of traces and compilations inside the block."""
+    _events.clear()
+    _listening[0] = True
+    try:
+        yield _events
+    finally:
+        _listening[0] = False
+
+
+def _counts(events) -> dict:
+    return {"traces": sum(e == TRACE for e, _ in events), "compiles": sum(e == COMPILE for e, _ in events)}
+
+
+def test_counter_sees_a_static_value():
+    """The counter fails a value made static: three values of a static float are three programs,
+    and a program that comes back from the persistent disk cache is counted too."""
+
+    def f(x, scale):
+        return jnp.sin(x) * scale
+
+    g = jax.jit(f, static_argnums=1)
+    x = jnp.linspace(0.0, 1.0, 7)
+    g(x, 1.0).block_until_ready()
+    for scale in (2.0, 3.0):
+        with counting() as ev:
+            g(x, scale).block_until_ready()
+        assert _counts(ev) == {"traces": 1, "compiles": 1}, ev
+    with counting() as ev:  # the same value again: found in memory, nothing counted
+        g(x, 3.0).block_until_ready()
+    assert _counts(ev) == {"traces": 0, "compiles": 0}, ev
+    jax.clear_caches()  # memory emptied; the executable is still in the persistent cache (if enabled)
+    with counting() as ev:
+        g(x, 3.0).block_until_ready()
+    assert _counts(ev)["compiles"] == 1, ev
+
+
+def _three(args_list):
+    """Run the three commands; return the events of the 2nd and 3rd (after checking exit codes)."""
+    runner = CliRunner()
+    seen = []
+    for i, args in enumerate(args_list):
+        with counting() as ev:
+            res = runner.invoke(app, args)
+        assert res.exit_code == 0, (args, res.output)
+        if i:
+            seen.append((args, list(ev)))
+    return seen
+
+
+CASES = {
+    "cycle simplest, a parameter": [
+        ["cycle", "simplest", "--json", "--set", f"slope={v}"] for v in ("0.009", "0.0095", "0.0105")
+    ],
+    "cycle simplest, a tolerance": [
+        ["cycle", "simplest", "--json", "--tol", v] for v in ("1e-10", "1e-9", "3e-11")
+    ],
+    "cycle simplest, an iteration limit": [
+        ["cycle", "simplest", "--json", "--max-iter", v] for v in ("30", "25", "40")
+    ],
+    "cycle simplest, a guess": [
+        ["cycle", "simplest", "--json", "--guess", g]
+        for g in ("0.2,-0.2,0.4,-0.0158", "0.201,-0.2,0.402,-0.0159", "0.199,-0.199,0.398,-0.0157")
+    ],
+    "continue simplest, a range": [
+        ["continue", "simplest", "--param", "slope", "--from", "0.009", "--to", v, "--max-points", "12"]
+        for v in ("0.0095", "0.0098", "0.0092")
+    ],
+    "cycle compass, a parameter": [
+        ["cycle", "compass", "--json", "--set", f"slope={v}deg"] for v in ("2.87", "2.9", "2.8")
+    ],
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_a_changed_value_does_not_recompile(case):
+    for args, ev in _three(CASES[case]):
+        assert _counts(ev) == {"traces": 0, "compiles": 0}, (
+            f"{' '.join(args)} traced or compiled again: {sorted(set(ev))}"
+        )
