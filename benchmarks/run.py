@@ -1,6 +1,7 @@
 """The benchmark suite: one command, one table.
 
     .venv/bin/python benchmarks/run.py [--quick] [--repeats 5] [--cli]
+    .venv/bin/python benchmarks/run.py --latency [--skip-reproduce]
 
 For the simplest walker (slope 0.009, long gait) and the compass gait (slope 2.87 deg,
 stable gait), at rtol 1e-10, atol 1e-12, it times one stride (single, batched over 1e4
@@ -23,6 +24,11 @@ Beside every timing is the accuracy reached: max |x+ - x+_ref| over the stride's
 state (for batches, over sampled strike lanes), the reference being scipy at rtol 1e-13.
 The implementations are timed round-robin in one process (medians of the repeats), so
 that the load of a shared machine falls on all of them alike; compare the ratios.
+
+``--latency`` instead times the CLI as a user meets it (issue 17): each call of the
+issue's table in a fresh process, once with an empty kernel cache (cold: a new
+``GAITCYCLE_CACHE`` directory) and once more with the cache that first run left (warm),
+printed beside the issue's targets with met / not met.
 """
 
 from __future__ import annotations
@@ -48,7 +54,10 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 sys.path.insert(0, str(HERE))
 import compass_oracle  # noqa: E402
-import numba_dop853 as floor  # noqa: E402
+try:  # the compiled floor; --latency runs without numba
+    import numba_dop853 as floor  # noqa: E402
+except ImportError as _no_numba:
+    floor, _NUMBA_MISSING = None, _no_numba
 from oracles import simplest_stride  # noqa: E402
 
 RTOL, ATOL = 1e-10, 1e-12
@@ -276,6 +285,97 @@ def bench_cli():
     row("simplest", "CLI `gaitcycle cycle`", "cold cache / warm", f"{ts[0]:.1f} s / {ts[1]:.1f} s", "", "")
 
 
+# (label, arguments, cold target s, warm target s, the call that warms the cache first or None).
+# The targets are issue 17's: start-up <= 0.3 s, a warm call <= 1.5 s, and each cold call's own.
+WARM = 1.5
+LATENCY_CALLS = [
+    ("gaitcycle --help", ["--help"], 0.3, 0.3, None),
+    ("gaitcycle --version", ["--version"], 0.3, 0.3, None),
+    ("gaitcycle models", ["models"], 0.3, 0.3, None),
+    ("cycle simplest --json", ["cycle", "simplest", "--json"], 5.0, WARM, None),
+    ("  then --max-iter 25 (a changed value)", ["cycle", "simplest", "--json", "--max-iter", "25"], WARM, WARM,
+     ["cycle", "simplest", "--json"]),
+    ("cycle compass", ["cycle", "compass"], 6.0, WARM, None),
+    ("gaits compass", ["gaits", "compass"], 10.0, WARM, None),
+    ("continue simplest (0.009 -> 0.02)", ["continue", "simplest", "--param", "slope", "--from", "0.009", "--to", "0.02"],
+     10.0, WARM, None),
+    ("orbit-diagram simplest (8 values)", ["orbit-diagram", "simplest", "--param", "slope", "--range", "0.009", "0.012",
+                                           "--n", "8", "--transient", "50", "--keep", "8"], 10.0, WARM, None),
+    ("animate simplest --steps 6", ["animate", "simplest", "--steps", "6", "--out", "walk.gif"], 10.0, WARM, None),
+    ("report simplest", ["report", "simplest", "--out", "report.html"], 10.0, WARM, None),
+    ("vhc compass", ["vhc", "compass"], 20.0, WARM, None),
+    ("melnikov", ["melnikov"], 20.0, WARM, None),
+    ("cycle torso3", ["cycle", "torso3"], 30.0, WARM, None),
+    ("reproduce all", ["reproduce", "all", "--out", "reproduction"], 180.0, 45.0, None),
+]
+
+
+def _cli() -> list[str]:
+    """The installed ``gaitcycle`` script beside this Python (what a user runs), else ``-m gaitcycle``."""
+    script = Path(sys.executable).with_name("gaitcycle")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "gaitcycle"]
+
+
+def _time_call(args, cache, workdir, timeout) -> tuple[float, int]:
+    import subprocess
+
+    env = {**os.environ, "GAITCYCLE_CACHE": str(cache)}
+    t = time.perf_counter()
+    try:
+        rc = subprocess.run(_cli() + args, cwd=workdir, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, timeout=timeout).returncode
+    except subprocess.TimeoutExpired:
+        rc = -1
+    return time.perf_counter() - t, rc
+
+
+def bench_latency(args) -> None:
+    """Each call in fresh processes: cold (empty cache), then warm (the cache it left)."""
+    import shutil
+    import tempfile
+
+    rows = []
+    for label, call, t_cold, t_warm, before in LATENCY_CALLS:
+        if args.skip_reproduce and call[0] == "reproduce":
+            continue
+        root = Path(tempfile.mkdtemp(prefix="gaitcycle-latency-"))
+        cache, work = root / "cache", root / "work"
+        cache.mkdir()
+        work.mkdir()
+        try:
+            if before is not None:
+                _time_call(before, cache, work, args.timeout)
+            cold, rc_c = _time_call(call, cache, work, args.timeout)
+            warm, rc_w = _time_call(call, cache, work, args.timeout)
+        finally:
+            shutil.rmtree(root, ignore_errors=True)
+        rows.append((label, cold, rc_c, t_cold, warm, rc_w, t_warm))
+        print(f"  {label}: cold {cold:.2f} s (exit {rc_c}), warm {warm:.2f} s (exit {rc_w})", file=sys.stderr, flush=True)
+
+    def cell(t, rc, target):
+        verdict = "met" if rc == 0 and t <= target else "not met"
+        note = "" if rc == 0 else (f", timed out after {args.timeout:.0f} s" if rc == -1 else f", exit {rc}")
+        return f"{t:.2f} s", f"≤ {target:g} s: {verdict}{note}"
+
+    head = ("call", "cold", "target (cold)", "warm", "target (warm)")
+    table = [(label, *cell(c, rc_c, tc), *cell(w, rc_w, tw)) for label, c, rc_c, tc, w, rc_w, tw in rows]
+    widths = [max(len(r[i]) for r in [head, *table]) for i in range(len(head))]
+    line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"  # noqa: E731
+    print("cold: a fresh process with an empty GAITCYCLE_CACHE; warm: the same call again with the cache it left "
+          "(the --max-iter row: after `cycle simplest --json` filled the cache); wall time end to end")
+    print(line(head))
+    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    for r in table:
+        print(line(r))
+
+
+def machine_line() -> str:
+    load = os.getloadavg()
+    return (f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; "
+            f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; Python {platform.python_version()}, "
+            f"jax {jax.__version__} ({jax.default_backend()}), numba {floor.nb.__version__ if floor else 'not installed'}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -283,8 +383,20 @@ def main():
     ap.add_argument("--full", action="store_true", help="also the diffrax path on 1e5 states (slow)")
     ap.add_argument("--cli", action="store_true", help="also a cold and a warm CLI call")
     ap.add_argument("--walkers", default="simplest,compass", help="comma-separated; 'none' for only the continuation/CLI rows")
+    ap.add_argument("--latency", action="store_true",
+                    help="only the start-up and compile latency of CLI calls, cold and warm, in fresh processes (issue 17)")
+    ap.add_argument("--skip-reproduce", action="store_true", help="with --latency: leave out `reproduce all` (minutes)")
+    ap.add_argument("--timeout", type=float, default=1800.0, help="with --latency: seconds allowed per call")
     args = ap.parse_args()
     t0 = time.perf_counter()
+    if args.latency:
+        load0 = os.getloadavg()
+        bench_latency(args)
+        print(machine_line() + f" (load average at the start {load0[0]:.1f} {load0[1]:.1f} {load0[2]:.1f})")
+        print(f"suite {time.perf_counter() - t0:.0f} s")
+        return
+    if floor is None:
+        raise SystemExit(f"benchmarks/run.py: the stride tables need numba for the compiled floor ({_NUMBA_MISSING})")
     for name in args.walkers.split(","):
         if name != "none":
             bench_walker(Walker(name), args)
@@ -293,10 +405,7 @@ def main():
     bench_gpu(args)
     if args.cli:
         bench_cli()
-    load = os.getloadavg()
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; "
-          f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; Python {platform.python_version()}, "
-          f"jax {jax.__version__} ({jax.default_backend()}), numba {floor.nb.__version__}")
+    print(machine_line())
     print(f"rtol {RTOL:g}, atol {ATOL:g}; error = max |x+ - x+_ref|, ref: scipy DOP853 at rtol 1e-13; "
           f"medians of {args.repeats} round-robin repeats; suite {time.perf_counter() - t0:.0f} s")
     widths = [max(len(r[i]) for r in ROWS + [("walker", "measure", "implementation", "time", "error", "note")])

@@ -49,6 +49,7 @@ __all__ = [
     "first_order",
     "melnikov",
     "observable_gradient",
+    "observable_jet",
 ]
 
 
@@ -139,8 +140,12 @@ def _jet(P, xi, s, args):
     def G(v):
         return P(v[:m], v[m], args)
 
+    def value_twice(u):  # P traced once: its value is both the output and the aux
+        g = G(u)
+        return g, g
+
     def first(v):
-        J, val = jax.jacfwd(lambda u: (G(u), G(u)), has_aux=True)(v)
+        J, val = jax.jacfwd(value_twice, has_aux=True)(v)
         return J, (J, val)
 
     v0 = jnp.concatenate([x0, jnp.zeros((1,), x0.dtype)])
@@ -285,11 +290,23 @@ def melnikov(
 
 
 @eqx.filter_jit
-def observable_gradient(observable: Callable, x0, args: Any = None):
-    """Gradient of ``observable(z, eps, args)`` in (z, eps) at (x0, 0), by forward mode."""
+def observable_jet(observable: Callable, x0, args: Any = None):
+    """``(value, gradient)`` of ``observable(z, eps, args)`` at (x0, 0), the gradient in (z, eps)
+    by forward mode: one compiled program gives both."""
     m = x0.shape[0]
-    g = jax.jacfwd(lambda v: observable(v[:m], v[m], args))(jnp.concatenate([x0, jnp.zeros((1,), x0.dtype)]))
-    return g
+
+    def value_twice(v):
+        val = observable(v[:m], v[m], args)
+        return val, val
+
+    g, val = jax.jacfwd(value_twice, has_aux=True)(jnp.concatenate([x0, jnp.zeros((1,), x0.dtype)]))
+    return val, g
+
+
+def observable_gradient(observable: Callable, x0, args: Any = None):
+    """Gradient of ``observable(z, eps, args)`` in (z, eps) at (x0, 0), by forward mode
+    (the program of ``observable_jet``)."""
+    return observable_jet(observable, x0, args)[1]
 
 
 def first_order(bif: Bifurcation, args: Any = None, observable: Callable | None = None):

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..hybrid.integrate import Integrator
 from . import scaled_walker as sw
-from .melnikov import Bifurcation, MelnikovAnalysis, first_order, melnikov, observable_gradient
+from .melnikov import Bifurcation, MelnikovAnalysis, first_order, melnikov, observable_jet
 
 __all__ = ["GARCIA", "INTEGRATOR", "NOTES", "PAPER", "WalkerMelnikov", "analyse", "paper_recipe_P_delta_z", "printed_unit", "table_rows"]
 
@@ -97,7 +97,9 @@ def walker_family(s, args):
 
 @eqx.filter_jit
 def _fixed_time_jet(z, t):
-    """At δ = 0 and fixed t: X = (Θ, Θ̇, Φ, Φ̇), Ẋ, and their first and second (z, δ) derivatives."""
+    """At δ = 0 and fixed t: X = (Θ, Θ̇, Φ, Φ̇), Ẋ, and their first and second (z, δ) derivatives.
+
+    ``t`` is passed as an array (traced): one program serves every time."""
 
     def both(v):
         p = {"delta": v[2]}
@@ -106,8 +108,12 @@ def _fixed_time_jet(z, t):
 
     v0 = jnp.concatenate([z, jnp.zeros(1)])
 
+    def both_twice(u):  # traced once: the value is both the output and the aux
+        b = both(u)
+        return b, b
+
     def first(v):
-        J, val = jax.jacfwd(lambda u: (both(u), both(u)), has_aux=True)(v)
+        J, val = jax.jacfwd(both_twice, has_aux=True)(v)
         return J, (J, val)
 
     H, (J, val) = jax.jacfwd(first, has_aux=True)(v0)
@@ -222,9 +228,10 @@ def analyse(gait: str = "long", s_grid=(0.5, 1.0, 1.5)) -> WalkerMelnikov:
     # strike time and the mid-stance crossing from the integrated map at δ = 0
     s0 = bif.s0
     xi0 = np.array([s0, a * s0])
-    T_int = float(walker_strike_time(jnp.asarray(xi0), 0.0, None))
+    T_int, g1 = observable_jet(walker_strike_time, jnp.asarray(xi0), args)  # one program: T and its gradient
+    T_int, g1 = float(T_int), np.asarray(g1)
     # fixed-time jets at t = T: rows of `val` are (Θ, Θ̇, Φ, Φ̇, Θ̇, Θ̈, Φ̇, Φ̈)
-    jets = [_fixed_time_jet(jnp.asarray(zz), T) for zz in _SAMPLES]
+    jets = [_fixed_time_jet(jnp.asarray(zz), jnp.asarray(float(T))) for zz in _SAMPLES]
     val = np.stack([np.asarray(j[0]) for j in jets])
     J = np.stack([np.asarray(j[1]) for j in jets])
     H = np.stack([np.asarray(j[2]) for j in jets])
@@ -233,7 +240,6 @@ def analyse(gait: str = "long", s_grid=(0.5, 1.0, 1.5)) -> WalkerMelnikov:
     q["X_t"] = J[0][4:6, :2].tolist()
     q["X_t_family"] = (J[0][4:6, :2] @ np.array([1.0, a])).tolist()
     q["X_z"] = J[0][0:2, :2].tolist()
-    g1 = np.asarray(observable_gradient(walker_strike_time, jnp.asarray(xi0), args))
     q["T_z_theta"] = (g1[:2] * s0).tolist()
     q["P_theta_omega"] = bif.point.jacobian.tolist()
     q["rho"] = float(np.real(bif.rho[0]))
@@ -320,8 +326,8 @@ def paper_recipe_P_delta_z(theta: float, T: float | None = None) -> tuple[np.nda
     T = sw.period_roots()[1] if T is None else T
     a = float(sw.alpha(T))
     z = np.array([theta, a * theta])
-    val, J, H = (np.asarray(x) for x in _fixed_time_jet(jnp.asarray(z), T))
-    g = np.asarray(observable_gradient(walker_strike_time, jnp.asarray(z), None))
+    val, J, H = (np.asarray(x) for x in _fixed_time_jet(jnp.asarray(z), jnp.asarray(float(T))))
+    g = np.asarray(observable_jet(walker_strike_time, jnp.asarray(z), None)[1])
     T_z, T_d = g[:2], g[2]
     X_t = val[4:6]  # (Θ̇, Θ̈)
     X_tt = np.array([val[5], val[1]])  # (Θ̈, Θ⃛), Θ⃛ = Θ̇ at δ = 0
