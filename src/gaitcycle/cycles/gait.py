@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -207,6 +208,33 @@ def _newton(model, start: dict, p, k, integ, opts) -> tuple[Gait, str]:
     return gait, hint
 
 
+_GUESS_PROGRAMS: dict = {}
+
+
+def _catalogue_guess(model, name: str, p) -> np.ndarray:
+    """``model.guess(name, p)`` as one compiled program where the entry's guess traces.
+
+    A catalogued guess is usually the section's lift of a few numbers (for the compass gait,
+    the roots of its energy relation): evaluated eagerly it runs a hundred or more small
+    programs, each compiled (or read from the disk cache) in every process. Traced once, it is
+    one program, which the persistent cache keeps. A guess that needs concrete values (one
+    that calls ``float`` on a parameter) is evaluated as before."""
+    fn = model.gaits[name].guess if name in model.gaits else None
+    program = _GUESS_PROGRAMS.get(fn, ...) if fn is not None else None
+    if program is ...:
+        program = jax.jit(lambda q, fn=fn: jnp.asarray(fn(q), dtype=float))
+        try:
+            out = np.asarray(program(p))
+        except Exception:  # not traceable (or failing): eager, where its own errors speak
+            _GUESS_PROGRAMS[fn] = None
+        else:
+            _GUESS_PROGRAMS[fn] = program
+            return out
+    if program is None:
+        return np.asarray(model.guess(name, p))
+    return np.asarray(program(p))
+
+
 def _path(v0: float, v1: float, n: int) -> np.ndarray:
     if v0 > 0 and v1 > 0 or v0 < 0 and v1 < 0:
         return np.sign(v1) * np.geomspace(abs(v0), abs(v1), n)
@@ -225,7 +253,7 @@ def _from_seed(model, entry, name, p_target, k, integ, opts, steps=16):
         return {**{a: float(b) for a, b in p_target.items()}, **{n: paths[n][i] for n in names}}
 
     p0 = model.make_params(params_at(0))
-    gait, _ = _newton(model, _start(model, x=model.guess(name, p0)), p0, k, integ, opts)
+    gait, _ = _newton(model, _start(model, x=_catalogue_guess(model, name, p0)), p0, k, integ, opts)
     if not gait.converged:
         return None
 
@@ -281,7 +309,9 @@ def find_gait(
         name = gait or next(iter(model.gaits), None)
         if name is None:
             raise UsageError(f"model {model.name!r} has no catalogued gait: pass a guess", "find_gait(model, guess, ...)")
-        x_guess = model.guess(name, p)
+        if name not in model.gaits:
+            model.guess(name, p)  # its UsageError names the known gaits
+        x_guess = _catalogue_guess(model, name, p)
         entry = model.gaits[name]
         k = k if k is not None else entry.k
     else:
