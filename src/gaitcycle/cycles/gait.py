@@ -226,7 +226,7 @@ def _catalogue_guess(model, name: str, p) -> np.ndarray:
         try:
             out = np.asarray(program(p))
         except Exception:  # not traceable (or failing): eager, where its own errors speak
-            _GUESS_PROGRAMS[fn] = None
+            _GUESS_PROGRAMS[fn] = program = None
         else:
             _GUESS_PROGRAMS[fn] = program
             return out
