@@ -22,7 +22,7 @@ import jax
 
 from ._config import cache_dir
 
-__all__ = ["Deferred", "KernelCacheWarning", "disk_jit"]
+__all__ = ["Deferred", "KernelCacheWarning", "disk_jit", "keeps_on_disk"]
 
 _UNSTABLE_OK = tuple(
     "lapack_" + n + "_ffi"
@@ -185,6 +185,17 @@ def _static_key(static, fn=None) -> str | None:
                           "Use module-level functions, or closures over numbers, strings, tuples and arrays.",
                           KernelCacheWarning, stacklevel=4)
         return None
+
+
+def keeps_on_disk(static: tuple, args: tuple) -> bool:
+    """Whether ``disk_jit`` can keep this kernel on disk: every static part has a stable
+    description and every argument leaf is an array or a number (no warning either way)."""
+    try:
+        _describe(tuple(static))
+    except _NoKey:
+        return False
+    return all(hasattr(a, "shape") and hasattr(a, "dtype") or isinstance(a, (int, float)) and not isinstance(a, bool)
+               for a in jax.tree.leaves(args))
 
 
 def _spec(a) -> jax.ShapeDtypeStruct:

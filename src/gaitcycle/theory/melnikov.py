@@ -32,6 +32,7 @@ pytree (module-level functions are compiled once and reused).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,6 +41,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from .._kernels import disk_jit, keeps_on_disk
 
 __all__ = [
     "Bifurcation",
@@ -130,8 +133,25 @@ class MelnikovAnalysis:
         return "; ".join(f"s0 = {b.s0:.6g}: {b.verdict}" for b in self.zeros)
 
 
-@eqx.filter_jit
+def _compiled(kernel, static: tuple, args: tuple):
+    """``kernel(*static, *args)`` through ``disk_jit`` (a warm process neither traces nor
+    compiles it) when the functions in ``static`` have a stable identity (module-level
+    functions, closures over numbers), else through ``eqx.filter_jit`` in this process."""
+    if keeps_on_disk(static, args):
+        return disk_jit(kernel, static, args)
+    return _filter_jitted(kernel)(*static, *args)
+
+
+@functools.cache
+def _filter_jitted(kernel):
+    return eqx.filter_jit(kernel)
+
+
 def _jet(P, xi, s, args):
+    return _compiled(_jet_kernel, (P, xi), (s, args))
+
+
+def _jet_kernel(P, xi, s, args):
     """ξ, ξ', and P with its first and second derivatives in (z, ε) at (ξ(s), 0)."""
     x0 = xi(s, args)
     dxi = jax.jacfwd(xi)(s, args)
@@ -289,10 +309,13 @@ def melnikov(
     )
 
 
-@eqx.filter_jit
 def observable_jet(observable: Callable, x0, args: Any = None):
     """``(value, gradient)`` of ``observable(z, eps, args)`` at (x0, 0), the gradient in (z, eps)
     by forward mode: one compiled program gives both."""
+    return _compiled(_observable_jet_kernel, (observable,), (jnp.asarray(x0), args))
+
+
+def _observable_jet_kernel(observable, x0, args):
     m = x0.shape[0]
 
     def value_twice(v):

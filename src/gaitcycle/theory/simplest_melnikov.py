@@ -20,13 +20,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..hybrid.integrate import Integrator
 from . import scaled_walker as sw
+from .._kernels import disk_jit
 from .melnikov import Bifurcation, MelnikovAnalysis, first_order, melnikov, observable_jet
 
 __all__ = ["GARCIA", "INTEGRATOR", "NOTES", "PAPER", "WalkerMelnikov", "analyse", "paper_recipe_P_delta_z", "printed_unit", "table_rows"]
@@ -95,8 +95,12 @@ def walker_family(s, args):
     return jnp.stack([s, args["alpha"] * s])
 
 
-@eqx.filter_jit
 def _fixed_time_jet(z, t):
+    """``_fixed_time_jet_kernel`` through the disk cache (a warm process does not trace it)."""
+    return disk_jit(_fixed_time_jet_kernel, (), (jnp.asarray(z), jnp.asarray(t)))
+
+
+def _fixed_time_jet_kernel(z, t):
     """At δ = 0 and fixed t: X = (Θ, Θ̇, Φ, Φ̇), Ẋ, and their first and second (z, δ) derivatives.
 
     ``t`` is passed as an array (traced): one program serves every time."""
