@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..models.base import Model
-from .._kernels import Deferred, disk_jit
+from .._kernels import Deferred, disk_jit, keeps_on_disk
 from .floquet import order_multipliers
 from .natural import march
 from .newton import Newton, NewtonStatus, newton_kernel
@@ -208,7 +208,11 @@ def _newton(model, start: dict, p, k, integ, opts) -> tuple[Gait, str]:
     return gait, hint
 
 
-_GUESS_PROGRAMS: dict = {}
+_GUESS_TRACES: dict = {}  # a catalogued guess function -> whether it traces
+
+
+def _guess_kernel(fn, p):
+    return (jnp.asarray(fn(p), dtype=float),)
 
 
 def _catalogue_guess(model, name: str, p) -> np.ndarray:
@@ -216,23 +220,22 @@ def _catalogue_guess(model, name: str, p) -> np.ndarray:
 
     A catalogued guess is usually the section's lift of a few numbers (for the compass gait,
     the roots of its energy relation): evaluated eagerly it runs a hundred or more small
-    programs, each compiled (or read from the disk cache) in every process. Traced once, it is
-    one program, which the persistent cache keeps. A guess that needs concrete values (one
-    that calls ``float`` on a parameter) is evaluated as before."""
-    fn = model.gaits[name].guess if name in model.gaits else None
-    program = _GUESS_PROGRAMS.get(fn, ...) if fn is not None else None
-    if program is ...:
-        program = jax.jit(lambda q, fn=fn: jnp.asarray(fn(q), dtype=float))
+    programs, each compiled (or read from the disk cache) in every process. As one program
+    through ``disk_jit`` a warm process neither traces nor compiles it. A guess that needs
+    concrete values (one that calls ``float`` on a parameter) is evaluated eagerly, as before."""
+    fn = model.gaits[name].guess
+    if _GUESS_TRACES.get(fn, True):
         try:
-            out = np.asarray(program(p))
+            if keeps_on_disk((fn,), (p,)):
+                (out,) = disk_jit(_guess_kernel, (fn,), (p,))
+            else:
+                (out,) = jax.jit(_guess_kernel, static_argnums=0)(fn, p)
         except Exception:  # not traceable (or failing): eager, where its own errors speak
-            _GUESS_PROGRAMS[fn] = program = None
+            _GUESS_TRACES[fn] = False
         else:
-            _GUESS_PROGRAMS[fn] = program
-            return out
-    if program is None:
-        return np.asarray(model.guess(name, p))
-    return np.asarray(program(p))
+            _GUESS_TRACES[fn] = True
+            return np.asarray(out)
+    return np.asarray(model.guess(name, p))
 
 
 def _path(v0: float, v1: float, n: int) -> np.ndarray:

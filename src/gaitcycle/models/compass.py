@@ -49,10 +49,10 @@ period-doubles into an asymmetric gait (a fixed point of P², ``gait="asymmetric
 
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._kernels import disk_jit
 from ..hybrid.system import DOWN, UP, Crossing, Guard
 from ..hybrid.section import PostImpactSection
 from ..mechanics import Walker, point_masses
@@ -139,14 +139,11 @@ def energy_relation_roots(a, b, p):
     return energy_roots.energy_relation_roots(walker.energy, q_minus, jnp.stack([a, c]), A, b, p)
 
 
-# one compiled program (kept by the persistent cache), not a hundred eager ones per call
-_energy_relation_roots_program = jax.jit(energy_relation_roots)
-
-
 def branch(state, p) -> int:
     """Which root of (22) a symmetric gait's post-impact state lies on: 0 (larger |d|, stable), 1, or −1."""
     state = jnp.asarray(state, dtype=float)
-    roots, f = _energy_relation_roots_program(state[0], state[2], p)
+    # one compiled program kept on disk (a warm process neither traces nor compiles it), not ~100 eager ones
+    roots, f = disk_jit(energy_relation_roots, (), (state[0], state[2], p))
     err = np.abs(np.asarray(f) - float(state[3]))
     scale = 1e-6 * (1.0 + abs(float(state[3])))
     if not np.any(err < scale):
