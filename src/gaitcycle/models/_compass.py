@@ -53,6 +53,7 @@ title are in ``_catalogue.COMPASS`` (readable without JAX); this module builds t
 import jax.numpy as jnp
 import numpy as np
 
+from .._kernels import disk_jit
 from ..hybrid.system import DOWN, UP, Crossing, Guard
 from ..hybrid.section import PostImpactSection
 from ..mechanics import Walker, point_masses
@@ -143,7 +144,8 @@ def energy_relation_roots(a, b, p):
 def branch(state, p) -> int:
     """Which root of (22) a symmetric gait's post-impact state lies on: 0 (larger |d|, stable), 1, or −1."""
     state = jnp.asarray(state, dtype=float)
-    roots, f = energy_relation_roots(state[0], state[2], p)
+    # one compiled program kept on disk (a warm process neither traces nor compiles it), not ~100 eager ones
+    roots, f = disk_jit(energy_relation_roots, (), (state[0], state[2], p))
     err = np.abs(np.asarray(f) - float(state[3]))
     scale = 1e-6 * (1.0 + abs(float(state[3])))
     if not np.any(err < scale):
