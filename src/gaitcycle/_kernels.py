@@ -3,7 +3,8 @@
 JAX's persistent cache stores XLA executables, but tracing and lowering a diffrax
 solve with events take seconds by themselves. ``disk_jit`` exports the lowered kernel
 (``jax.export``) under a key made of the function's identity, the static arguments,
-the argument shapes, the source of every module involved and the JAX version, and
+the argument shapes, the source of every module involved and the versions of JAX and of the libraries
+that shape a kernel (diffrax, equinox, SymPy, ...), and
 reloads it in later processes. Any failure falls back to ordinary ``jax.jit``.
 """
 
@@ -58,6 +59,28 @@ def _engine_hash() -> str:
             h.update(f.read_bytes())
         _ENGINE.append(h.hexdigest())
     return _ENGINE[0]
+
+
+_DEPENDENCIES = ("jaxlib", "diffrax", "equinox", "optimistix", "lineax", "sympy")
+_VERSIONS: list[str] = []
+
+
+def _dependency_versions() -> str:
+    """The installed versions of the libraries that shape a kernel besides JAX: the
+    integrators' (diffrax, equinox, ...) and SymPy's, whose printed code is the walkers'
+    equations of motion (``mechanics.symbolic``). Read from the package metadata, so SymPy
+    is not imported."""
+    if not _VERSIONS:
+        from importlib.metadata import PackageNotFoundError, version
+
+        def one(name):
+            try:
+                return f"{name}={version(name)}"
+            except PackageNotFoundError:
+                return f"{name}=none"
+
+        _VERSIONS.append(",".join(one(n) for n in _DEPENDENCIES))
+    return _VERSIONS[0]
 
 
 class _NoKey(Exception):
@@ -217,7 +240,7 @@ def disk_jit(fn: Callable, static: tuple, args: tuple):
     key = None
     if skey is not None:
         raw = "\n".join(
-            [f"{fn.__module__}.{fn.__qualname__}", skey, str(tree), str(specs), jax.__version__, _engine_hash()]
+            [f"{fn.__module__}.{fn.__qualname__}", skey, str(tree), str(specs), jax.__version__, _dependency_versions(), _engine_hash()]
         )
         key = hashlib.sha256(raw.encode()).hexdigest()[:32]
     if key is not None and key in _memory:

@@ -325,9 +325,9 @@ def compute_basin(
 
 
 def _model_ref(model: Model):
-    from ...models import _REGISTRY
+    from ...models import is_registered
 
-    return model.name if _REGISTRY.get(model.name) is model else model
+    return model.name if is_registered(model) else model
 
 
 def _base_state(grid, names, gaits, model) -> np.ndarray:
