@@ -41,6 +41,14 @@ def test_animate_writes_a_gif(tmp_path):
     assert r.exit_code == 0, r.output
     res = json.loads(r.stdout)
     assert out.read_bytes()[:6] in (b"GIF89a", b"GIF87a") and res["frames"] > 5
+    from PIL import Image, ImageSequence
+
+    with Image.open(out) as im:  # every frame written, at the frame rate asked for, looping
+        assert im.n_frames == res["frames"] and im.info["loop"] == 0 and abs(im.info["duration"] - 125) <= 10  # 1000 ms / 8 fps, in the GIF's centiseconds
+        shown = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(im)]
+    first, last = shown[0], shown[-1]
+    assert len(np.unique(first.reshape(-1, 3), axis=0)) > 3  # ground, links, joints and text drawn, not a blank frame
+    assert not np.array_equal(first, last)  # the walker moved
 
 
 def test_animate_draws_a_fall(tmp_path):

@@ -8,11 +8,19 @@ __all__ = ["animate_gif"]
 
 
 def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25) -> str:
+    """Draw ``frames`` with matplotlib and write them as a looping GIF at ``fps`` frames per second.
+
+    Every frame is mapped onto one palette, taken once from the first frame (the stick
+    figure's few colours and their anti-aliased blends with the background), without
+    dithering. Pillow's default, a median-cut palette searched afresh for every frame, took
+    half the time of a 6-step animation; one palette also keeps the colours from flickering
+    between frames.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from PIL import Image
 
     x0, x1, y0, y1 = frames.bounds
     width = 8.0
@@ -31,14 +39,20 @@ def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25) -> st
             (artists[k],) = ax.plot([], [], lw=3, color="C0" if "stance" in k or "spoke" in k else "C3")
     label = ax.text(0.01, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
 
-    def draw(i):
+    def draw(i) -> Image.Image:
         for k, a in artists.items():
             a.set_data(frames.lines[k][i, :, 0], frames.lines[k][i, :, 1])
         fell = frames.fell_at is not None and frames.stride[i] == frames.fell_at
         label.set_text(f"{title}  t = {frames.times[i]:.2f}  step {frames.stride[i] + 1}" + ("  (falling)" if fell else ""))
-        return [*artists.values(), label]
+        fig.canvas.draw()
+        return Image.frombuffer("RGBA", fig.canvas.get_width_height(), fig.canvas.buffer_rgba()).convert("RGB")
 
-    anim = FuncAnimation(fig, draw, frames=len(frames.times), blit=True)
-    anim.save(path, writer=PillowWriter(fps=fps))
-    plt.close(fig)
+    try:
+        first = draw(0)
+        palette = first.quantize(colors=64, method=Image.Quantize.MEDIANCUT)
+        images = [first.quantize(palette=palette, dither=Image.Dither.NONE)]
+        images += [draw(i).quantize(palette=palette, dither=Image.Dither.NONE) for i in range(1, len(frames.times))]
+    finally:
+        plt.close(fig)
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
     return path
