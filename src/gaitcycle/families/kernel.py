@@ -25,6 +25,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .._kernels import disk_jit
 from ..hybrid.integrate import StrideStatus
 from ..hybrid.status import Status
 from ..maps.stride import iterate
@@ -103,13 +104,19 @@ def _tangent(J, t_ref, w):
     return t / jnp.sqrt(jnp.sum(w * t * t))
 
 
-@eqx.filter_jit
-def correct(system, section, lens, integ, kmax, u_pred, c, t_ref, w, p, k, tol, max_iter):
+def correct(system, section, lens, integ, kmax, u_pred, c, t_ref, w, p, k, tol, max_iter) -> Point:
     """Bordered Newton from ``u_pred`` with constraint row ``c``; see the module docstring.
 
     ``max_iter = 0`` evaluates at ``u_pred`` only. Every argument but the model
-    structure (system, section, lens, integrator, kmax) is traced.
+    structure (system, section, lens, integrator, kmax) is traced: one compiled program
+    serves every point, parameter value, tolerance and iteration limit, and it is kept on
+    disk (``_kernels.disk_jit``), so a later process neither traces nor compiles it.
     """
+    out = disk_jit(_correct_kernel, (system, section, lens, integ, kmax), (u_pred, c, t_ref, w, p, k, tol, max_iter))
+    return Point(*out)
+
+
+def _correct_kernel(system, section, lens, integ, kmax, u_pred, c, t_ref, w, p, k, tol, max_iter):
     scale = lambda u: 1.0 + jnp.max(jnp.abs(u[:-1]))  # noqa: E731
 
     def ev(u):
@@ -157,4 +164,4 @@ def correct(system, section, lens, integ, kmax, u_pred, c, t_ref, w, p, k, tol, 
     init = (u_pred, R, J, st, states, times, rn, jnp.asarray(jnp.inf), jnp.asarray(0), status0.astype(jnp.int32))
     u, R, J, st, states, times, rn, _, it, status = jax.lax.while_loop(cond, body, init)
     t = _tangent(J, t_ref, w)
-    return Point(u, rn, J, t, it, status, st, states, times)
+    return u, rn, J, t, it, status, st, states, times  # the fields of Point, in order

@@ -27,11 +27,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._kernels import disk_jit
 from ..cycles.gait import Gait, find_gait
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..maps.stride import iterate
@@ -125,9 +125,11 @@ class OrbitDiagram:
             raise ValueError(f"orbit diagram file {path!r}: use a .csv or .npz extension")
 
 
-@eqx.filter_jit
-def _kernel(system, lens, integ, x0s, p, lam, n_transient, n_keep: int):
-    """lam (C, L): C chains of L values; returns kept (C, L, n_keep, n), status, fell_at, final."""
+def _kernel(system, lens, integ, n_keep: int, x0s, p, lam, n_transient):
+    """lam (C, L): C chains of L values; returns kept (C, L, n_keep, n), status, fell_at, final.
+
+    Compiled once per model, lens, integrator, kept count and shape through ``disk_jit``
+    (kept on disk: a later process neither traces nor compiles it)."""
 
     def chain(x0, lams):
         def per_value(x_start, value):
@@ -147,7 +149,8 @@ def _kernel(system, lens, integ, x0s, p, lam, n_transient, n_keep: int):
         final, out = jax.lax.scan(per_value, x0, lams)
         return out, final
 
-    return jax.vmap(chain)(x0s, lam)
+    (kept, st, fell_at), final = jax.vmap(chain)(x0s, lam)
+    return kept, st, fell_at, final
 
 
 def orbit_diagram(
@@ -210,8 +213,9 @@ def orbit_diagram(
         block = padded[:, j0 : j0 + step]
         if block.shape[1] < step:  # keep one shape: pad with the last value, drop afterwards
             block = np.concatenate([block, np.repeat(block[:, -1:], step - block.shape[1], axis=1)], axis=1)
-        (kept, st, fa), final = _kernel(
-            model.system, lens, integ, jnp.asarray(x_chain), p, jnp.asarray(block), jnp.asarray(int(n_transient)), int(n_keep)
+        kept, st, fa, final = disk_jit(
+            _kernel, (model.system, lens, integ, int(n_keep)),
+            (jnp.asarray(x_chain), p, jnp.asarray(block), jnp.asarray(int(n_transient))),
         )
         take = min(step, L - j0)
         kept_all.append(np.asarray(kept)[:, :take])
