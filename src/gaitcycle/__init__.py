@@ -19,6 +19,7 @@ from .errors import ComputationError, GaitcycleError, RefusedResult, UsageError
 if TYPE_CHECKING:
     from . import models
     from .cycles import Gait, GaitNotFound, Newton, find_gait
+    from .cycles.optimize import Optimization, optimize
     from .cycles.sensitivity import Identification, NotDifferentiable, Sensitivity, identify, sensitivity
     from .hybrid import (DOWN, UP, AbstractIntegrator, Crossing, Guard, HybridSystem, Integrator, LeanDOP853,
                          StrideStatus)
@@ -32,6 +33,7 @@ _LAZY = {
     **dict.fromkeys(("Gait", "GaitNotFound", "Newton", "find_gait"), "cycles"),
     **dict.fromkeys(("Identification", "NotDifferentiable", "Sensitivity", "identify", "sensitivity"),
                     "cycles.sensitivity"),
+    **dict.fromkeys(("Optimization", "optimize"), "cycles.optimize"),
     **dict.fromkeys(("DOWN", "UP", "AbstractIntegrator", "Crossing", "Guard", "HybridSystem", "Integrator",
                      "LeanDOP853", "StrideStatus"), "hybrid"),
     **dict.fromkeys(("FullState", "PostImpactSection", "Section", "Walk", "iterate", "return_map",
@@ -84,6 +86,8 @@ __all__ = [
     "Identification",
     "identify",
     "NotDifferentiable",
+    "Optimization",
+    "optimize",
     "Sensitivity",
     "sensitivity",
     "get_model",

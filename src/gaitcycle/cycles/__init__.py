@@ -4,6 +4,7 @@
 from .floquet import order_multipliers, section_jacobian
 from .gait import Gait, GaitNotFound, find_gait, multipliers
 from .natural import march, secant_predict
+from .optimize import Optimization, optimize
 from .newton import Newton
 from .sensitivity import Identification, NotDifferentiable, Sensitivity, identify, sensitivity
 from .solve import NewtonSolution, NewtonStatus, damped_newton
@@ -16,12 +17,14 @@ __all__ = [
     "NewtonSolution",
     "NewtonStatus",
     "NotDifferentiable",
+    "Optimization",
     "Sensitivity",
     "damped_newton",
     "find_gait",
     "identify",
     "march",
     "multipliers",
+    "optimize",
     "order_multipliers",
     "secant_predict",
     "section_jacobian",

@@ -62,6 +62,7 @@ difference of the two columns, d/da − d/db.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -78,7 +79,7 @@ from .._kernels import disk_jit
 from .floquet import order_multipliers
 from .gait import Gait
 
-__all__ = ["Identification", "NotDifferentiable", "Sensitivity", "identify", "sensitivity"]
+__all__ = ["Identification", "NotDifferentiable", "Resolver", "Sensitivity", "Tie", "identify", "sensitivity"]
 
 
 class NotDifferentiable(RefusedResult):
@@ -369,6 +370,146 @@ def _function_derivative(g, name, p, names, x0, T, d_x, dT):
     return np.stack(rows), np.asarray(value, dtype=float)
 
 
+# ---------------------------------------------------------------------------- re-solving along a design path
+
+_TERM = re.compile(r"\s*([+-]?)\s*(?:(\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)\s*(\*)?\s*)?([A-Za-z_]\w*)?\s*")
+
+
+@dataclass(frozen=True)
+class Tie:
+    """A parameter that follows others by a linear rule, t = c + Σⱼ aⱼ pⱼ (``"leg_length - a"``).
+
+    Holding a model's constraint while its parameters vary: the compass gait's a + b =
+    leg_length is kept with ``Tie.parse("b", "leg_length - a", model)``. The derivative of
+    any gait quantity f along a varied parameter pᵢ is then the chain rule
+    df/dpᵢ = ∂f/∂pᵢ + Σ_t (∂f/∂t) aₜᵢ, every partial from ``sensitivity``.
+    """
+
+    name: str
+    constant: float
+    coefficients: tuple[tuple[str, float], ...]
+
+    @classmethod
+    def parse(cls, name: str, text: str, model: Model) -> "Tie":
+        """Parse ``text``: terms c, NAME or c*NAME joined by + and − (no products of names)."""
+        if not isinstance(text, str) or not text.strip():
+            raise UsageError(f"tie {name}: expected a linear expression of parameters, got {text!r}", 'e.g. "leg_length - a"')
+        pos, const, coef = 0, 0.0, {}
+        text_ = text.strip()
+        while pos < len(text_):
+            m_ = _TERM.match(text_, pos)
+            sign, number, star, ident = m_.groups() if m_ else (None,) * 4
+            if m_ is None or m_.end() == pos or (number is None and ident is None) or (star and ident is None) \
+                    or (pos > 0 and not sign) or (number is not None and ident is not None and not star):
+                raise UsageError(f"tie {name}: cannot read {text!r} at {text_[pos:]!r}",
+                                 'a linear expression: terms c, NAME or c*NAME joined by + and -, e.g. "leg_length - a"')
+            c = (-1.0 if sign == "-" else 1.0) * (float(number) if number is not None else 1.0)
+            if ident is None:
+                const += c
+            else:
+                model.param(ident)  # an unknown name raises a UsageError listing the parameters
+                if ident == name:
+                    raise UsageError(f"tie {name}: the rule refers to {name} itself", 'e.g. "leg_length - a"')
+                coef[ident] = coef.get(ident, 0.0) + c
+            pos = m_.end()
+        model.param(name)
+        return cls(name, const, tuple(coef.items()))
+
+    def value(self, values: Mapping[str, float]) -> float:
+        return self.constant + sum(a * float(values[n]) for n, a in self.coefficients)
+
+
+def _ties(model: Model, tied, names, who) -> tuple[Tie, ...]:
+    if tied is None:
+        return ()
+    if not isinstance(tied, Mapping):
+        raise UsageError(f"{who}: tied must be a mapping name -> linear rule, got {tied!r}", 'e.g. tied={"b": "leg_length - a"}')
+    out = tuple(t if isinstance(t, Tie) else Tie.parse(n, t, model) for n, t in tied.items())
+    for t in out:
+        if t.name in names:
+            raise UsageError(f"{who}: {t.name} is both varied and tied", "vary it, or tie it to the varied ones, not both")
+        other = [n for n, _ in t.coefficients if n in {u.name for u in out}]
+        if other:
+            raise UsageError(f"{who}: tie {t.name} refers to the tied parameter {other[0]}", "write each rule in untied parameters")
+    return out
+
+
+class Resolver:
+    """The gait along a path of parameter values x (the varied ``names``), each gait Newton's
+    solution warm-started from the previous one (its state and period k), with its
+    sensitivity. ``measure(gait, sensitivity, C)`` turns them into what the caller fits or
+    optimises; C (q_all × q) maps derivatives with respect to (names, tied names) to
+    derivatives with respect to the varied names (the identity on the names, the rules'
+    coefficients on the tied ones: the chain rule of ``Tie``). Results are cached by x, so
+    an optimiser asking for the value and the gradient at one point solves one gait.
+
+    ``path`` lists the varied parameters of every gait solved, in order; ``gait`` is the
+    last one. A gait that is lost (Newton fails: a fall, no strike, no convergence) raises
+    ``GaitNotFound``, a fold ``NotDifferentiable``; both carry ``at`` (the parameters of the
+    iterate: names and tied) for the caller to report.
+    """
+
+    def __init__(self, model: Model, who: str, names, p0, gait0: Gait, measure, *, tied=None, functions=None,
+                 integrator=None):
+        self.model, self.who, self.names, self.p0 = model, who, tuple(names), p0
+        self.ties = _ties(model, tied, self.names, who)
+        self.wrt = self.names + tuple(t.name for t in self.ties)
+        self.C = np.zeros((len(self.wrt), len(self.names)))
+        self.C[: len(self.names)] = np.eye(len(self.names))
+        for i, t in enumerate(self.ties):
+            for n, a in t.coefficients:
+                if n in self.names:
+                    self.C[len(self.names) + i, self.names.index(n)] = a
+        self.measure, self.fns, self.integrator = measure, _functions(functions), integrator
+        self.gait, self.path, self._cache = gait0, [], {}
+
+    def values(self, x) -> dict:
+        """All parameters at x: the start's, the varied ones set to x, the tied ones by their rules."""
+        values = {**self.p0.as_floats(), **{n: float(v) for n, v in zip(self.names, x)}}
+        for t in self.ties:
+            values[t.name] = t.value(values)
+        return values
+
+    def __call__(self, x):
+        from .gait import GaitNotFound, find_gait
+
+        key = np.asarray(x, dtype=float).tobytes()
+        if key not in self._cache:
+            values = self.values(x)
+            at = {n: values[n] for n in self.wrt}
+            try:
+                p = self.model.make_params(values)
+            except ValueError as e:  # a UsageError, or a model check's ValueError (e.g. a + b = leg_length)
+                raise UsageError(f"{self.who}: an iterate broke the model's parameter rules ({getattr(e, 'reason', e)})",
+                                 "vary the parameters that the rule ties together (e.g. a and b with leg_length), "
+                                 'or tie one to the others (tied={"b": "leg_length - a"})') from None
+            last = self.gait
+            h = find_gait(self.model, last.state, params=p, k=last.k, integrator=self.integrator, throw=False)
+            if not h.converged:
+                e = GaitNotFound(f"{self.who}: the gait was lost at {_at(at)}: {h.reason}",
+                                 "narrow the parameters varied, or start closer", h)
+                e.at = at
+                raise e
+            try:
+                s = sensitivity(h, wrt=self.wrt, functions=self.fns, model=self.model, integrator=self.integrator)
+            except NotDifferentiable as e:
+                e.at = at
+                raise
+            self.path.append({n: values[n] for n in self.names})
+            try:
+                out = self.measure(h, s, self.C)
+            except Exception:
+                self.path.pop()  # not a good iterate: the path and the warm start stay at the last good one
+                raise
+            self.gait = h
+            self._cache[key] = (h, s, out)
+        return self._cache[key]
+
+
+def _at(values: Mapping[str, float]) -> str:
+    return ", ".join(f"{n}={v:.10g}" for n, v in values.items())
+
+
 # ---------------------------------------------------------------------------- identification
 
 _BUILT_IN = ("period", "step_time", "spectral_radius")
@@ -444,6 +585,7 @@ def identify(
     gait: str | None = None,
     k: int | None = None,
     functions: Mapping[str, Callable] | None = None,
+    tied: Mapping[str, str] | None = None,
     integrator: AbstractIntegrator | None = None,
     tol: float = 1e-10,
     max_nfev: int = 100,
@@ -475,7 +617,7 @@ def identify(
     from scipy.optimize import least_squares
 
     from ..errors import ComputationError
-    from .gait import find_gait
+    from .gait import GaitNotFound, find_gait
 
     if not isinstance(model, Model):
         raise UsageError(f"identify: model must be a Model, got {type(model).__name__}", "e.g. gc.models.compass")
@@ -500,39 +642,26 @@ def identify(
     low = np.array([model.param(n).low for n in names], dtype=float)
     high = np.array([model.param(n).high for n in names], dtype=float)
     x0 = np.array([float(p0[n]) for n in names])
-    last = {"gait": g}
-    cache: dict[bytes, tuple] = {}
-    path = []
+
+    def measure(h, s, C):
+        rows = [_quantity(n, model, h, s) for n in goal]
+        y = np.array([v for v, _ in rows])
+        J = np.stack([np.asarray(d, dtype=float) for _, d in rows]) @ C
+        if progress is not None:
+            progress(resolver.path[-1], {n: float(v) for n, v in zip(goal, y)})
+        return (y - y_goal) / scale, J / scale[:, None], y
+
+    resolver = Resolver(model, "identify", names, p0, g, measure, tied=tied, functions=fns, integrator=integrator)
 
     def solve(x):
-        key = np.asarray(x, dtype=float).tobytes()
-        if key not in cache:
-            values = {**p0.as_floats(), **{n: float(v) for n, v in zip(names, x)}}
-            try:
-                p = model.make_params(values)
-            except ValueError as e:  # a UsageError, or a model check's ValueError (e.g. a + b = leg_length)
-                raise UsageError(f"identify: an iterate broke the model's parameter rules ({getattr(e, 'reason', e)})",
-                                 "vary the parameters that the rule ties together (e.g. a and b with leg_length), "
-                                 "or fix them") from None
-            h = find_gait(model, last["gait"].state, params=p, k=last["gait"].k, integrator=integrator, throw=False)
-            if not h.converged:
-                at = ", ".join(f"{n}={values[n]:.10g}" for n in names)
-                raise ComputationError(f"identify: the gait was lost at {at}: {h.reason}",
-                                       "start closer to the targets, or narrow the parameters varied")
-            s = sensitivity(h, wrt=names, functions=fns, model=model, integrator=integrator)
-            rows = [_quantity(n, model, h, s) for n in goal]
-            y = np.array([v for v, _ in rows])
-            J = np.stack([np.asarray(d, dtype=float) for _, d in rows])
-            last["gait"] = h
-            path.append({n: values[n] for n in names})
-            if progress is not None:
-                progress(path[-1], {n: float(v) for n, v in zip(goal, y)})
-            cache[key] = ((y - y_goal) / scale, J / scale[:, None], h, y)
-        return cache[key]
+        try:
+            return resolver(x)[2]
+        except GaitNotFound as e:
+            raise ComputationError(e.reason, "start closer to the targets, or narrow the parameters varied") from None
 
     res = least_squares(lambda x: solve(x)[0], x0, jac=lambda x: solve(x)[1], bounds=(low, high), method="trf",
                         x_scale="jac", xtol=tol, ftol=tol, gtol=tol, max_nfev=max_nfev)
-    r, _, h, y = solve(res.x)
+    h, _, (r, _, y) = resolver(res.x)  # solved (and cached) when least_squares evaluated it
     return Identification(
         model=model.name,
         params=dict(h.params),
@@ -546,5 +675,5 @@ def identify(
         message=str(res.message),
         nfev=int(res.nfev),
         njev=int(res.njev or 0),
-        path=tuple(path),
+        path=tuple(resolver.path),
     )
