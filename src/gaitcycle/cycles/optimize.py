@@ -232,29 +232,34 @@ def optimize(
     h0, _, (v0, _) = resolver(x0)
     path = [{**resolver.path[-1], "value": v0}]
 
-    def fun(x):
-        _, _, (v, d) = resolver(x)
-        return sign * v, sign * d
+    # scipy works in the unit box u = (x − low)/(high − low): parameters of different units and ranges
+    # (a hip mass in kg, a length in m) get one scale, so one tolerance means the same for each
+    width = high - low
+    to_x = lambda u: np.clip(low + width * np.asarray(u, dtype=float), low, high)  # noqa: E731
+
+    def fun(u):
+        _, _, (v, d) = resolver(to_x(u))
+        return sign * v, sign * d * width
 
     def record(*args):
-        xk = args[0]
-        xk = getattr(xk, "x", xk)  # trust-constr passes (x, state); L-BFGS-B x (or an OptimizeResult)
-        _, _, (v, _) = resolver(np.asarray(xk))
+        xk = to_x(getattr(args[0], "x", args[0]))  # trust-constr passes (x, state); L-BFGS-B x (or an OptimizeResult)
+        _, _, (v, _) = resolver(xk)
         path.append({**{n: float(a) for n, a in zip(names, xk)}, "value": v})
 
     lost_at = last_good = None
     status = message = None
     nit = 0
     try:
+        u0 = (x0 - low) / width
         if method == "L-BFGS-B":
-            res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=list(zip(low, high)), callback=record,
+            res = minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(names), callback=record,
                            options={"maxiter": max_iter, "ftol": tol, "gtol": tol})
         else:
             from scipy.optimize import Bounds
 
-            res = minimize(fun, x0, jac=True, method="trust-constr", bounds=Bounds(low, high), callback=record,
+            res = minimize(fun, u0, jac=True, method="trust-constr", bounds=Bounds(0.0, 1.0), callback=record,
                            options={"maxiter": max_iter, "gtol": tol, "xtol": tol})
-        x_best = np.asarray(res.x, dtype=float)
+        x_best = to_x(res.x)
         status = "converged" if res.success else "stopped"
         message, nit = str(res.message), int(getattr(res, "nit", 0))
     except (GaitNotFound, NotDifferentiable) as e:
