@@ -1,5 +1,6 @@
-"""Design by gradients: ``sensitivity`` (exact derivatives of a gait with respect to parameters) and
-``identify`` (parameters that make a gait meet targets, by least squares with those derivatives)."""
+"""Design by gradients: ``sensitivity`` (exact derivatives of a gait with respect to parameters),
+``identify`` (parameters that make a gait meet targets, by least squares with those derivatives) and
+``optimize`` (parameters within bounds that minimise or maximise a property of the gait)."""
 
 from __future__ import annotations
 
@@ -157,6 +158,97 @@ def identify_cmd(
         print(f"  {n}: {v:.10g} (target {fit.targets[n]:.10g}, relative residual {fit.residuals[n]:+.2e})")
 
 
+def _bounds(m, items) -> dict[str, tuple[float, float]]:
+    from .common import parse_number
+
+    out: dict[str, tuple[float, float]] = {}
+    for item in items or ():
+        if "=" not in item or ":" not in item.split("=", 1)[1]:
+            raise CliError(f"--vary expects NAME=LOW:HIGH, got {item!r}", "e.g. --vary hip_mass=2:20")
+        name, text = (s.strip() for s in item.split("=", 1))
+        try:
+            m.param(name)
+        except ValueError as e:
+            raise CliError(getattr(e, "reason", str(e)), getattr(e, "hint", "") or "see `gaitcycle models`") from None
+        if name in out:
+            raise CliError(f"--vary {name} is given twice", "give each parameter once")
+        lo, hi = (parse_number(t.strip(), what=f"--vary {name}") for t in text.split(":", 1))
+        if not lo < hi:
+            raise CliError(f"--vary {name}: LOW must be below HIGH, got {lo:g}:{hi:g}", f"e.g. --vary {name}={hi:g}:{lo:g}")
+        out[name] = (lo, hi)
+    if not out:
+        raise CliError("give at least one --vary NAME=LOW:HIGH", f"e.g. --vary {m.params[0].name}=LOW:HIGH" if m.params else "")
+    return out
+
+
+def _ties(items) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items or ():
+        if "=" not in item:
+            raise CliError(f"--tie expects NAME=EXPRESSION, got {item!r}", "e.g. --tie b=leg_length-a")
+        name, text = (s.strip() for s in item.split("=", 1))
+        out[name] = text
+    return out
+
+
+def optimize_cmd(
+    model: ModelArg = None,
+    vary: Annotated[Optional[list[str]], typer.Option("--vary", help="A parameter to vary within bounds, NAME=LOW:HIGH. "
+                                                      "Repeatable.")] = None,
+    objective: Annotated[str, typer.Option("--objective", help="spectral-radius, step-time, speed or cost.")] = "spectral-radius",
+    maximize: Annotated[bool, typer.Option("--maximize", help="Maximise the objective (default: minimise).")] = False,
+    tie: Annotated[Optional[list[str]], typer.Option("--tie", help="A parameter that follows the varied ones, NAME=EXPR, "
+                                                     "EXPR linear (e.g. b=leg_length-a). Repeatable.")] = None,
+    set_: SetOpt = None,
+    guess: Annotated[Optional[str], typer.Option(help="Full-state guess of the starting gait.")] = None,
+    gait: Annotated[Optional[str], typer.Option(help="Catalogued gait to start from (default: the model's first).")] = None,
+    k: KOpt = None,
+    model_file: ModelFileOpt = None,
+    max_iter: Annotated[int, typer.Option("--max-iter", help="Optimiser iteration limit.")] = 100,
+    json: JsonOpt = False,
+):
+    """Parameters within bounds that minimise (or --maximize) a property of the gait, with exact gradients.
+
+    The gait is re-solved at each iterate from the last one (L-BFGS-B). Progress goes to
+    stderr; the JSON carries the optimum, the gait there and the `path` of iterates. A gait
+    lost on the way (a fold, a fall) is exit 1, with where it was lost and the last good iterate.
+    """
+    import sys
+
+    from ..cycles.optimize import OBJECTIVES, optimize
+    from ..errors import ComputationError
+
+    m = resolve_model(model, model_file)
+    if objective not in OBJECTIVES:
+        raise CliError(f"--objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}", "e.g. --objective spectral-radius")
+    bounds = _bounds(m, vary)
+    params = parse_sets(m, set_)
+    x0 = None
+    if guess is not None:
+        if gait is not None:
+            raise CliError("give either --guess or --gait, not both", "--guess starts at a state; --gait picks a catalogued gait")
+        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
+    check_int(max_iter, what="--max-iter", low=1, high=10_000, example="100")
+
+    def show(p, v):
+        print("  " + ", ".join(f"{a}={b:.10g}" for a, b in p.items()) + f"  ->  {objective} = {v:.10g}", file=sys.stderr)
+
+    r = optimize(m, objective, bounds, params=params, guess=x0, gait=gait, k=stride_count(k, None, MAX_PERIOD),
+                 tied=_ties(tie) or None, maximize=maximize, max_iter=max_iter, progress=show)
+    if r.lost_at is not None:  # the gait was lost: exit 1, with where (the JSON error object carries the reason)
+        raise ComputationError(f"optimize stopped ({r.status}): {r.message}; last good iterate "
+                               + ", ".join(f"{a}={b:.10g}" for a, b in (r.last_good or {}).items()),
+                               "narrow the bounds away from where the gait was lost")
+    if json:
+        emit_json(r.to_dict())
+        return
+    print(f"{m.title}: {'maximum' if maximize else 'minimum'} of {objective}: {r.value:.10g} ({r.status}: {r.message}; "
+          f"{r.nfev} gaits solved)")
+    for n, v in r.optimum.items():
+        print(f"  {n} = {v:.10g}  (d{objective}/d{n} = {r.gradient[n]:+.3e})")
+
+
 def register(app: typer.Typer) -> None:
     app.command("sensitivity")(sensitivity_cmd)
     app.command("identify")(identify_cmd)
+    app.command("optimize")(optimize_cmd)

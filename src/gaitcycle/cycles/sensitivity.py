@@ -443,8 +443,9 @@ class Resolver:
     coefficients on the tied ones: the chain rule of ``Tie``). Results are cached by x, so
     an optimiser asking for the value and the gradient at one point solves one gait.
 
-    ``path`` lists the varied parameters of every gait solved, in order; ``gait`` is the
-    last one. A gait that is lost (Newton fails: a fall, no strike, no convergence) raises
+    Each gait starts from the nearest one solved so far, moved by its exact tangent
+    (x*(p) + dx*/dp Δp). ``path`` lists the varied parameters of every gait solved, in
+    order; ``gait`` is the last one. A gait that is lost (Newton fails: a fall, no strike, no convergence) raises
     ``GaitNotFound``, a fold ``NotDifferentiable``; both carry ``at`` (the parameters of the
     iterate: names and tied) for the caller to report.
     """
@@ -461,7 +462,7 @@ class Resolver:
                 if n in self.names:
                     self.C[len(self.names) + i, self.names.index(n)] = a
         self.measure, self.fns, self.integrator = measure, _functions(functions), integrator
-        self.gait, self.path, self._cache = gait0, [], {}
+        self.gait, self.path, self._cache, self._solved = gait0, [], {}, []
 
     def values(self, x) -> dict:
         """All parameters at x: the start's, the varied ones set to x, the tied ones by their rules."""
@@ -483,8 +484,22 @@ class Resolver:
                 raise UsageError(f"{self.who}: an iterate broke the model's parameter rules ({getattr(e, 'reason', e)})",
                                  "vary the parameters that the rule ties together (e.g. a and b with leg_length), "
                                  'or tie one to the others (tied={"b": "leg_length - a"})') from None
-            last = self.gait
-            h = find_gait(self.model, last.state, params=p, k=last.k, integrator=self.integrator, throw=False)
+            # start from the nearest gait solved so far (an optimiser's trial step may jump far and come back:
+            # starting from the last gait can then land on another branch), moved to x by its tangent dx*/dp
+            last, starts = self.gait, [self.gait.state]
+            if self._solved:
+                xs = np.array([x_ for x_, _, _ in self._solved])
+                span = np.maximum(np.abs(xs).max(axis=0), 1e-12)
+                j = int(np.argmin(np.sum(((xs - np.asarray(x, dtype=float)) / span) ** 2, axis=1)))
+                xj, last, sj = self._solved[j]
+                dp = np.zeros(len(self.wrt))
+                dp[: len(self.names)] = np.asarray(x, dtype=float) - xj
+                dp[len(self.names):] = [values[t.name] - last.params[t.name] for t in self.ties]
+                starts = [last.state + sj.state.T @ dp, last.state, self.gait.state]  # the tangent can overshoot
+            for start in starts:
+                h = find_gait(self.model, start, params=p, k=last.k, integrator=self.integrator, throw=False)
+                if h.converged:
+                    break
             if not h.converged:
                 e = GaitNotFound(f"{self.who}: the gait was lost at {_at(at)}: {h.reason}",
                                  "narrow the parameters varied, or start closer", h)
@@ -502,6 +517,7 @@ class Resolver:
                 self.path.pop()  # not a good iterate: the path and the warm start stay at the last good one
                 raise
             self.gait = h
+            self._solved.append((np.asarray(x, dtype=float).copy(), h, s))
             self._cache[key] = (h, s, out)
         return self._cache[key]
 
