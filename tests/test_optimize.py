@@ -128,6 +128,11 @@ def test_cli_json_and_exit_codes():
     assert run(app, ["optimize", "simplest", "--vary", "slope=0.01"]).exit_code == 2
     assert run(app, ["optimize", "simplest", "--vary", "slope=0.005:0.012", "--objective", "bogus"]).exit_code == 2
     assert run(app, ["optimize", "simplest", "--vary", "mass=1:2"]).exit_code == 2
-    lost = run(app, ["optimize", "compass", "--vary", "hip_mass=0.05:10", "--objective", "step-time", "--maximize",
+    assert run(app, ["optimize", "compass", "--vary", "a=0.3:0.7"]).exit_code == 2  # a + b = leg_length, untied
+    assert run(app, ["optimize", "compass", "--vary", "a=0.3:0.7", "--tie", "b=leg_length*a"]).exit_code == 2
+    # step time grows with the hip mass: minimising it runs the hip mass down until the walker falls
+    lost = run(app, ["optimize", "compass", "--vary", "hip_mass=0.05:10", "--objective", "step-time",
                      "--set", "slope=0.05236", "--set", "a=0.4", "--set", "b=0.6", "--json"])
-    assert lost.exit_code in (0, 1), lost.output
+    assert lost.exit_code == 1, lost.output
+    err = json.loads(lost.stdout)
+    assert err["kind"] == "computation" and "lost at hip_mass=" in err["error"] and "last good iterate" in err["error"]
