@@ -78,6 +78,16 @@ def test_simplest_one_dimensional_known_answer():
     assert abs(r.gait.period - target) < 1e-6
 
 
+def test_trust_constr_agrees_with_lbfgsb():
+    m = gc.models.simplest
+    target = gc.find_gait(m, params={"slope": 0.0105}).period
+    f = lambda x, T, p: (T - target) ** 2  # noqa: E731
+    r = gc.optimize(m, f, {"slope": (0.005, 0.012)}, params={"slope": 0.009}, method="trust-constr", tol=1e-12)
+    assert abs(r.optimum["slope"] - 0.0105) < 1e-5, (r.status, r.message)
+    with pytest.raises(gc.UsageError, match="method"):
+        gc.optimize(m, f, {"slope": (0.005, 0.012)}, method="nelder-mead")
+
+
 def test_lost_gait_reports_where():
     m = gc.models.compass
     r = gc.optimize(m, lambda x, T, p: p["hip_mass"], {"hip_mass": (0.05, 10.0)},

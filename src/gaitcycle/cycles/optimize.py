@@ -36,10 +36,11 @@ The run stops with a status, not an exception, when the gait is lost:
 value are those of the last good iterate (``last_good``).
 
     >>> import gaitcycle as gc
-    >>> r = gc.optimize(gc.models.simplest, lambda x, T, p: (T - 3.85) ** 2, {"slope": (0.005, 0.012)},
+    >>> target = gc.find_gait(gc.models.simplest, params={"slope": 0.0105}).period
+    >>> r = gc.optimize(gc.models.simplest, lambda x, T, p: (T - target) ** 2, {"slope": (0.005, 0.012)},
     ...                 params={"slope": 0.009})
-    >>> r.status, round(r.gait.period, 6)
-    ('converged', 3.85)
+    >>> r.status, round(r.optimum["slope"], 6)
+    ('converged', 0.0105)
 """
 
 from __future__ import annotations
