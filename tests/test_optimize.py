@@ -99,6 +99,18 @@ def test_lost_gait_reports_where():
     assert r.optimum["hip_mass"] == r.last_good["hip_mass"]
 
 
+def test_tie_parses_linear_rules():
+    from gaitcycle.cycles.sensitivity import Tie
+
+    m = gc.models.compass
+    t = Tie.parse("b", " 2*a + 0.5 - leg_length - 1e-1 * a ", m)
+    assert t.constant == 0.5 and dict(t.coefficients) == {"a": 1.9, "leg_length": -1.0}
+    assert t.value({"a": 0.25, "leg_length": 1.0}) == pytest.approx(2 * 0.25 + 0.5 - 1.0 - 0.025)
+    for bad in ("", "a a", "a *", "leg_length * a", "b + a", "mass - a"):
+        with pytest.raises(gc.UsageError):
+            Tie.parse("b", bad, m)
+
+
 def test_bad_input_raises_usage_errors():
     m = gc.models.compass
     with pytest.raises(gc.UsageError, match="unknown objective"):
@@ -146,3 +158,25 @@ def test_cli_json_and_exit_codes():
     assert lost.exit_code == 1, lost.output
     err = json.loads(lost.stdout)
     assert err["kind"] == "computation" and "lost at hip_mass=" in err["error"] and "last good iterate" in err["error"]
+
+
+def test_corner_of_the_spectral_radius():
+    """A = [[a, 1], [-t, a]]: rho = a + sqrt(-t) (t < 0), sqrt(a^2 + t) (t > 0), least at the Jordan block t = 0,
+    a corner of rho. A gradient method cannot converge there in its own sense: the run ends near t = 0 either
+    refused ("corner": within the accuracy of the collision) or "stopped" (scipy's line search fails at the
+    kink), never "converged" with a wrong gradient, and its value is the closed form at its optimum."""
+    import jax.numpy as jnp
+
+    from gaitcycle.families.discrete import discrete_map_model
+    from gaitcycle.models import Param
+
+    pair = discrete_map_model(
+        "pair-o", lambda z, p: jnp.stack([p["a"] * z[0] + z[1] + 1.0, -p["t"] * z[0] + p["a"] * z[1]]), ("x", "y"),
+        (Param("a", 0.5, "", "diagonal", low=-0.9, high=0.9), Param("t", -0.04, "", "coupling", low=-0.2, high=0.2)))
+    r = gc.optimize(pair, "spectral-radius", {"t": (-0.1, 0.1)}, guess=[0.0, 0.0, 0.0])
+    assert r.status in ("corner", "stopped"), (r.status, r.message, r.optimum)
+    t = r.optimum["t"]
+    assert abs(t) < 1e-3 and r.value - 0.5 < 0.02
+    assert r.value == pytest.approx(0.5 + np.sqrt(-t) if t < 0 else np.sqrt(0.25 + t), abs=1e-9)
+    if r.status == "corner":
+        assert "no derivative" in r.message and abs(r.lost_at["t"]) < 1e-3

@@ -29,10 +29,13 @@ The run stops with a status, not an exception, when the gait is lost:
 - ``"converged"``: scipy reports success;  ``"stopped"``: the iteration limit or another
   stop without success (scipy's message says which);
 - ``"fold"``: an iterate is at (or within the accuracy of) a fold, where the gait has no
-  derivative (``NotDifferentiable``), or the objective's derivative is refused there;
+  derivative (``NotDifferentiable``);
+- ``"corner"``: the spectral radius has no derivative at an iterate (two multipliers tie
+  for the largest modulus, or the leading one is repeated), a corner of max |μ| that a
+  gradient method cannot pass;
 - ``"lost"``: no gait at an iterate (the walker fell, no strike, Newton failed: ``GaitNotFound``).
 
-``lost_at`` then gives the parameters of that iterate and the result's optimum, gait and
+``lost_at`` then gives the parameters of that iterate (for all three) and the result's optimum, gait and
 value are those of the last good iterate (``last_good``).
 
     >>> import gaitcycle as gc
@@ -215,7 +218,7 @@ def optimize(
             if s.spectral_radius_reason:
                 e = NotDifferentiable(f"optimize: the spectral radius has no derivative at {_at(resolver.path[-1])}: "
                                       f"{s.spectral_radius_reason}", "")
-                e.at = dict(resolver.path[-1])
+                e.at, e.corner = dict(resolver.path[-1]), True
                 raise e
             value, grad = float(np.max(np.abs(h.multipliers))), s.spectral_radius
         else:
@@ -264,7 +267,7 @@ def optimize(
         status = "converged" if res.success else "stopped"
         message, nit = str(res.message), int(getattr(res, "nit", 0))
     except (GaitNotFound, NotDifferentiable) as e:
-        status = "lost" if isinstance(e, GaitNotFound) else "fold"
+        status = "lost" if isinstance(e, GaitNotFound) else "corner" if getattr(e, "corner", False) else "fold"
         lost_at = dict(getattr(e, "at", {}))
         last_good = {n: float(resolver.gait.params[n]) for n in resolver.wrt}
         message = e.reason
