@@ -122,7 +122,10 @@ def test_compass_gait_against_central_differences(compass, step):
 def test_compass_gait_along_the_leg_constraint(compass):
     """a + b = leg_length: the derivative along the constraint (a up, b down) is d/da − d/db."""
     m, g, names, s = compass
-    fd = _fd(m, g, {"a": 1e-5, "b": -1e-5})
+    # h = 1e-3, not 1e-5: at 1e-5 the re-solved gaits' noise (eps/h) moved the spectral radius's quotient by
+    # 6.6e-4 (0.14875 against AD 0.148088; h = 1e-3, 3e-4, 1e-4 give 0.148089, 0.148094, 0.148086),
+    # while the truncation h^2 |f^(3)| / 6 at 1e-3 is ~1e-7
+    fd = _fd(m, g, {"a": 1e-3, "b": -1e-3})
     ia, ib = names.index("a"), names.index("b")
     diff = replace(s, state=s.state[[ia]] - s.state[[ib]], period=s.period[[ia]] - s.period[[ib]],
                    multipliers=s.multipliers[[ia]] - s.multipliers[[ib]],
