@@ -158,6 +158,10 @@ def test_cli_json_and_exit_codes():
     assert lost.exit_code == 1, lost.output
     err = json.loads(lost.stdout)
     assert err["kind"] == "computation" and "lost at hip_mass=" in err["error"] and "last good iterate" in err["error"]
+    assert err["status"] == "lost" and err["lost_at"]["hip_mass"] < err["last_good"]["hip_mass"] and err["path"]
+    plain = run(app, ["optimize", "compass", "--vary", "hip_mass=0.05:10", "--objective", "step-time",
+                      "--set", "slope=0.05236", "--set", "a=0.4", "--set", "b=0.6"])
+    assert plain.exit_code == 1 and "error: optimize stopped (lost)" in plain.output and "Traceback" not in plain.output
 
 
 def test_corner_of_the_spectral_radius():

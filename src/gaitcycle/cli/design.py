@@ -235,10 +235,16 @@ def optimize_cmd(
 
     r = optimize(m, objective, bounds, params=params, guess=x0, gait=gait, k=stride_count(k, None, MAX_PERIOD),
                  tied=_ties(tie) or None, maximize=maximize, max_iter=max_iter, progress=show)
-    if r.lost_at is not None:  # the gait was lost: exit 1, with where (the JSON error object carries the reason)
-        raise ComputationError(f"optimize stopped ({r.status}): {r.message}; last good iterate "
-                               + ", ".join(f"{a}={b:.10g}" for a, b in (r.last_good or {}).items()),
-                               "narrow the bounds away from where the gait was lost")
+    if r.lost_at is not None:  # the gait was lost: exit 1, with where and the last good iterate
+        e = ComputationError(f"optimize stopped ({r.status}): {r.message}; last good iterate "
+                             + ", ".join(f"{a}={b:.10g}" for a, b in (r.last_good or {}).items()),
+                             "narrow the bounds away from where the gait was lost")
+        if not json:
+            raise e
+        # the JSON error object, with the run so far beside it (its path, lost_at, last_good): one object on stdout
+        print(f"error: {e.reason}\nhint: {e.hint}", file=sys.stderr)
+        emit_json({"error": e.reason, "hint": e.hint, "kind": e.kind, **r.to_dict()})
+        raise typer.Exit(e.exit_code)
     if json:
         emit_json(r.to_dict())
         return
