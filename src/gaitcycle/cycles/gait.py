@@ -215,15 +215,26 @@ def _guess_kernel(fn, p):
     return (jnp.asarray(fn(p), dtype=float),)
 
 
-def _catalogue_guess(model, name: str, p) -> np.ndarray:
-    """``model.guess(name, p)`` as one compiled program where the entry's guess traces.
+def _catalogue_start(model, name: str, p) -> dict:
+    """The kernel's start for the catalogued gait ``name``: its ``section_guess`` where the entry
+    has one (host values: no program at all), else ``model.guess(name, p)`` as one compiled
+    program where the entry's guess traces.
 
     A catalogued guess is usually the section's lift of a few numbers (for the compass gait,
     the roots of its energy relation): evaluated eagerly it runs a hundred or more small
     programs, each compiled (or read from the disk cache) in every process. As one program
     through ``disk_jit`` a warm process neither traces nor compiles it. A guess that needs
     concrete values (one that calls ``float`` on a parameter) is evaluated eagerly, as before."""
-    fn = model.gaits[name].guess
+    entry = model.gaits[name]
+    if entry.section_guess is not None:
+        z = np.asarray(entry.section_guess(p), dtype=np.float64)
+        m = len(model.section.names)
+        if z.shape != (m,):
+            raise UsageError(f"model {model.name!r}: the section guess of gait {name!r} has shape {z.shape}, "
+                             f"not ({m},) ({', '.join(model.section.names)})",
+                             "GaitEntry.section_guess returns the section coordinates z of the guess")
+        return _start(model, z=z)
+    fn = entry.guess
     if _GUESS_TRACES.get(fn, True):
         try:
             if keeps_on_disk((fn,), (p,)):
@@ -234,8 +245,8 @@ def _catalogue_guess(model, name: str, p) -> np.ndarray:
             _GUESS_TRACES[fn] = False
         else:
             _GUESS_TRACES[fn] = True
-            return np.asarray(out)
-    return np.asarray(model.guess(name, p))
+            return _start(model, x=np.asarray(out))
+    return _start(model, x=np.asarray(model.guess(name, p)))
 
 
 def _path(v0: float, v1: float, n: int) -> np.ndarray:
@@ -256,7 +267,7 @@ def _from_seed(model, entry, name, p_target, k, integ, opts, steps=16):
         return {**{a: float(b) for a, b in p_target.items()}, **{n: paths[n][i] for n in names}}
 
     p0 = model.make_params(params_at(0))
-    gait, _ = _newton(model, _start(model, x=_catalogue_guess(model, name, p0)), p0, k, integ, opts)
+    gait, _ = _newton(model, _catalogue_start(model, name, p0), p0, k, integ, opts)
     if not gait.converged:
         return None
 
@@ -314,7 +325,7 @@ def find_gait(
             raise UsageError(f"model {model.name!r} has no catalogued gait: pass a guess", "find_gait(model, guess, ...)")
         if name not in model.gaits:
             model.guess(name, p)  # its UsageError names the known gaits
-        x_guess = _catalogue_guess(model, name, p)
+        start = _catalogue_start(model, name, p)
         entry = model.gaits[name]
         k = k if k is not None else entry.k
     else:
@@ -337,9 +348,10 @@ def find_gait(
         if not np.all(np.isfinite(x_guess)):
             raise UsageError(f"guess must be finite numbers, got {x_guess.tolist()}", "pass a finite state")
         k = k if k is not None else 1
+        start = _start(model, x=x_guess)
     if not (isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1):
         raise UsageError(f"period k must be an integer ≥ 1, got {k!r}", "e.g. k=2")
-    result, hint = _newton(model, _start(model, x=x_guess), p, k, integ, opts)
+    result, hint = _newton(model, start, p, k, integ, opts)
     if entry is not None:
         ok = lambda g: g is not None and g.converged and entry.admits(g)  # noqa: E731
         if not ok(result):

@@ -143,7 +143,7 @@ def energy_relation_roots(a, b, p):
 
 def branch(state, p) -> int:
     """Which root of (22) a symmetric gait's post-impact state lies on: 0 (larger |d|, stable), 1, or −1."""
-    state = jnp.asarray(state, dtype=float)
+    state = np.asarray(state, dtype=np.float64)  # numpy: indexing it runs no program
     # one compiled program kept on disk (a warm process neither traces nor compiles it), not ~100 eager ones
     roots, f = disk_jit(energy_relation_roots, (), (state[0], state[2], p))
     err = np.abs(np.asarray(f) - float(state[3]))
@@ -168,7 +168,7 @@ def _guess(z):
 
 def _on_branch(i):
     def accepts(gait):
-        p = {k: jnp.asarray(v, dtype=float) for k, v in gait.params.items()}
+        p = {k: np.asarray(v, dtype=np.float64) for k, v in gait.params.items()}  # numpy: no program
         return branch(gait.state, p) == i
 
     return accepts

@@ -34,6 +34,7 @@ title are in ``_catalogue.SIMPLEST`` (readable without JAX); this module builds 
 import math
 
 import jax.numpy as jnp
+import numpy as np
 
 from ..hybrid.system import DOWN, UP, Crossing, Guard, HybridSystem
 from ..hybrid.section import PostImpactSection
@@ -86,16 +87,22 @@ def geometry(x, p):
             "hip": hip[None], "swing_foot": foot[None]}
 
 
-def _asymptotic(Theta0, tau0, Theta1=0.0, c1=0.0):
+def _asymptotic(Theta0, tau0, Theta1=0.0, c1=0.0, *, accepts):
+    """A catalogued gait's (guess, accepts, section_guess): z = (θ*, θ̇*) from the asymptotics
+    above, computed on the host in Python floats (no JAX program: ``GaitEntry.section_guess``),
+    and its lift as the full-state guess."""
     alpha = -(1.0 + math.exp(tau0)) / (math.exp(tau0) - 1.0)
 
-    def guess(p):
+    def section_guess(p):
         g = float(p["slope"])
         theta = Theta0 * g ** (1.0 / 3.0) + Theta1 * g
         theta_dot = alpha * Theta0 * g ** (1.0 / 3.0) + (alpha * Theta1 + c1) * g
-        return lift(jnp.array([theta, theta_dot]), p)
+        return np.array([theta, theta_dot])
 
-    return guess
+    def guess(p):
+        return lift(jnp.asarray(section_guess(p)), p)
+
+    return guess, accepts, section_guess
 
 
 _MID = 0.5 * (math.pi + 3.812092)  # step times: short gait near π, long gait near 3.81
@@ -122,6 +129,6 @@ model = Model(
     system=system,
     section=PostImpactSection(chart, lift, ("theta", "theta_dot")),
     geometry=geometry,
-    **info.fields(long=(_asymptotic(0.970956, 3.812092, -0.270837, 1.062895), _is_long),
-                  short=(_asymptotic(0.943976, math.pi), _is_short)),
+    **info.fields(long=_asymptotic(0.970956, 3.812092, -0.270837, 1.062895, accepts=_is_long),
+                  short=_asymptotic(0.943976, math.pi, accepts=_is_short)),
 )

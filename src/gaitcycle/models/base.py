@@ -9,6 +9,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..errors import UsageError
 from ..hybrid.system import HybridSystem
@@ -17,6 +18,12 @@ from ..mechanics.walker import Reset, builds_models
 from .info import GaitEntry, ModelInfo, Param, Parts
 
 __all__ = ["Param", "Params", "Model", "GaitEntry", "SectionCheck"]
+
+
+def _value(v):
+    """A parameter value as a float64 array: numpy for a number or a numpy array (building it runs
+    no program), as given for a JAX array or a tracer (``replace`` inside a traced function)."""
+    return v.astype(np.float64) if isinstance(v, jax.Array) else np.asarray(v, dtype=np.float64)
 
 
 @jax.tree_util.register_pytree_node_class
@@ -28,7 +35,9 @@ class Params(Mapping):
     re-validating it: ``make_params(p)`` returns a ``Params`` of the same model unchanged.
     ``p.replace(slope=...)`` (or ``model.make_params(p, slope=...)``, which validates the new
     values) gives another. The keys keep the model's parameter order, so the pytree
-    structure is the same for every ``Params`` of one model.
+    structure is the same for every ``Params`` of one model. ``make_params`` holds the values
+    as 0-d numpy float64 arrays (building them runs no JAX program; a kernel receives them
+    as traced float64 scalars, as it would JAX arrays).
     """
 
     __slots__ = ("_values", "_model")
@@ -68,8 +77,7 @@ class Params(Mapping):
         unknown = set(values) - set(self._values)
         if unknown:
             raise UsageError(f"Params.replace: unknown parameter(s) {sorted(unknown)}", f"one of: {', '.join(self._values)}")
-        return Params({k: (jnp.asarray(values[k], dtype=float) if k in values else v) for k, v in self._values.items()},
-                      self._model)
+        return Params({k: (_value(values[k]) if k in values else v) for k, v in self._values.items()}, self._model)
 
     def as_floats(self) -> dict[str, float]:
         """Plain Python floats (for JSON, files and messages)."""
@@ -160,7 +168,7 @@ class Model:
             p.check(values[p.name])
         if self.check is not None:
             self.check(values)
-        return Params({k: jnp.asarray(v, dtype=float) for k, v in values.items()}, self.name)
+        return Params({k: np.asarray(v, dtype=np.float64) for k, v in values.items()}, self.name)
 
     def check_section(self, params: Mapping[str, float] | None = None, *, samples: int = 16, seed: int = 0,
                       scale: float = 0.05, tol: float = 1e-9, raise_on_failure: bool = True) -> "SectionCheck":

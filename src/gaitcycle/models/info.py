@@ -72,6 +72,12 @@ class GaitEntry:
     parameters) still work, deprecated. ``seed`` holds parameter values where ``guess`` is accurate; when
     Newton fails from the guess at the requested parameters, the gait is continued
     from the seed to them (natural continuation, secant predictor).
+
+    ``section_guess(params) -> z`` (optional) is the same guess in section coordinates,
+    computed on the host (Python floats or numpy; no JAX program), where ``guess(params)``
+    is its lift ``ℓ(z)``: ``find_gait`` then starts Newton from z itself, so that a warm
+    process runs no program for the guess (a guess that needs concrete values, such as
+    one that calls ``float`` on a parameter, cannot be one compiled program).
     """
 
     k: int
@@ -79,6 +85,7 @@ class GaitEntry:
     accepts: Callable[[Any, Any], bool] | None = None
     seed: Mapping[str, float] = field(default_factory=dict)
     doc: str = ""
+    section_guess: Callable[[dict], Any] | None = None
 
     def admits(self, gait) -> bool:
         """Whether the found ``gait`` is this catalogued gait: ``accepts(gait)`` (True without ``accepts``)."""
@@ -113,9 +120,12 @@ class GaitInfo:
     doc: str = ""
     seed: Mapping[str, float] = field(default_factory=dict)
 
-    def entry(self, guess: Callable[[dict], Any], accepts: Callable | None = None) -> GaitEntry:
-        """The ``GaitEntry`` of this gait, given how to guess and recognise it."""
-        return GaitEntry(self.k, guess, accepts=accepts, seed=dict(self.seed), doc=self.doc)
+    def entry(self, guess: Callable[[dict], Any], accepts: Callable | None = None,
+              section_guess: Callable[[dict], Any] | None = None) -> GaitEntry:
+        """The ``GaitEntry`` of this gait, given how to guess and recognise it (and, optionally,
+        the guess in section coordinates on the host: ``GaitEntry.section_guess``)."""
+        return GaitEntry(self.k, guess, accepts=accepts, seed=dict(self.seed), doc=self.doc,
+                         section_guess=section_guess)
 
 
 @dataclass(frozen=True)
@@ -149,7 +159,8 @@ class ModelInfo:
 
     def fields(self, **gaits: tuple) -> dict:
         """``title``, ``citation``, ``params``, ``fall_text`` and ``gaits`` (``GaitEntry``\\ s built
-        from ``gaits[name] = (guess, accepts)``; every catalogued gait, and no other, must be given)."""
+        from ``gaits[name] = (guess, accepts)`` or ``(guess, accepts, section_guess)``; every catalogued
+        gait, and no other, must be given)."""
         if set(gaits) != set(self.gaits):
             raise ValueError(f"model {self.name!r}: gaits given {sorted(gaits)}, catalogued {sorted(self.gaits)}")
         return dict(title=self.title, citation=self.citation, params=self.params, fall_text=self.fall_text,
