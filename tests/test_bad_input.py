@@ -56,6 +56,8 @@ CLI_CASES = [
     ("negative length", ["cycle", "compass", "--set", "a=-0.5"], 2, "lengths must be positive"),
     ("zero length", ["cycle", "rimless", "--set", "leg_length=0"], 2, "outside its valid range"),
     ("a + b != leg_length", ["cycle", "compass", "--set", "a=0.3"], 2, "must equal leg_length"),
+    ("rimless: slope not below alpha", ["cycle", "rimless", "--set", "slope=0.5"], 2, "must be smaller than alpha"),
+    ("torso3: r not below L", ["cycle", "torso3", "--set", "r=0.7"], 2, "must be below L"),
     ("slope at 90 deg", ["cycle", "compass", "--set", "slope=90deg"], 2, "below 90 deg"),
     ("slope beyond 90 deg", ["simulate", "compass", "--set", "slope=-120deg"], 2, "below 90 deg"),
     ("uphill slope, simplest", ["cycle", "simplest", "--set", "slope=-0.01"], 2, "downhill"),
@@ -114,7 +116,7 @@ CLI_CASES = [
     ("conflict: --guess and --x0", ["animate", "simplest", "--guess", G, "--x0", G, "--out", "{d}/w.gif"], 2, "not both"),
     ("conflict: --guess and --gait", ["cycle", "simplest", "--guess", G, "--gait", "long"], 2, "not both"),
 ]
-assert len({c[0] for c in CLI_CASES}) == len(CLI_CASES) == 68
+assert len({c[0] for c in CLI_CASES}) == len(CLI_CASES) == 70
 
 
 def _files(d):
@@ -137,6 +139,36 @@ def test_cli_bad_input(tmp_path, name, args, code, words):
         assert "\nhint: " in r.stderr, r.stderr
     assert "Traceback" not in r.stdout + r.stderr
     assert _files(d) == before, "a failed command wrote a file"
+
+
+def test_a_broken_model_rule_is_a_usage_error_with_its_remedy():
+    """A parameter set that breaks a model's own rule (the compass's a + b = l) is reported as a bad
+    parameter is: a UsageError (exit 2) whose reason names the rule and whose hint is the fix."""
+    with pytest.raises(gc.UsageError) as info:
+        C.make_params({"a": 0.3})
+    assert "a + b = 0.3 + 0.5 = 0.8 m must equal leg_length = 1 m" in info.value.reason
+    assert info.value.hint == "set b = 0.7 or leg_length = 0.8"
+    r = runner.invoke(app, ["cycle", "compass", "--set", "a=0.3", "--json"])
+    assert r.exit_code == 2
+    err = json.loads(r.stdout)
+    assert err["kind"] == "usage" and "must equal leg_length" in err["error"] and err["hint"] == "set b = 0.7 or leg_length = 0.8"
+    assert gc.find_gait(C, params={"a": 0.3, "b": 0.7}, throw=False).params["b"] == 0.7  # the remedy is valid
+
+
+def test_a_user_models_plain_value_error_check_is_a_usage_error():
+    """A user's model whose check raises a plain ValueError: make_params reports it as a UsageError,
+    with the model's name and the check's own message."""
+    import dataclasses
+
+    def check(v):
+        if v["slope"] > 0.01:
+            raise ValueError(f"slope = {v['slope']:g} is too steep for this walker")
+
+    m = dataclasses.replace(M, name="steep_check", check=check)
+    assert float(m.make_params({"slope": 0.005})["slope"]) == 0.005
+    with pytest.raises(gc.UsageError, match="model 'steep_check': slope = 0.02 is too steep for this walker") as info:
+        m.make_params({"slope": 0.02})
+    assert info.value.hint
 
 
 def test_json_errors_are_parseable_on_stdout():
@@ -311,7 +343,7 @@ API_CASES = [
     ("newton: bad settings", lambda: gc.Newton(tol=math.nan)),
 ]
 assert len({c[0] for c in API_CASES}) == len(API_CASES) == 33
-PLAIN_VALUE_ERROR = {"params: a + b != l", "lean integrator: bad settings"}  # model checks, the lean stepper's own
+PLAIN_VALUE_ERROR = {"lean integrator: bad settings"}  # the lean stepper's own
 
 
 @pytest.mark.parametrize("name,call", API_CASES, ids=[c[0] for c in API_CASES])

@@ -117,22 +117,8 @@ def cycle_cmd(
     json: JsonOpt = False,
 ):
     """Find a gait (a fixed point of the k-stride map) by damped Newton, with its multipliers."""
-    from ..cycles.gait import find_gait
-    from ..cycles.newton import Newton
-
-    k = stride_count(k, period, MAX_PERIOD)
     m = resolve_model(model, model_file)
-    params = parse_sets(m, set_)
-    x0 = None
-    if guess is not None:
-        if gait is not None:
-            raise CliError("give either --guess or --gait, not both", "--guess starts Newton at a state; --gait picks a catalogued gait")
-        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
-    check_int(max_iter, what="--max-iter", low=1, high=MAX_ITER, example="30")
-    if not (0 < tol < 1):
-        raise CliError(f"--tol must be a number in (0, 1), got {tol!r}", "e.g. --tol 1e-10")
-    g = find_gait(m, x0, params=params, gait=gait, k=k, newton=Newton(tol=tol, max_iter=max_iter))
-    g, note = _minimal(m, g, params, Newton(tol=tol, max_iter=max_iter))
+    g, note = gait_from_options(m, set_, guess, gait, k, period, max_iter, tol)
     if json:
         out = {"model": m.name, **g.to_dict()}
         if note:
@@ -142,6 +128,29 @@ def cycle_cmd(
         print(_gait_text(g, m))
         if note:
             print(f"  note: {note}")
+
+
+def gait_from_options(m, set_, guess, gait, k, period, max_iter, tol):
+    """The gait of model ``m`` that ``cycle`` finds for its options, at its minimal period: returns
+    ``(gait, note)``. The one place the options are checked (``--k``/``--period``, ``--set``,
+    ``--guess`` against ``--gait``, ``--max-iter``, ``--tol``), for every command that finds a
+    gait as ``cycle`` does (``cycle``, ``sensitivity``)."""
+    from ..cycles.gait import find_gait
+    from ..cycles.newton import Newton
+
+    k = stride_count(k, period, MAX_PERIOD)
+    params = parse_sets(m, set_)
+    x0 = None
+    if guess is not None:
+        if gait is not None:
+            raise CliError("give either --guess or --gait, not both", "--guess starts Newton at a state; --gait picks a catalogued gait")
+        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
+    check_int(max_iter, what="--max-iter", low=1, high=MAX_ITER, example="30")
+    if not (0 < tol < 1):
+        raise CliError(f"--tol must be a number in (0, 1), got {tol!r}", "e.g. --tol 1e-10")
+    newton = Newton(tol=tol, max_iter=max_iter)
+    g = find_gait(m, x0, params=params, gait=gait, k=k, newton=newton)
+    return _minimal(m, g, params, newton)
 
 
 def _minimal(m, g, params, newton):

@@ -52,6 +52,7 @@ def sensitivity_cmd(
     or tied for the largest modulus) is null, with the reason under `refused`.
     """
     from ..cycles.sensitivity import sensitivity
+    from .basic import gait_from_options
 
     m = resolve_model(model, model_file)
     if wrt is None:
@@ -65,7 +66,7 @@ def sensitivity_cmd(
             raise CliError(getattr(e, "reason", str(e)), getattr(e, "hint", "") or "see `gaitcycle models`") from None
     if len(set(names)) != len(names):
         raise CliError(f"--wrt names a parameter twice: {wrt}", "name each parameter once")
-    g, note = _gait(m, set_, guess, gait, k, period, max_iter, tol)
+    g, note = gait_from_options(m, set_, guess, gait, k, period, max_iter, tol)
     s = sensitivity(g, wrt=tuple(names), model=m)
     if json:
         out = {"model": m.name, **s.to_dict()}

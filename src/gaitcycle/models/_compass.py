@@ -59,6 +59,7 @@ from ..hybrid.section import PostImpactSection
 from ..mechanics import Walker, point_masses
 from ..mechanics import energy_roots
 from ._catalogue import COMPASS as info
+from ..errors import UsageError
 from .base import Model
 
 NAMES = info.coordinates
@@ -156,10 +157,8 @@ def branch(state, p) -> int:
 def _check(v):
     l, s = v["leg_length"], v["a"] + v["b"]
     if abs(s - l) > 1e-9 * l:
-        raise ValueError(
-            f"a + b = {v['a']:g} + {v['b']:g} = {s:g} m must equal leg_length = {l:g} m "
-            f"(the leg masses sit on the leg): set b = {l - v['a']:g} or leg_length = {s:g}"
-        )
+        raise UsageError(f"a + b = {v['a']:g} + {v['b']:g} = {s:g} m must equal leg_length = {l:g} m "
+                         "(the leg masses sit on the leg)", f"set b = {l - v['a']:g} or leg_length = {s:g}")
 
 
 def _guess(z):

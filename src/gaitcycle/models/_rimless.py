@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from ..hybrid.system import UP, Guard, HybridSystem
 from ..hybrid.section import PostImpactSection
 from ._catalogue import RIMLESS as info
+from ..errors import UsageError
 from .base import Model
 
 
@@ -70,10 +71,9 @@ def geometry(x, p, spokes: int | None = None):
 
 def _check(v):
     if v["slope"] >= v["alpha"]:
-        raise ValueError(
-            f"slope = {v['slope']:g} rad must be smaller than alpha = {v['alpha']:g} rad: "
-            "otherwise the wheel cannot stand on two spokes and rolls without stepping"
-        )
+        raise UsageError(f"slope = {v['slope']:g} rad must be smaller than alpha = {v['alpha']:g} rad: "
+                         "otherwise the wheel cannot stand on two spokes and rolls without stepping",
+                         f"lower the slope below {v['alpha']:g} rad, or widen alpha")
 
 
 def _guess(p):

@@ -73,6 +73,7 @@ from ..mechanics.virtual_constraints import outputs, polynomial, polyval, tracki
 from ..mechanics.zero_dynamics import ZeroDynamics
 from . import _catalogue
 from ._catalogue import TORSO3 as info
+from ..errors import UsageError
 from .base import Model
 from .info import Parts
 
@@ -272,7 +273,8 @@ PARAMS = info.params
 
 def _check(v):
     if not v["r"] < v["L"]:
-        raise ValueError(f"r = {v['r']:g} m must be below L = {v['L']:g} m (the leg's centre of mass is on the leg)")
+        raise UsageError(f"r = {v['r']:g} m must be below L = {v['L']:g} m (the leg's centre of mass is on the leg)",
+                         f"give r below {v['L']:g} m, or a longer leg L")
 
 
 def geometry(x, p):

@@ -98,7 +98,9 @@ class Model:
     """A walker: hybrid system, post-impact section, parameters and catalogued gaits.
 
     ``gaits`` maps a gait name to its ``GaitEntry``.
-    ``check`` is an optional extra validation of the whole parameter set (e.g. a + b = l).
+    ``check`` is an optional extra validation of the whole parameter set (e.g. a + b = l): it
+    raises a ``UsageError`` (reason and hint) for values that break it, as ``Param.check`` does for
+    one value; a plain ``ValueError`` is reported by ``make_params`` as a ``UsageError`` too.
     ``parts`` holds the model's own named pieces that analyses written for it read
     (``gaitcycle.models.torso3.parts.ground_reaction``); empty for most models.
     """
@@ -167,7 +169,13 @@ class Model:
         for p in self.params:
             p.check(values[p.name])
         if self.check is not None:
-            self.check(values)
+            try:
+                self.check(values)
+            except UsageError:
+                raise
+            except ValueError as e:  # a model's own rule, written as a plain ValueError: a usage error too
+                raise UsageError(f"model {self.name!r}: {e}", "the parameters break a rule of the model (its check); "
+                                 "see `gaitcycle models`") from None
         return Params({k: np.asarray(v, dtype=np.float64) for k, v in values.items()}, self.name)
 
     def check_section(self, params: Mapping[str, float] | None = None, *, samples: int = 16, seed: int = 0,
