@@ -2,11 +2,13 @@
 
     .venv/bin/python benchmarks/run.py [--quick] [--repeats 5] [--cli]
     .venv/bin/python benchmarks/run.py --latency [--skip-reproduce]
+    .venv/bin/python benchmarks/run.py --sensitivity [--walkers simplest,compass]
 
 For the simplest walker (slope 0.009, long gait) and the compass gait (slope 2.87 deg,
 stable gait), at rtol 1e-10, atol 1e-12, it times one stride (single, batched over 1e4
 and 1e5 states 2% around the gait), the exact Jacobian, ``find_gait`` from a 10%
-perturbed guess, a 200-point continuation (simplest walker) and compile times, for
+perturbed guess, a 200-point continuation (simplest walker), a full sensitivity table against one
+``find_gait`` (as a ratio; ``--sensitivity`` for these rows alone) and compile times, for
 
 - scipy ``solve_ivp(method="DOP853")`` with events (what users run without gaitcycle);
 - the compiled floor: a hand-written numba DOP853 with dense-output events
@@ -245,6 +247,24 @@ def bench_continuation(args):
             f"first call {c:.1f} s")
 
 
+def bench_sensitivity(args):
+    """A full sensitivity table of each walker's default gait (``gc.sensitivity`` with respect to
+    every parameter) against one ``find_gait`` from the catalogued guess, timed round-robin after
+    both compiled once: the ratio is issue 19's measure (at most 3). ``bench_sensitivity.py``
+    gives the longer table (a guess 1e-3 off, one name)."""
+    for name in args.walkers.split(","):
+        if name == "none":
+            continue
+        m = gc.get_model(name)
+        names = tuple(q.name for q in m.params)
+        g, c_find = timed(lambda m=m: gc.find_gait(m))
+        _, c_sens = timed(lambda m=m, g=g: gc.sensitivity(g, wrt=names, model=m))
+        t = round_robin({"find": lambda m=m: gc.find_gait(m),
+                         "sens": lambda m=m, g=g: gc.sensitivity(g, wrt=names, model=m)}, args.repeats)
+        row(name, f"sensitivity table, {len(names)} parameter{'s' if len(names) > 1 else ''}", "gaitcycle", t["sens"], "",
+            f"{t['sens'] / t['find']:.2f}x one find_gait ({_fmt_time(t['find'])}); first calls {c_sens:.1f} s / {c_find:.1f} s")
+
+
 def bench_gpu(args):
     """Strides per minute on a GPU (JAX's CUDA build), beside the same batch on the CPU."""
     try:
@@ -386,6 +406,8 @@ def main():
                     help="only the start-up and compile latency of CLI calls, cold and warm, in fresh processes (issue 17)")
     ap.add_argument("--skip-reproduce", action="store_true", help="with --latency: leave out `reproduce all` (minutes)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="with --latency: seconds allowed per call")
+    ap.add_argument("--sensitivity", action="store_true",
+                    help="only the sensitivity rows (a full table against one find_gait, per walker)")
     args = ap.parse_args()
     t0 = time.perf_counter()
     if args.latency:
@@ -393,6 +415,10 @@ def main():
         bench_latency(args)
         print(machine_line() + f" (load average at the start {load0[0]:.1f} {load0[1]:.1f} {load0[2]:.1f})")
         print(f"suite {time.perf_counter() - t0:.0f} s")
+        return
+    if args.sensitivity:
+        bench_sensitivity(args)
+        _print_table(t0, args)
         return
     if floor is None:
         raise SystemExit(f"benchmarks/run.py: the stride tables need numba for the compiled floor ({_NUMBA_MISSING})")
@@ -402,8 +428,13 @@ def main():
     if not args.quick:
         bench_continuation(args)
     bench_gpu(args)
+    bench_sensitivity(args)
     if args.cli:
         bench_cli()
+    _print_table(t0, args)
+
+
+def _print_table(t0, args):
     print(machine_line())
     print(f"rtol {RTOL:g}, atol {ATOL:g}; error = max |x+ - x+_ref|, ref: scipy DOP853 at rtol 1e-13; "
           f"medians of {args.repeats} round-robin repeats; suite {time.perf_counter() - t0:.0f} s")
