@@ -99,29 +99,37 @@ def damped_newton(
     def evals_exhausted(n):
         return jnp.asarray(False) if max_evals is None else n >= max_evals
 
-    R0, J0, ok0, aux0 = fn(u0)
-    rn0 = jnp.linalg.norm(R0)
-    du0, sing0 = direction(R0, J0)
-    ok0 = ok0 & jnp.isfinite(rn0)
-    status0 = jnp.where(
-        ~ok0,
-        NewtonStatus.FELL_AT_GUESS,
-        jnp.where(rn0 <= tol * scale(u0), NewtonStatus.CONVERGED,
-                  jnp.where(sing0, NewtonStatus.SINGULAR, jnp.where(evals_exhausted(1), NewtonStatus.MAX_ITER, -1))),
-    )
-    # carry: u, aux, ‖R‖, du, λ, iterations, evaluations, status (−1 while running), last trial's aux
-    init = (u0, aux0, rn0, du0, jnp.asarray(1.0), jnp.asarray(0), jnp.asarray(1), status0.astype(jnp.int32), aux0)
+    # fn is traced and compiled once: the guess is the loop's first trial (``first``), not an
+    # evaluation before the loop (which doubled the program: the whole stride map and its Jacobian)
+    aux_shape = jax.eval_shape(fn, u0)[3]
+    aux_zero = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), aux_shape)
+    u0 = jnp.asarray(u0)
+    zero = jnp.zeros((), jnp.result_type(u0.dtype, float))
+    # carry: u, aux, ‖R‖, du, λ, iterations, evaluations, status (−1 while running), last trial's aux, first
+    init = (u0, aux_zero, zero, jnp.zeros_like(u0), jnp.asarray(1.0), jnp.asarray(0), jnp.asarray(0),
+            jnp.asarray(-1, jnp.int32), aux_zero, jnp.asarray(True))
 
     def cond(c):
         return c[7] < 0
 
     def body(c):
-        u, aux, rn, du, lam, it, ne, _, _ = c
-        ut = u + lam * du
+        u, aux, rn, du, lam, it, ne, _, _, first = c
+        ut = jnp.where(first, u, u + lam * du)
         Rt, Jt, okt, auxt = fn(ut)
         rnt = jnp.linalg.norm(Rt)
-        good = okt & jnp.isfinite(rnt) & (rnt <= (1.0 - 0.25 * lam) * rn)
         dut, singt = direction(Rt, Jt)
+        # the guess: accepted as it is, or the search ends at once
+        ok0 = okt & jnp.isfinite(rnt)
+        status0 = jnp.where(
+            ~ok0,
+            NewtonStatus.FELL_AT_GUESS,
+            jnp.where(rnt <= tol * scale(ut), NewtonStatus.CONVERGED,
+                      jnp.where(singt, NewtonStatus.SINGULAR, jnp.where(evals_exhausted(1), NewtonStatus.MAX_ITER, -1))),
+        )
+        at_guess = (ut, auxt, rnt, dut, jnp.ones_like(lam), jnp.zeros_like(it), jnp.ones_like(ne),
+                    status0.astype(jnp.int32), auxt, jnp.asarray(False))
+        # a trial step u + λ du
+        good = okt & jnp.isfinite(rnt) & (rnt <= (1.0 - 0.25 * lam) * rn)
         it_new = jnp.where(good, it + 1, it)
         ne_new = ne + 1
         keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(good, a, b), new, old)  # noqa: E731
@@ -149,8 +157,9 @@ def damped_newton(
                 ),
             ),
         )
-        return (keep(ut, u), keep(auxt, aux), keep(rnt, rn), keep(dut, du), lam_n, it_new, ne_new,
-                status.astype(jnp.int32), auxt)
+        stepped = (keep(ut, u), keep(auxt, aux), keep(rnt, rn), keep(dut, du), lam_n, it_new, ne_new,
+                   status.astype(jnp.int32), auxt, jnp.asarray(False))
+        return jax.tree.map(lambda a, b: jnp.where(first, a, b), at_guess, stepped)
 
-    u, aux, rn, _, _, it, ne, status, last_aux = jax.lax.while_loop(cond, body, init)
+    u, aux, rn, _, _, it, ne, status, last_aux, _ = jax.lax.while_loop(cond, body, init)
     return NewtonSolution(u, rn, aux, last_aux, it, ne, status)
