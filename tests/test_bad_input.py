@@ -372,7 +372,7 @@ def test_nan_state_is_a_status_not_an_exception():
 
 
 def test_the_count_of_classes():
-    assert len(CLI_CASES) + len(API_CASES) == 101 >= 40
+    assert len(CLI_CASES) + len(API_CASES) == 103 >= 40
 
 
 @pytest.mark.slow
