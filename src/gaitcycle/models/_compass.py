@@ -59,6 +59,7 @@ from ..hybrid.section import PostImpactSection
 from ..mechanics import Walker, point_masses
 from ..mechanics import energy_roots
 from ._catalogue import COMPASS as info
+from ..errors import UsageError
 from .base import Model
 
 NAMES = info.coordinates
@@ -143,7 +144,7 @@ def energy_relation_roots(a, b, p):
 
 def branch(state, p) -> int:
     """Which root of (22) a symmetric gait's post-impact state lies on: 0 (larger |d|, stable), 1, or −1."""
-    state = jnp.asarray(state, dtype=float)
+    state = np.asarray(state, dtype=np.float64)  # numpy: indexing it runs no program
     # one compiled program kept on disk (a warm process neither traces nor compiles it), not ~100 eager ones
     roots, f = disk_jit(energy_relation_roots, (), (state[0], state[2], p))
     err = np.abs(np.asarray(f) - float(state[3]))
@@ -156,10 +157,8 @@ def branch(state, p) -> int:
 def _check(v):
     l, s = v["leg_length"], v["a"] + v["b"]
     if abs(s - l) > 1e-9 * l:
-        raise ValueError(
-            f"a + b = {v['a']:g} + {v['b']:g} = {s:g} m must equal leg_length = {l:g} m "
-            f"(the leg masses sit on the leg): set b = {l - v['a']:g} or leg_length = {s:g}"
-        )
+        raise UsageError(f"a + b = {v['a']:g} + {v['b']:g} = {s:g} m must equal leg_length = {l:g} m "
+                         "(the leg masses sit on the leg)", f"set b = {l - v['a']:g} or leg_length = {s:g}")
 
 
 def _guess(z):
@@ -168,7 +167,7 @@ def _guess(z):
 
 def _on_branch(i):
     def accepts(gait):
-        p = {k: jnp.asarray(v, dtype=float) for k, v in gait.params.items()}
+        p = {k: np.asarray(v, dtype=np.float64) for k, v in gait.params.items()}  # numpy: no program
         return branch(gait.state, p) == i
 
     return accepts
