@@ -101,7 +101,12 @@ def _kill_and_resume(tmp_path, kills: int, shape, chunk, seed):
             delay = rng.uniform(0.0, t_start + t_chunk) if extra == 0 else rng.uniform(0.0, t_chunk)
         while len(_done(store)) < target and proc.poll() is None and time.perf_counter() - t_begin < 600:
             time.sleep(0.005)
-        time.sleep(delay)
+        # then the delay, cut short when one more chunk finishes first: the kill lands inside
+        # the chunk after the target (or in start-up / the first chunk), however the load moves
+        # the timing, so a run cannot race to the end of the basin before it is killed
+        t_kill = time.perf_counter() + delay
+        while time.perf_counter() < t_kill and proc.poll() is None and (k == kills - 1 or len(_done(store)) <= target):
+            time.sleep(0.005)
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
             interrupted += 1

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 
@@ -179,18 +180,23 @@ def test_the_script_ignores_ctrl_c_only_in_its_own_spawned_workers(tmp_path, scr
     main, keep the default handler."""
     path = tmp_path / script
     path.write_text(SPAWNER)
-    r = subprocess.run([sys.executable, str(path)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    # started as from a terminal: SIGINT at its default (a shell's background job, such as a CI
+    # run started with `&`, inherits it ignored, and Python then leaves it ignored)
+    r = subprocess.run([sys.executable, str(path)], capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                       preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == expect
 
 
-def test_a_child_of_a_gaitcycle_process_follows_its_own_settings(tmp_path):
+@pytest.mark.parametrize("first", ["gaitcycle, jax", "jax, gaitcycle"])
+def test_a_child_of_a_gaitcycle_process_follows_its_own_settings(tmp_path, first):
     """The JAX variables a gaitcycle process set are inherited by its children, marked as
-    gaitcycle's: a child with GAITCYCLE_CPU_DEVICES=1 or GAITCYCLE_CACHE=off gets what it asks for."""
+    gaitcycle's: a child with GAITCYCLE_CPU_DEVICES=1 or GAITCYCLE_CACHE=off gets what it asks for,
+    also when it imports JAX before gaitcycle (JAX then read the parent's variables)."""
     code = (
         "import os, subprocess, sys\n"
         "import gaitcycle\n"
-        "child = 'import gaitcycle, jax; print(len(jax.devices(\"cpu\")), jax.config.jax_compilation_cache_dir, jax.config.jax_enable_x64)'\n"
+        f"child = 'import {first}; print(len(jax.devices(\"cpu\")), jax.config.jax_compilation_cache_dir, jax.config.jax_enable_x64)'\n"
         "env = {**os.environ, 'GAITCYCLE_CPU_DEVICES': '1', 'GAITCYCLE_CACHE': 'off'}\n"
         "print(subprocess.run([sys.executable, '-c', child], env=env, capture_output=True, text=True, check=True).stdout)\n"
     )

@@ -44,11 +44,29 @@ def _case(name):
     return mod.walker, mod.model
 
 
+def _compass_by(C, derivation):
+    """The compass model with its flow and reset from ``derivation``."""
+    w = dataclasses.replace(C.walker, derivation=derivation)
+    return dataclasses.replace(C.model, name=f"compass_{derivation}",
+                               system=dataclasses.replace(C.model.system, flow=w.flow(), reset=w.reset()))
+
+
+def test_the_default_derivation_is_autodiff():
+    """The built-in models run on the autodiff equations. The symbolic ones are faster to evaluate
+    (compass field about 6x), but XLA on CPU compiled their larger expressions differently for
+    different batch sizes, so that ``stride_batch`` gave a state different last bits in a batch
+    of 1 and of 1024 (tests/test_determinism.py); autodiff keeps them bit-identical. Opt in
+    with ``derivation="symbolic"``."""
+    for name in ("compass", "torso3"):
+        walker, _ = _case(name)
+        assert walker.derivation == "autodiff"
+
+
 @pytest.fixture(scope="module", params=["compass", "torso3", "user_walker"])
 def case(request):
     walker, model = _case(request.param)
-    assert walker.derivation == "symbolic"  # the default
-    return walker, dataclasses.replace(walker, derivation="autodiff"), model.make_params()
+    return (dataclasses.replace(walker, derivation="symbolic"), dataclasses.replace(walker, derivation="autodiff"),
+            model.make_params())
 
 
 def _close(a, b, tol=1e-12):
@@ -97,11 +115,11 @@ def test_M_c_G_flow_and_impact_agree_with_autodiff(case):
 def test_compass_field_agrees_for_any_state_and_parameters(q, qd, mH, m, frac, l):
     """The parameters are symbols in the generated code, so one derivation serves all of them."""
     C = importlib.import_module("gaitcycle.models._compass")
-    ad = dataclasses.replace(C.walker, derivation="autodiff")
+    sym, ad = (dataclasses.replace(C.walker, derivation=d) for d in ("symbolic", "autodiff"))
     p = C.model.make_params({"hip_mass": mH, "leg_mass": m, "a": frac * l, "b": (1 - frac) * l, "leg_length": l})
     x = jnp.asarray(q + qd, dtype=float)
-    _close(C.walker.flow()(x, p), ad.flow()(x, p), 1e-11)
-    _close(C.walker.reset()(x, p), ad.reset()(x, p), 1e-11)
+    _close(sym.flow()(x, p), ad.flow()(x, p), 1e-11)
+    _close(sym.reset()(x, p), ad.reset()(x, p), 1e-11)
 
 
 def test_torso3_closed_loop_flow_agrees(case):
@@ -144,20 +162,18 @@ def test_compass_stride_agrees_between_the_derivations():
     from gaitcycle._kernels import KernelCacheWarning
 
     C = importlib.import_module("gaitcycle.models._compass")
-    ad = dataclasses.replace(C.walker, derivation="autodiff")
-    model_ad = dataclasses.replace(C.model, name="compass_autodiff",
-                                   system=dataclasses.replace(C.model.system, flow=ad.flow(), reset=ad.reset()))
+    model_sym, model_ad = (_compass_by(C, d) for d in ("symbolic", "autodiff"))
     p = C.model.make_params()
     x0 = C.model.section.lift(jnp.array([0.217, -1.084, -0.397]), p)
     tight = gc.Integrator(rtol=1e-13, atol=1e-15, max_steps=16384)
     with warnings.catch_warnings():
         warnings.simplefilter("error", KernelCacheWarning)
         warnings.simplefilter("error", SymbolicFallbackWarning)
-        s_sym = gc.stride(C.model.system, x0, p, integrator=tight)
+        s_sym = gc.stride(model_sym.system, x0, p, integrator=tight)
         s_ad = gc.stride(model_ad.system, x0, p, integrator=tight)
         _close(s_sym.x_plus, s_ad.x_plus, 1e-12)
         assert abs(float(s_sym.time) - float(s_ad.time)) < 1e-12
-        default = gc.stride(C.model.system, x0, p), gc.stride(model_ad.system, x0, p)
+        default = gc.stride(model_sym.system, x0, p), gc.stride(model_ad.system, x0, p)
         _close(default[0].x_plus, default[1].x_plus, 1e-8)
 
 
@@ -170,14 +186,12 @@ def test_compass_gait_agrees_between_the_derivations():
     from gaitcycle._kernels import KernelCacheWarning
 
     C = importlib.import_module("gaitcycle.models._compass")
-    ad = dataclasses.replace(C.walker, derivation="autodiff")
-    model_ad = dataclasses.replace(C.model, name="compass_autodiff",
-                                   system=dataclasses.replace(C.model.system, flow=ad.flow(), reset=ad.reset()))
+    model_sym, model_ad = (_compass_by(C, d) for d in ("symbolic", "autodiff"))
     tight = gc.Integrator(rtol=1e-13, atol=1e-15, max_steps=16384)
     with warnings.catch_warnings():
         warnings.simplefilter("error", KernelCacheWarning)
         warnings.simplefilter("error", SymbolicFallbackWarning)
-        g_sym = gc.find_gait(C.model, gait="stable", integrator=tight, newton=gc.Newton(tol=1e-12))
+        g_sym = gc.find_gait(model_sym, gait="stable", integrator=tight, newton=gc.Newton(tol=1e-12))
         g_ad = gc.find_gait(model_ad, gait="stable", integrator=tight, newton=gc.Newton(tol=1e-12))
     _close(g_sym.state, g_ad.state, 1e-11)
     _close(np.sort_complex(g_sym.multipliers), np.sort_complex(g_ad.multipliers), 1e-9)
@@ -198,7 +212,7 @@ def test_an_unsupported_primitive_declines_and_falls_back():
         return jnp.stack([jnp.stack([jnp.abs(jnp.sin(q[0])), -jnp.cos(q[0])])])
 
     T, V = point_masses(pos, lambda p: jnp.array([1.0]), "g")
-    lag = Lagrangian(T, V, 1)
+    lag = Lagrangian(T, V, 1, derivation="symbolic")
     p = {"g": jnp.asarray(9.81)}
     with pytest.warns(SymbolicFallbackWarning, match="abs"):
         assert lag.equations(jnp.zeros(1), p) is None
@@ -211,7 +225,7 @@ def test_a_kinetic_energy_not_quadratic_declines():
     def T(q, qd, p):
         return 0.5 * qd[0] ** 2 + qd[0] * p["k"]  # a linear term: not M(q) quadratic
 
-    lag = Lagrangian(T, lambda q, p: 0.0 * q[0], 1)
+    lag = Lagrangian(T, lambda q, p: 0.0 * q[0], 1, derivation="symbolic")
     with pytest.warns(SymbolicFallbackWarning, match="quadratic"):
         assert lag.equations(jnp.zeros(1), {"k": jnp.asarray(1.0)}) is None
 

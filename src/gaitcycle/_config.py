@@ -76,9 +76,12 @@ def settings() -> dict[str, object]:
 _MARK = "GAITCYCLE_SET_JAX_VARIABLES"
 
 
-def _forget_inherited() -> None:
-    for var in os.environ.pop(_MARK, "").split():
+def _forget_inherited() -> set[str]:
+    """Drop the JAX variables a gaitcycle parent process put in the environment; their names."""
+    names = set(os.environ.pop(_MARK, "").split())
+    for var in names:
         os.environ.pop(var, None)
+    return names
 
 
 def _to_environment(values: dict[str, object]) -> None:
@@ -87,11 +90,22 @@ def _to_environment(values: dict[str, object]) -> None:
     os.environ[_MARK] = " ".join(name.upper() for name in values)
 
 
-def _to_running_jax(values: dict[str, object]) -> None:
+def _to_running_jax(values: dict[str, object], inherited: set[str]) -> None:
+    """Apply ``values`` to an imported JAX. A setting JAX took from a variable that a
+    gaitcycle parent process set (``inherited``: JAX was imported before gaitcycle in a
+    child of a gaitcycle process, so it read the parent's choice) is set again from this
+    process's own ``GAITCYCLE_*`` variables: one CPU device where the parent split the host,
+    no persistent cache where this process has ``GAITCYCLE_CACHE=off``."""
     import jax
 
+    values = dict(values)
+    if "JAX_NUM_CPU_DEVICES" in inherited and "jax_num_cpu_devices" not in values and \
+            "host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+        values["jax_num_cpu_devices"] = 1
+    if "JAX_COMPILATION_CACHE_DIR" in inherited and "jax_compilation_cache_dir" not in values:
+        values["jax_compilation_cache_dir"] = None
     for name, value in values.items():
-        if name == "jax_num_cpu_devices" and jax.config.jax_num_cpu_devices != -1:
+        if name == "jax_num_cpu_devices" and jax.config.jax_num_cpu_devices != -1 and name.upper() not in inherited:
             continue  # the user chose already
         try:
             jax.config.update(name, value)
@@ -100,10 +114,10 @@ def _to_running_jax(values: dict[str, object]) -> None:
 
 
 def _apply() -> None:
-    _forget_inherited()
+    inherited = _forget_inherited()
     values = settings()
     if "jax" in sys.modules:
-        _to_running_jax(values)
+        _to_running_jax(values, inherited)
     else:
         _to_environment(values)
 

@@ -14,14 +14,18 @@ walker; ``point_masses`` writes T and V for a chain of point masses and rigid bo
 
 Two derivations of the same M, c, G, chosen by ``derivation``:
 
-- ``"symbolic"`` (the default): T and V are traced once and derived with SymPy into
-  generated JAX code, common subexpressions eliminated (``mechanics.symbolic``): for the
-  compass gait the size of its closed form. Where that declines (an operation it cannot
-  read), it warns (``SymbolicFallbackWarning``) and the autodiff derivation is used.
-- ``"autodiff"``: the methods ``mass_matrix``, ``coriolis``, ``gravity`` below, with M and
-  c of a ``point_masses`` T from the positions' Jacobians by forward mode only
-  (``PointKinetic.inertia_terms``). These are the reference the symbolic one is tested
+- ``"autodiff"`` (the default): the methods ``mass_matrix``, ``coriolis``, ``gravity``
+  below, with M and c of a ``point_masses`` T from the positions' Jacobians by forward mode
+  only (``PointKinetic.inertia_terms``). These are the reference the symbolic one is tested
   against (tests/test_symbolic.py).
+- ``"symbolic"`` (opt in): T and V are traced once and derived with SymPy into generated
+  JAX code, common subexpressions eliminated (``mechanics.symbolic``): for the compass gait
+  about the size of its closed form, and its field about 6x faster to evaluate. Where that
+  declines (an operation it cannot read), it warns (``SymbolicFallbackWarning``) and the
+  autodiff derivation is used. It is not the default because XLA on CPU compiles its larger
+  fused expressions differently for different batch shapes: ``stride_batch`` then gives a
+  state different last bits in a batch of 1 and of 1024, which breaks the same-bits
+  guarantee of tests/test_determinism.py (the autodiff equations keep it).
 """
 
 from __future__ import annotations
@@ -79,7 +83,7 @@ class Lagrangian:
     potential: Callable
     n: int
     input_matrix: Callable | None = None
-    derivation: str = "symbolic"
+    derivation: str = "autodiff"
 
     def __post_init__(self):
         if not callable(self.kinetic):

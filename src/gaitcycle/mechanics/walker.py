@@ -59,7 +59,7 @@ class Walker:
 
     ``coordinates`` names the n angles. ``input_matrix(q, p) -> (n, k)`` maps inputs
     (joint torques) to generalized forces; internal torques do not act on (x₀, y₀).
-    ``derivation`` ("symbolic", the default, or "autodiff") is how the flow and the impact
+    ``derivation`` ("autodiff", the default, or "symbolic") is how the flow and the impact
     get M, c, G, D_e and J_c (``Lagrangian``; ``mechanics.symbolic``). Frozen and made of
     functions, so compiled kernels can be keyed on it.
     """
@@ -70,7 +70,7 @@ class Walker:
     relabel: Callable
     coordinates: tuple[str, ...]
     input_matrix: Callable | None = None
-    derivation: str = "symbolic"
+    derivation: str = "autodiff"
 
     def __post_init__(self):
         for name in ("kinetic", "potential", "swing_foot", "relabel"):
@@ -232,7 +232,7 @@ def planar_walker(
     guard: Guard,
     params: Sequence,
     input_matrix: Callable | None = None,
-    derivation: str = "symbolic",
+    derivation: str = "autodiff",
     **model_options,
 ):
     """Build the ``Walker`` and its ``Model`` in one call; returns ``(walker, model)``.
