@@ -140,17 +140,23 @@ def gait_from_options(m, set_, guess, gait, k, period, max_iter, tol):
 
     k = stride_count(k, period, MAX_PERIOD)
     params = parse_sets(m, set_)
-    x0 = None
-    if guess is not None:
-        if gait is not None:
-            raise CliError("give either --guess or --gait, not both", "--guess starts Newton at a state; --gait picks a catalogued gait")
-        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
+    x0 = start_from_options(m, guess, gait)
     check_int(max_iter, what="--max-iter", low=1, high=MAX_ITER, example="30")
     if not (0 < tol < 1):
         raise CliError(f"--tol must be a number in (0, 1), got {tol!r}", "e.g. --tol 1e-10")
     newton = Newton(tol=tol, max_iter=max_iter)
     g = find_gait(m, x0, params=params, gait=gait, k=k, newton=newton)
     return _minimal(m, g, params, newton)
+
+
+def start_from_options(m, guess, gait):
+    """The full state ``--guess`` gives for model ``m`` (None when it is not given); ``--guess``
+    and ``--gait`` exclude each other. For every command that starts Newton as ``cycle`` does."""
+    if guess is None:
+        return None
+    if gait is not None:
+        raise CliError("give either --guess or --gait, not both", "--guess starts Newton at a state; --gait picks a catalogued gait")
+    return parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
 
 
 def _minimal(m, g, params, newton):

@@ -8,28 +8,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from .basic import MAX_ITER, MAX_PERIOD, JsonOpt, KOpt, ModelArg, ModelFileOpt, PeriodOpt, SetOpt, _minimal, stride_count
-from .common import CliError, check_int, emit_json, parse_list, parse_sets, parse_vector, resolve_model
-
-
-def _gait(m, set_, guess, gait, k, period, max_iter, tol):
-    """The gait of ``cycle`` for the same options (its checks, its ``find_gait``, its minimal period)."""
-    from ..cycles.gait import find_gait
-    from ..cycles.newton import Newton
-
-    k = stride_count(k, period, MAX_PERIOD)
-    params = parse_sets(m, set_)
-    x0 = None
-    if guess is not None:
-        if gait is not None:
-            raise CliError("give either --guess or --gait, not both", "--guess starts Newton at a state; --gait picks a catalogued gait")
-        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
-    check_int(max_iter, what="--max-iter", low=1, high=MAX_ITER, example="30")
-    if not (0 < tol < 1):
-        raise CliError(f"--tol must be a number in (0, 1), got {tol!r}", "e.g. --tol 1e-10")
-    newton = Newton(tol=tol, max_iter=max_iter)
-    g = find_gait(m, x0, params=params, gait=gait, k=k, newton=newton)
-    return _minimal(m, g, params, newton)
+from .basic import MAX_PERIOD, JsonOpt, KOpt, ModelArg, ModelFileOpt, PeriodOpt, SetOpt, start_from_options, stride_count
+from .common import CliError, check_int, emit_json, parse_list, parse_sets, resolve_model
 
 
 def sensitivity_cmd(
@@ -136,11 +116,7 @@ def identify_cmd(
         raise CliError("give --vary NAME[,NAME...], the parameters to fit", f"one or more of: {', '.join(p.name for p in m.params)}")
     names = parse_list(vary, what="--vary", example=m.params[0].name if m.params else "slope")
     params = parse_sets(m, set_)
-    x0 = None
-    if guess is not None:
-        if gait is not None:
-            raise CliError("give either --guess or --gait, not both", "--guess starts at a state; --gait picks a catalogued gait")
-        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
+    x0 = start_from_options(m, guess, gait)
     check_int(max_nfev, what="--max-evaluations", low=1, high=10_000, example="100")
 
     def show(p, v):
@@ -224,11 +200,7 @@ def optimize_cmd(
         raise CliError(f"--objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}", "e.g. --objective spectral-radius")
     bounds = _bounds(m, vary)
     params = parse_sets(m, set_)
-    x0 = None
-    if guess is not None:
-        if gait is not None:
-            raise CliError("give either --guess or --gait, not both", "--guess starts at a state; --gait picks a catalogued gait")
-        x0 = parse_vector(guess, len(m.state_names), what="--guess", names=m.state_names)
+    x0 = start_from_options(m, guess, gait)
     check_int(max_iter, what="--max-iter", low=1, high=10_000, example="100")
 
     def show(p, v):
