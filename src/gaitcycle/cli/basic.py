@@ -28,6 +28,10 @@ ModelFileOpt = Annotated[
 ]
 KOpt = Annotated[Optional[int], typer.Option("--k", "--strides", help="Strides k in one period of the gait (default 1).")]
 PeriodOpt = Annotated[Optional[int], typer.Option("--period", hidden=True, help="Deprecated spelling of --k.")]
+# Newton's options, as `cycle` takes them (also `sensitivity`)
+GuessOpt = Annotated[Optional[str], typer.Option(help="Full-state guess V1,V2,... in the model's coordinates.")]
+MaxIterOpt = Annotated[int, typer.Option("--max-iter", help="Newton iteration limit.")]
+TolOpt = Annotated[float, typer.Option("--tol", help="Newton residual tolerance.")]
 
 
 def stride_count(k, period, high: int = 1000):
@@ -107,13 +111,13 @@ def models_cmd(model_file: ModelFileOpt = None, json: JsonOpt = False):
 def cycle_cmd(
     model: ModelArg = None,
     set_: SetOpt = None,
-    guess: Annotated[Optional[str], typer.Option(help="Full-state guess V1,V2,... in the model's coordinates.")] = None,
+    guess: GuessOpt = None,
     gait: Annotated[Optional[str], typer.Option(help="Catalogued gait to find (default: the model's first).")] = None,
     k: KOpt = None,
     period: PeriodOpt = None,
     model_file: ModelFileOpt = None,
-    max_iter: Annotated[int, typer.Option("--max-iter", help="Newton iteration limit.")] = 30,
-    tol: Annotated[float, typer.Option("--tol", help="Newton residual tolerance.")] = 1e-10,
+    max_iter: MaxIterOpt = 30,
+    tol: TolOpt = 1e-10,
     json: JsonOpt = False,
 ):
     """Find a gait (a fixed point of the k-stride map) by damped Newton, with its multipliers."""

@@ -8,7 +8,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from .basic import MAX_PERIOD, JsonOpt, KOpt, ModelArg, ModelFileOpt, PeriodOpt, SetOpt, start_from_options, stride_count
+from .basic import (MAX_PERIOD, GuessOpt, JsonOpt, KOpt, MaxIterOpt, ModelArg, ModelFileOpt, PeriodOpt, SetOpt, TolOpt,
+                    start_from_options, stride_count)
 from .common import CliError, check_int, emit_json, parse_list, parse_sets, resolve_model
 
 
@@ -16,13 +17,13 @@ def sensitivity_cmd(
     model: ModelArg = None,
     wrt: Annotated[Optional[str], typer.Option("--wrt", help="Parameter names NAME[,NAME...] to differentiate with respect to.")] = None,
     set_: SetOpt = None,
-    guess: Annotated[Optional[str], typer.Option(help="Full-state guess V1,V2,... in the model's coordinates.")] = None,
+    guess: GuessOpt = None,
     gait: Annotated[Optional[str], typer.Option(help="Catalogued gait (default: the model's first).")] = None,
     k: KOpt = None,
     period: PeriodOpt = None,
     model_file: ModelFileOpt = None,
-    max_iter: Annotated[int, typer.Option("--max-iter", help="Newton iteration limit.")] = 30,
-    tol: Annotated[float, typer.Option("--tol", help="Newton residual tolerance.")] = 1e-10,
+    max_iter: MaxIterOpt = 30,
+    tol: TolOpt = 1e-10,
     json: JsonOpt = False,
 ):
     """Exact derivatives of a gait (state, period, multipliers, spectral radius) with respect to parameters.
