@@ -26,8 +26,15 @@ Objectives (each a function of one gait):
 
 The run stops with a status, not an exception, when the gait is lost:
 
-- ``"converged"``: scipy reports success;  ``"stopped"``: the iteration limit or another
-  stop without success (scipy's message says which);
+- ``"converged"``: scipy reports success, or it stopped early (L-BFGS-B's line search finding
+  no decrease) at a point that is first-order optimal: the exact projected gradient in the
+  unit box of the bounds is at most ``KKT_TOL``·(1 + |f|). Each value comes from a re-solved
+  gait, so it carries Newton's noise, ε ≈ 1e-9 in the objective (a residual tolerance of 1e-10
+  times the objective's sensitivity to the state). A line search along a gradient g can gain at
+  most about |g|²/(2H), H the curvature (of order 1 in the unit box), so below
+  ``KKT_TOL`` = √ε ≈ 3e-5 the decrease it looks for is lost in that noise; the gradient
+  itself is exact;
+  ``"stopped"``: the iteration limit or another stop without success (scipy's message says which);
 - ``"fold"``: an iterate is at (or within the accuracy of) a fold, where the gait has no
   derivative (``NotDifferentiable``);
 - ``"corner"``: the spectral radius has no derivative at an iterate (two multipliers tie
@@ -60,6 +67,8 @@ from ..errors import UsageError
 from ..models.base import Model
 from .gait import Gait, GaitNotFound, find_gait
 from .sensitivity import NotDifferentiable, Resolver, _at, _names
+
+KKT_TOL = 3e-5  # first-order optimality accepted when scipy stops early (see the module docstring)
 
 __all__ = ["OBJECTIVES", "Optimization", "optimize"]
 
@@ -266,6 +275,17 @@ def optimize(
         x_best = to_x(res.x)
         status = "converged" if res.success else "stopped"
         message, nit = str(res.message), int(getattr(res, "nit", 0))
+        if not res.success and nit < max_iter:
+            # scipy gave up (L-BFGS-B's line search, typically) where each value carries the
+            # re-solved gait's noise: accept the point if it is first-order optimal there
+            u = np.asarray(res.x, dtype=float)
+            _, g = fun(u)
+            g = np.where(((u <= 0.0) & (g > 0)) | ((u >= 1.0) & (g < 0)), 0.0, g)  # the projected gradient
+            bound = KKT_TOL * (1.0 + abs(float(res.fun)))
+            if float(np.max(np.abs(g))) <= bound:
+                status = "converged"
+                message = (f"{message} (scipy); first-order optimal: the projected gradient in the unit box of the "
+                           f"bounds is {float(np.max(np.abs(g))):.2e} <= {bound:.1e}")
     except (GaitNotFound, NotDifferentiable) as e:
         status = "lost" if isinstance(e, GaitNotFound) else "corner" if getattr(e, "corner", False) else "fold"
         lost_at = dict(getattr(e, "at", {}))
