@@ -21,8 +21,8 @@ if TYPE_CHECKING:
     from .cycles import Gait, GaitNotFound, Newton, find_gait
     from .cycles.optimize import Optimization, optimize
     from .cycles.sensitivity import Identification, NotDifferentiable, Sensitivity, identify, sensitivity
-    from .hybrid import (DOWN, UP, AbstractIntegrator, Crossing, Guard, HybridSystem, Integrator, LeanDOP853,
-                         StrideStatus)
+    from .hybrid import (DOWN, UP, AbstractIntegrator, Crossing, Domain, Guard, HybridSystem, Integrator, LeanDOP853,
+                         MultiDomainSystem, StrideStatus)
     from .maps import (FullState, PostImpactSection, Section, Walk, iterate, return_map, saltation_jacobian, simulate,
                        stride, stride_batch, stride_jacobian)
     from .models import Model, Param, Params, get_model, list_models, register
@@ -34,8 +34,8 @@ _LAZY = {
     **dict.fromkeys(("Identification", "NotDifferentiable", "Sensitivity", "identify", "sensitivity"),
                     "cycles.sensitivity"),
     **dict.fromkeys(("Optimization", "optimize"), "cycles.optimize"),
-    **dict.fromkeys(("DOWN", "UP", "AbstractIntegrator", "Crossing", "Guard", "HybridSystem", "Integrator",
-                     "LeanDOP853", "StrideStatus"), "hybrid"),
+    **dict.fromkeys(("DOWN", "UP", "AbstractIntegrator", "Crossing", "Domain", "Guard", "HybridSystem",
+                     "Integrator", "LeanDOP853", "MultiDomainSystem", "StrideStatus"), "hybrid"),
     **dict.fromkeys(("FullState", "PostImpactSection", "Section", "Walk", "iterate", "return_map",
                      "saltation_jacobian", "simulate", "stride", "stride_batch", "stride_jacobian"), "maps"),
     **dict.fromkeys(("Model", "Param", "Params", "get_model", "list_models", "register"), "models"),
@@ -65,6 +65,7 @@ __all__ = [
     "UsageError",
     "Crossing",
     "DOWN",
+    "Domain",
     "FullState",
     "Gait",
     "GaitNotFound",
@@ -74,6 +75,7 @@ __all__ = [
     "Integrator",
     "LeanDOP853",
     "Model",
+    "MultiDomainSystem",
     "Newton",
     "Param",
     "Params",

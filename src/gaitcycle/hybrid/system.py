@@ -18,6 +18,19 @@ touches zero and turns back is not a crossing (``hybrid.crossing``).
 
 **Falls.** ``fall(x, p)`` is a scalar that is negative while the walker is upright;
 the stride stops with status FELL when it crosses zero upward, in any phase.
+
+**Domains.** A gait with several phases (a knee that locks mid-swing, a runner's stance
+and flight) is a directed cycle of domains (COCO's ``hspo`` segments, FROST's domains):
+
+    domain j:  ẋ = f_j(x, p), x ∈ ℝ^{n_j},  until its armed guard h_j crosses;
+               then x ↦ Δ_j(x, p) ∈ ℝ^{n_{j+1}}, into domain j + 1 (mod the count).
+
+A ``Domain`` is one of them, with its own state names; a ``MultiDomainSystem`` is the
+cycle, and its stride goes once around it, from domain 0 back to domain 0. A domain
+whose reset is ``None`` ends at a *section* (a guard crossed without a jump: a runner's
+apex, a dummy switch), its state carried over as it is. ``HybridSystem`` is the one-domain
+cycle, ``HybridSystem.domains == (Domain(...),)``, and the stride code walks ``domains``
+for both, so one implementation serves one domain and many.
 """
 
 from __future__ import annotations
@@ -27,7 +40,7 @@ from typing import Any
 
 import equinox as eqx
 
-__all__ = ["Crossing", "Guard", "HybridSystem", "UP", "DOWN"]
+__all__ = ["Crossing", "Domain", "Guard", "HybridSystem", "MultiDomainSystem", "UP", "DOWN", "identity_reset"]
 
 UP = +1  #: surface value goes from negative to positive
 DOWN = -1  #: surface value goes from positive to negative
@@ -83,6 +96,53 @@ class Guard(eqx.Module):
         return (*self.armed_after, Crossing(self.surface, self.direction))
 
 
+def identity_reset(x, p):
+    """The reset of a domain that ends at a section: the state carries over unchanged."""
+    return x
+
+
+def _check_parts(who, flow, guard, reset, fall, state_names):
+    for name, fn in (("flow", flow), ("reset", reset)):
+        if not callable(fn):
+            raise ValueError(f"{who}: {name} must be callable")
+    if not isinstance(guard, Guard):
+        raise ValueError(f"{who}: guard must be a Guard, got {guard!r}")
+    if fall is not None and not callable(fall):
+        raise ValueError(f"{who}: fall must be callable or None")
+    if not all(isinstance(n, str) for n in state_names):
+        raise ValueError(f"{who}: state_names must be strings, got {state_names!r}")
+
+
+class Domain(eqx.Module):
+    """One domain of a hybrid system: ``flow``, ``guard`` (with its arming rule), ``reset``
+    into the next domain's state space, ``fall`` and its own ``state_names``.
+
+    ``reset=None`` is the identity (``identity_reset``): the domain ends at a section, a
+    guard crossed without a jump, and the next domain must have the same state dimension.
+    ``name`` labels the domain and its ending event in simulations (``"knee free"``).
+    """
+
+    flow: Callable = eqx.field(static=True)
+    guard: Guard = eqx.field(static=True)
+    reset: Callable | None = eqx.field(static=True, default=None)
+    fall: Callable | None = eqx.field(static=True, default=None)
+    state_names: tuple[str, ...] = eqx.field(static=True, default=())
+    name: str = eqx.field(static=True, default="")
+    event: str = eqx.field(static=True, default="")
+
+    def __check_init__(self):
+        _check_parts(f"Domain {self.name!r}", self.flow, self.guard, self.jump, self.fall, self.state_names)
+
+    @property
+    def jump(self) -> Callable:
+        """The reset as a function, the identity for a section (``reset=None``)."""
+        return identity_reset if self.reset is None else self.reset
+
+    @property
+    def dim(self) -> int:
+        return len(self.state_names)
+
+
 class HybridSystem(eqx.Module):
     """One-mode hybrid system ``(f, guard, Δ, fall)`` with parameters an explicit pytree.
 
@@ -97,14 +157,53 @@ class HybridSystem(eqx.Module):
     state_names: tuple[str, ...] = eqx.field(static=True, default=())
 
     def __check_init__(self):
-        for name in ("flow", "reset"):
-            if not callable(getattr(self, name)):
-                raise ValueError(f"HybridSystem: {name} must be callable")
-        if not isinstance(self.guard, Guard):
-            raise ValueError(f"HybridSystem: guard must be a Guard, got {self.guard!r}")
-        if self.fall is not None and not callable(self.fall):
-            raise ValueError("HybridSystem: fall must be callable or None")
+        _check_parts("HybridSystem", self.flow, self.guard, self.reset, self.fall, self.state_names)
 
     @property
     def dim(self) -> int:
         return len(self.state_names)
+
+    @property
+    def domains(self) -> tuple[Domain, ...]:
+        """The one domain: this system's flow, guard, reset and fall."""
+        return (Domain(self.flow, self.guard, self.reset, self.fall, self.state_names, "stride", "strike"),)
+
+
+class MultiDomainSystem(eqx.Module):
+    """A hybrid system as a directed cycle of domains; a stride goes once around it.
+
+    ``domains[j].reset`` maps domain j's state into domain j + 1's (the last into domain 0's),
+    so the state dimensions must chain: ``len`` of what the reset returns is the next
+    domain's ``dim`` (checked on first use, where shapes are known). The stride map is
+    P = Δ_{J−1} ∘ φ^{J−1} ∘ … ∘ Δ_0 ∘ φ^0, each φ^j the flow of domain j to its armed guard,
+    and its Jacobian comes by forward mode through every event time and reset.
+    ``state_names`` and ``dim`` are domain 0's (where strides start and end).
+    """
+
+    domains: tuple[Domain, ...] = eqx.field(static=True)
+
+    def __check_init__(self):
+        if not isinstance(self.domains, tuple) or not self.domains:
+            raise ValueError(f"MultiDomainSystem: domains must be a non-empty tuple of Domain, got {self.domains!r}")
+        for d in self.domains:
+            if not isinstance(d, Domain):
+                raise ValueError(f"MultiDomainSystem: domains must hold Domain objects, got {d!r}")
+        names = [d.name for d in self.domains]
+        if len(set(names)) != len(names) or not all(names):
+            raise ValueError(f"MultiDomainSystem: each domain needs a distinct name, got {names!r}")
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.domains[0].state_names
+
+    @property
+    def dim(self) -> int:
+        return self.domains[0].dim
+
+    @property
+    def domain_names(self) -> tuple[str, ...]:
+        return tuple(d.name for d in self.domains)
+
+
+#: what ``stride`` and everything above it accept as a system
+SYSTEM_TYPES = (HybridSystem, MultiDomainSystem)
