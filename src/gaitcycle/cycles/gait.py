@@ -46,7 +46,10 @@ class Gait:
 
     ``multipliers``: the m nontrivial Floquet multipliers (eigenvalues of DPᵏ in section
     coordinates), by decreasing modulus. ``trivial_multipliers``: the n − m further
-    eigenvalues of the full-state DPᵏ, zero by construction of the post-impact section.
+    eigenvalues of the full-state DPᵏ: zero by construction of a post-impact section, one for
+    a conserved quantity that the section fixes (a runner's energy). ``domain_times`` (k, J):
+    the time each of the k strides spends in each of the system's J domains (one column for a
+    one-domain walker, equal to ``step_times``); ``domain_names`` names the columns.
     """
 
     model: str
@@ -62,6 +65,8 @@ class Gait:
     converged: bool
     reason: str
     jacobian: np.ndarray
+    domain_times: np.ndarray | None = None
+    domain_names: tuple[str, ...] = ()
 
     @property
     def period(self) -> float:
@@ -81,6 +86,8 @@ class Gait:
             "period": self.period,
             "k": self.k,
             "step_times": [float(t) for t in self.step_times],
+            **({"domain_times": [dict(zip(self.domain_names, map(float, row))) for row in self.domain_times]}
+               if self.domain_times is not None and len(self.domain_names) > 1 else {}),
             "multipliers": pairs(self.multipliers),
             "trivial_multipliers": pairs(self.trivial_multipliers),
             "stable": self.stable,
@@ -99,10 +106,14 @@ def multipliers(J_z, J_full):
         n, m = J_full.shape[0], J_z.shape[0]
         return np.full(m, np.nan + 0j), np.full(n - m, np.nan + 0j)
     nontrivial = order_multipliers(np.linalg.eigvals(J_z))
-    full = np.linalg.eigvals(J_full)
-    n_triv = full.shape[0] - nontrivial.shape[0]
-    trivial = full[np.argsort(np.abs(full))][:n_triv]
-    return nontrivial, trivial
+    full = list(np.linalg.eigvals(J_full))
+    # the full spectrum is the section's and the trivial ones (0 for the directions the section
+    # removes, 1 for a conserved quantity it fixes): take out the nearest match of each
+    # nontrivial multiplier, greedily, the rest are the trivial ones
+    for mu in nontrivial:
+        full.pop(int(np.argmin(np.abs(np.asarray(full) - mu))))
+    trivial = np.asarray(full)
+    return nontrivial, trivial[np.argsort(np.abs(trivial), kind="stable")]
 
 
 # The default integrator as a static kernel argument: built (importing diffrax) only when
@@ -120,8 +131,11 @@ def _flat_kernel(system, section, k, integ, start, p, limits):
     are bit-identical to those of the separate programs this kernel replaced."""
     z0 = jnp.where(start["from_state"], section.chart(start["x"], p), start["z"])
     z, ev, it, status, last = newton_kernel(system, section, z0, p, k, integ, limits)
-    return (z, ev.R, ev.J_z, ev.J_full, ev.x, ev.times, ev.status, it, status, last,
-            section.lift(z, p), jnp.linalg.norm(ev.R))
+    out = (z, ev.R, ev.J_z, ev.J_full, ev.x, ev.times, ev.status, it, status, last,
+           section.lift(z, p), jnp.linalg.norm(ev.R))
+    # the domain times only where there are several domains (for one they are the step times,
+    # and an output more would change the program, and the last bits, of the one-domain solve)
+    return out + (ev.domain_times,) if len(system.domains) > 1 else out
 
 
 def _solve(system, section, start, p, k, integ, opts):
@@ -173,8 +187,9 @@ def _defect(z, times, nontrivial, trivial, residual) -> str:
 
 
 def _newton(model, start: dict, p, k, integ, opts) -> tuple[Gait, str]:
-    z, _, J_z, J_full, _, times, _, it, status, last, x, residual = _solve(model.system, model.section, start, p, int(k),
-                                                                      integ, opts)
+    z, _, J_z, J_full, _, times, _, it, status, last, x, residual, *more = _solve(model.system, model.section, start, p,
+                                                                             int(k), integ, opts)
+    domain_times = more[0] if more else times[:, None]
     status = NewtonStatus(int(status))
     converged = status == NewtonStatus.CONVERGED
     reason, hint = "converged", ""
@@ -204,6 +219,8 @@ def _newton(model, start: dict, p, k, integ, opts) -> tuple[Gait, str]:
         converged=bool(converged),
         reason=reason,
         jacobian=J_z,
+        domain_times=domain_times,
+        domain_names=tuple(d.name for d in model.system.domains),
     )
     return gait, hint
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import UsageError
 from ..hybrid.integrate import Integrator, StrideStatus
-from ..maps.stride import _iterate
+from ..maps.stride import iterate
 from .floquet import section_jacobian
 from .solve import NewtonStatus, damped_newton
 
@@ -68,6 +68,7 @@ class _Eval(eqx.Module):
     x: jax.Array
     times: jax.Array
     status: jax.Array
+    domain_times: jax.Array
 
 
 def evaluate(system, section, z, p, k: int, integ: Integrator) -> _Eval:
@@ -75,13 +76,13 @@ def evaluate(system, section, z, p, k: int, integ: Integrator) -> _Eval:
     x0 = section.lift(z, p)
 
     def full(x):
-        x_end, times, status = _iterate(system, x, p, k, integ)
-        return x_end, (x_end, times, status)
+        it = iterate(system, x, p, k=k, integrator=integ)
+        return it.x, (it.x, it.times, it.status, it.domain_times)
 
-    J_full, (x_end, times, status) = jax.jacfwd(full, has_aux=True)(x0)
+    J_full, (x_end, times, status, domain_times) = jax.jacfwd(full, has_aux=True)(x0)
     J_z = section_jacobian(section, z, x_end, J_full, p)
     R = section.chart(x_end, p) - z
-    return _Eval(R, J_z, J_full, x_end, times, status)
+    return _Eval(R, J_z, J_full, x_end, times, status, domain_times)
 
 
 def newton_kernel(system, section, z0, p, k: int, integ: Integrator, limits: dict):

@@ -55,6 +55,13 @@ def _number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
+def _first_step_count(x0, integ):
+    """0, or for a start state that is not finite the step budget less one, so that the stride
+    ends with SOLVER_FAILED at its first step instead of shrinking a NaN step to the budget (a
+    lane of a domain that an earlier domain's failure entered with NaN frees itself at once)."""
+    return jnp.where(jnp.all(jnp.isfinite(jax.lax.stop_gradient(x0))), 0, integ.max_steps - 1).astype(jnp.int32)
+
+
 def check_dense(dense, who: str) -> int:
     """``dense``, the number of samples per phase, as an int >= 0 (0: none)."""
     if not (isinstance(dense, int) and not isinstance(dense, bool) and dense >= 0):
@@ -202,7 +209,7 @@ def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
         jump=jnp.asarray(False),
         phase=jnp.asarray(0, jnp.int32),
         status=jnp.asarray(_RUNNING, jnp.int32),
-        steps=jnp.asarray(0, jnp.int32),
+        steps=_first_step_count(x0, integ),
         starts=jnp.zeros((n_ph,), dt),
     )
 

@@ -49,7 +49,7 @@ from jax import lax
 
 from .crossing import _root, event_time, first_crossing, screen  # noqa: F401  (_root: tests use it from here)
 from ..errors import UsageError
-from .integrate import AbstractIntegrator, StrideStatus, check_dense
+from .integrate import AbstractIntegrator, StrideStatus, _first_step_count, check_dense
 from .system import UP, HybridSystem
 
 __all__ = ["LeanDOP853"]
@@ -236,7 +236,7 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         rejected=jnp.asarray(False),
         phase=jnp.asarray(0, jnp.int32),
         status=jnp.asarray(_RUNNING, jnp.int32),
-        steps=jnp.asarray(0, jnp.int32),
+        steps=_first_step_count(x0, integ),
         locate=jnp.asarray(False),
         cross_p=jnp.asarray(False),
         cross_f=jnp.asarray(False),

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import AbstractIntegrator, StrideStatus, check_integrator
-from ..hybrid.system import HybridSystem
+from ..hybrid.system import HybridSystem, MultiDomainSystem
 
 __all__ = ["Walk", "simulate"]
 
@@ -25,6 +25,13 @@ class Walk:
     which the walk ended without a strike (None if all ``steps`` strides completed),
     with ``reason`` (text for people) and ``fall_status`` (the ``StrideStatus`` of that
     stride, None if none: for code, which never reads ``reason``).
+
+    With several domains (``MultiDomainSystem``) the samples of every domain are kept in
+    order: ``domain`` is each sample's domain index, ``x`` holds each sample's state in its
+    own domain's coordinates, padded with NaN to the largest domain dimension (``in_domain``
+    gives one domain's samples unpadded), ``pre_impact`` the last domain's state before its
+    event, and ``events`` lists every event as ``(time, stride, domain, label)``, the intermediate
+    ones included. For one domain, ``domain`` is all zeros and ``events`` lists the strikes.
     """
 
     strike_times: np.ndarray
@@ -36,6 +43,16 @@ class Walk:
     fell_at: int | None
     reason: str
     fall_status: StrideStatus | None = None
+    domain: np.ndarray | None = None
+    events: tuple = ()
+    domain_names: tuple[str, ...] = ()
+    domain_dims: tuple[int, ...] = ()
+
+    def in_domain(self, j: int):
+        """``(t, x, stride_index)`` of the samples in domain j, x in that domain's own coordinates."""
+        sel = (self.domain if self.domain is not None else np.zeros(self.t.shape, int)) == j
+        n = self.domain_dims[j] if self.domain_dims else self.x.shape[1]
+        return self.t[sel], self.x[sel, :n], self.stride_index[sel]
 
     @property
     def fell(self) -> bool:
@@ -48,12 +65,19 @@ class Walk:
 
 @eqx.filter_jit
 def _dense_stride(system, x0, p, integ, n):
-    t, x_minus, status, samples = integ.flow_to_guard(system, x0, p, n)
-    return t, x_minus, system.reset(x_minus, p), status, samples
+    """One stride with n dense samples per phase: ``(t, x_minus, x_plus, status, samples)`` of
+    each domain in turn (a domain after a failed one starts from NaN and means nothing)."""
+    out, x = [], x0
+    for d in system.domains:
+        t, x_minus, status, samples = integ.flow_to_guard(d, x, p, n)
+        x_next = d.jump(x_minus, p)
+        out.append((t, x_minus, x_next, status, samples))
+        x = jnp.where(status == StrideStatus.STRIKE, x_next, jnp.nan)
+    return out
 
 
 def simulate(
-    system: HybridSystem,
+    system: HybridSystem | MultiDomainSystem,
     x0,
     p,
     steps: int,
@@ -78,46 +102,60 @@ def simulate(
     if not bool(jnp.all(jnp.isfinite(x))):
         raise UsageError(f"simulate: the start state must be finite, got {np.asarray(x).tolist()}", "pass a finite post-impact state")
     integ = check_integrator(integrator, "simulate")
+    doms = system.domains
+    dims = tuple(d.dim or (x.shape[0] if j == 0 else 0) for j, d in enumerate(doms))
+    width = max(dims + (x.shape[0],))
     t0 = 0.0
-    strikes, posts, pres, ts, xs, idx = [], [np.asarray(x)], [], [], [], []
+    strikes, posts, pres, ts, xs, idx, dom, events = [], [np.asarray(x)], [], [], [], [], [], []
     fell_at, reason, fall_status = None, f"completed {steps} strides", None
     for i in range(int(steps)):
         try:
-            t, x_minus, x_plus, status, (st, sx, valid) = _dense_stride(system, x, p, integ, samples_per_phase)
+            parts = _dense_stride(system, x, p, integ, samples_per_phase)
         except KeyError as e:
             raise _missing_key(e, "simulate") from None
-        status = StrideStatus.of(status)
-        valid = np.asarray(valid)
-        if status == StrideStatus.STRIKE and not np.all(np.isfinite(np.asarray(sx)[valid])):
-            raise ComputationError(
-                f"simulate: stride {i} struck, but its dense samples are not all finite",
-                "this is a defect of the dense output; report it with the start state",
-            )
-        for j in range(valid.shape[0]):
-            if valid[j]:
-                ts.append(t0 + np.asarray(st[j]))
-                xs.append(np.asarray(sx[j]))
-                idx.append(np.full(samples_per_phase, i))
-        if status != StrideStatus.STRIKE:
-            fell_at, fall_status = i, status
-            reason = f"stride {i}: {status.describe()}"
-            if status == StrideStatus.FELL and fall_text:
-                reason += f" ({fall_text})"
+        for j, (t, x_minus, x_plus, status, (st, sx, valid)) in enumerate(parts):
+            status = StrideStatus.of(status)
+            valid, sx = np.asarray(valid), np.asarray(sx)
+            if status == StrideStatus.STRIKE and not np.all(np.isfinite(sx[valid])):
+                raise ComputationError(
+                    f"simulate: stride {i} struck, but its dense samples are not all finite",
+                    "this is a defect of the dense output; report it with the start state",
+                )
+            for k in range(valid.shape[0]):
+                if valid[k]:
+                    ts.append(t0 + np.asarray(st[k]))
+                    xs.append(np.pad(sx[k], ((0, 0), (0, width - sx.shape[-1])), constant_values=np.nan))
+                    idx.append(np.full(samples_per_phase, i))
+                    dom.append(np.full(samples_per_phase, j))
+            if status != StrideStatus.STRIKE:
+                fell_at, fall_status = i, status
+                where = f" in domain {doms[j].name!r}" if len(doms) > 1 else ""
+                reason = f"stride {i}{where}: {status.describe()}"
+                if status == StrideStatus.FELL and fall_text:
+                    reason += f" ({fall_text})"
+                break
+            t0 += float(t)
+            events.append((t0, i, j, doms[j].event or doms[j].name))
+        if fell_at is not None:
             break
-        t0 += float(t)
         strikes.append(t0)
         pres.append(np.asarray(x_minus))
         posts.append(np.asarray(x_plus))
         x = x_plus
     n = x.shape[0]
+    n_pre = doms[-1].dim or n
     return Walk(
         strike_times=np.asarray(strikes),
         post_impact=np.asarray(posts),
-        pre_impact=np.asarray(pres).reshape(-1, n),
+        pre_impact=np.asarray(pres).reshape(-1, n_pre),
         t=np.concatenate(ts) if ts else np.zeros(0),
-        x=np.concatenate(xs) if xs else np.zeros((0, n)),
+        x=np.concatenate(xs) if xs else np.zeros((0, width)),
         stride_index=np.concatenate(idx) if idx else np.zeros(0, int),
         fell_at=fell_at,
         reason=reason,
         fall_status=fall_status,
+        domain=np.concatenate(dom) if dom else np.zeros(0, int),
+        events=tuple(events),
+        domain_names=tuple(d.name for d in doms),
+        domain_dims=tuple(d.dim or n for d in doms),
     )

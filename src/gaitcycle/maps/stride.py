@@ -2,12 +2,21 @@
 
     P(x; p) = Δ(φ_T(x; p), p),   T = first armed zero of h(φ_t(x; p), p)
 
+For a system with several domains (``hybrid.system.MultiDomainSystem``) a stride goes once
+around the cycle, each domain flowing to its own armed guard and jumping into the next:
+
+    P = P_{J−1} ∘ … ∘ P_0,   P_j(x) = Δ_j(φ^j_{T_j(x)}(x)),
+
+all intermediate events inside the one traced function, so that ``jit``, ``vmap`` and
+``jacfwd`` see every event time and reset. A one-domain ``HybridSystem`` is the case J = 1
+and runs the very same code (``_around``).
+
 Its Jacobian comes from forward-mode autodiff through the integrator and the event
 time; ``saltation_jacobian`` gives the same matrix from the variational equations,
 
-    DP = DΔ · (I − f hₓᵀ / (hₓ·f)) · Φ(T),
+    DP = DP_{J−1} ⋯ DP_0,   DP_j = DΔ_j · (I − f_j h_jₓᵀ / (h_jₓ·f_j)) · Φ_j(T_j),
 
-with f and hₓ at the pre-impact state, as an independent check.
+with f_j and h_jₓ at domain j's pre-event state, as an independent check.
 """
 
 from __future__ import annotations
@@ -21,7 +30,7 @@ import numpy as np
 
 from ..errors import UsageError
 from ..hybrid.integrate import AbstractIntegrator, Integrator, StrideStatus, check_integrator  # noqa: F401  (Integrator: re-exported)
-from ..hybrid.system import HybridSystem
+from ..hybrid.system import SYSTEM_TYPES, HybridSystem
 from .section import Section
 
 __all__ = ["Iterates", "Stride", "flow_map", "iterate", "return_map", "saltation_jacobian", "stride", "stride_batch", "stride_jacobian"]
@@ -57,19 +66,54 @@ def _keyword_only(n_fixed: int, *names: str):
 
 
 class Stride(eqx.Module):
-    """One stride: post-impact state, pre-impact state, strike time and status."""
+    """One stride: post-impact state, pre-impact state, strike time and status.
+
+    ``x_minus`` is the last domain's state before its event; ``time`` the whole stride's (to
+    the failure, for a stride that fails); ``domain_times`` (J,) the time spent in each of the
+    J domains, NaN for the domains a failed stride never entered.
+    """
 
     x_plus: jax.Array
     x_minus: jax.Array
     time: jax.Array
     status: jax.Array
+    domain_times: jax.Array
+
+
+def _around(system, x, p, flow, reset, lanes_axis: bool):
+    """One pass around the domain cycle: ``flow(d, x) -> (t, x_minus, status)`` to each
+    domain's armed guard, then ``reset(d, x_minus)`` into the next domain. A stride that fails
+    in domain j enters the later domains with a NaN state, which the integrators end at once
+    (status SOLVER_FAILED), and keeps domain j's status and time. With ``lanes_axis`` the
+    arrays have a leading batch axis."""
+    col = (lambda a: a[:, None]) if lanes_axis else (lambda a: a)  # noqa: E731
+    strike = StrideStatus.STRIKE
+    doms = system.domains
+    if len(doms) == 1:  # the one-domain stride, op for op as it always was
+        d = doms[0]
+        t, x_minus, status = flow(d, x)
+        x_plus = jnp.where(col(status == strike), reset(d, x_minus), jnp.nan)
+        return Stride(x_plus, x_minus, t, status, t[..., None])
+    times = []
+    for j, d in enumerate(doms):
+        t, x_minus, st = flow(d, x)
+        if j == 0:
+            status, entered, total = st, None, t
+        else:
+            status = jnp.where(entered, st, status)
+            total = total + jnp.where(entered, t, 0.0)
+        times.append(t if j == 0 else jnp.where(entered, t, jnp.nan))
+        entered = (status == strike) if j == 0 else (entered & (st == strike))
+        x = jnp.where(col(entered), reset(d, x_minus), jnp.nan)
+    return Stride(x, x_minus, total, status, jnp.stack(times, axis=-1))
 
 
 def _states(system, x, ndim: int, who: str):
     """``x`` as a float array of shape (n,) or (N, n); a UsageError names what is wrong (shapes and dtypes only:
     values may be traced). A NaN state is not an error: its stride ends with status SOLVER_FAILED."""
-    if not isinstance(system, HybridSystem):
-        raise UsageError(f"{who}: system must be a HybridSystem, got {type(system).__name__}", "pass model.system")
+    if not isinstance(system, SYSTEM_TYPES):
+        raise UsageError(f"{who}: system must be a HybridSystem or a MultiDomainSystem, got {type(system).__name__}",
+                         "pass model.system")
     try:
         dtype = np.dtype(x.dtype) if hasattr(x, "dtype") else np.asarray(x).dtype
     except Exception:  # ragged lists, objects
@@ -111,12 +155,9 @@ def stride(system: HybridSystem, x, p, *, integrator: AbstractIntegrator | None 
     x = _states(system, x, 1, "stride")
     p = _params(p, "stride")
     try:
-        t, x_minus, status, _ = integ.flow_to_guard(system, x, p)
-        x_plus = system.reset(x_minus, p)
+        return _around(system, x, p, lambda d, y: integ.flow_to_guard(d, y, p)[:3], lambda d, y: d.jump(y, p), False)
     except KeyError as e:
         raise _missing_key(e, "stride") from None
-    x_plus = jnp.where(status == StrideStatus.STRIKE, x_plus, jnp.nan)
-    return Stride(x_plus, x_minus, t, status)
 
 
 @_keyword_only(3, "integrator", "lanes", "devices")
@@ -186,10 +227,10 @@ def _batch(system, integ, lanes, xs, p):
 
 
 def _stride_batch(system, xs, p, integ: AbstractIntegrator, lanes):
-    t, x_minus, status = integ.flow_to_guard_batch(system, xs, p, lanes)
-    x_plus = jax.vmap(lambda x: system.reset(x, p))(x_minus)
-    x_plus = jnp.where((status == StrideStatus.STRIKE)[:, None], x_plus, jnp.nan)
-    return Stride(x_plus, x_minus, t, status)
+    # domain by domain, each a refilled batch of its own (a lane whose stride failed in an
+    # earlier domain enters with a NaN state and ends at its first step)
+    return _around(system, xs, p, lambda d, ys: integ.flow_to_guard_batch(d, ys, p, lanes),
+                   lambda d, ys: jax.vmap(lambda y: d.jump(y, p))(ys), True)
 
 
 @_keyword_only(4, "k", "integrator")
@@ -208,7 +249,7 @@ class Iterates(eqx.Module):
     """k strides from x₀: ``x`` = x_k, ``status`` the first failure (STRIKE if none),
     ``fell_at`` its 0-based stride index (−1, the array sentinel, if none), ``states``
     (kmax, n) the post-impact states x₀ … x_{k−1} and ``times`` (kmax,) the step times,
-    NaN beyond k. After a failure the state is NaN (a failed stride has no x⁺) and
+    NaN beyond k, and ``domain_times`` (kmax, J) the time of each stride in each of its J domains. After a failure the state is NaN (a failed stride has no x⁺) and
     ``status`` and ``fell_at`` keep the first failure."""
 
     x: jax.Array
@@ -216,6 +257,7 @@ class Iterates(eqx.Module):
     fell_at: jax.Array
     states: jax.Array
     times: jax.Array
+    domain_times: jax.Array
 
 
 def iterate(system: HybridSystem, x, p, *, k, integrator=None, kmax: int | None = None) -> Iterates:
@@ -237,20 +279,22 @@ def iterate(system: HybridSystem, x, p, *, k, integrator=None, kmax: int | None 
     n = x.shape[0]
     states0 = jnp.full((kmax, n), jnp.nan, x.dtype).at[0].set(x)
     times0 = jnp.full((kmax,), jnp.nan, x.dtype)
+    dtimes0 = jnp.full((kmax, len(system.domains)), jnp.nan, x.dtype)
 
     def body(i, c):
-        x, status, fell_at, states, times = c
+        x, status, fell_at, states, times, dtimes = c
         s = stride(system, x, p, integrator=integ)
         ok = status == StrideStatus.STRIKE
         fell_at = jnp.where(ok & (s.status != StrideStatus.STRIKE), i, fell_at).astype(jnp.int32)
         status = jnp.where(ok, s.status, status)
         x_next = jnp.where(ok, s.x_plus, x)
         times = times.at[i].set(s.time)
+        dtimes = dtimes.at[i].set(s.domain_times)
         j = jnp.minimum(i + 1, kmax - 1)
         states = states.at[j].set(jnp.where(i + 1 < k, x_next, states[j]))
-        return x_next, status, fell_at, states, times
+        return x_next, status, fell_at, states, times, dtimes
 
-    init = (x, jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32), jnp.asarray(-1, jnp.int32), states0, times0)
+    init = (x, jnp.asarray(StrideStatus.STRIKE, dtype=jnp.int32), jnp.asarray(-1, jnp.int32), states0, times0, dtimes0)
     return Iterates(*jax.lax.fori_loop(0, k, body, init))
 
 
@@ -296,29 +340,39 @@ def flow_map(system: HybridSystem, x, p, t, *, integrator=None):
 
 @_keyword_only(3, "integrator")
 def saltation_jacobian(system: HybridSystem, x, p, *, integrator=None):
-    """DP from the variational equations Φ̇ = Df Φ and the saltation matrix (no AD through events).
+    """DP from the variational equations Φ̇ = Df Φ and the saltation matrices (no AD through events).
 
-    The strike time T comes from an ordinary stride; Φ(T) is integrated with the state
-    as the augmented ODE (x, Φ), and the saltation factor is applied at x⁻ = φ_T(x).
+    For each domain j in turn: its event time T_j comes from an ordinary flow to its guard;
+    Φ_j(T_j) is integrated with the state as the augmented ODE (x, Φ), and the factor
+    DΔ_j (I − f_j h_jₓᵀ / (h_jₓ·f_j)) is applied at domain j's pre-event state. DP is the
+    product of these per-domain Jacobians, the last domain's on the left.
     """
+    integ = check_integrator(integrator, "saltation_jacobian")
+    x = _states(system, x, 1, "saltation_jacobian")
+    J = None
+    for d in system.domains:
+        Jd, x = _domain_saltation(d, x, p, integ)
+        J = Jd if J is None else Jd @ J
+    return J
+
+
+def _domain_saltation(d, x, p, integ):
+    """(DP_j, P_j(x)) of one domain's map P_j = Δ_j ∘ φ^j_{T_j}, from the variational equations."""
     import diffrax
 
-    integ = check_integrator(integrator, "saltation_jacobian")
-    x = jnp.asarray(x, dtype=float)
     n = x.shape[0]
-    s = stride(system, x, p, integrator=integ)
-    t_strike = jax.lax.stop_gradient(s.time)
+    t_event = jax.lax.stop_gradient(integ.flow_to_guard(d, x, p)[0])
 
     def aug(t, y, args):
         xs, Phi = y
-        fx, jvp = jax.linearize(lambda z: system.flow(z, args), xs)
+        fx, jvp = jax.linearize(lambda z: d.flow(z, args), xs)
         return fx, jax.vmap(jvp, in_axes=1, out_axes=1)(Phi)
 
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(aug),
         integ.solver,
         0.0,
-        t_strike,
+        t_event,
         None,
         (x, jnp.eye(n)),
         args=p,
@@ -326,8 +380,8 @@ def saltation_jacobian(system: HybridSystem, x, p, *, integrator=None):
         max_steps=integ.max_steps,
     )
     x_minus, Phi = sol.ys[0][-1], sol.ys[1][-1]
-    f_minus = system.flow(x_minus, p)
-    h_x = jax.grad(lambda z: system.guard.surface(z, p))(x_minus)
+    f_minus = d.flow(x_minus, p)
+    h_x = jax.grad(lambda z: d.guard.surface(z, p))(x_minus)
     salt = jnp.eye(n) - jnp.outer(f_minus, h_x) / jnp.dot(h_x, f_minus)
-    D_reset = jax.jacfwd(lambda z: system.reset(z, p))(x_minus)
-    return D_reset @ salt @ Phi
+    D_reset = jax.jacfwd(lambda z: d.jump(z, p))(x_minus)
+    return D_reset @ salt @ Phi, d.jump(x_minus, p)
