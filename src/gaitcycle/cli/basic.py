@@ -66,7 +66,11 @@ def _gait_text(g, model) -> str:
     lines.append(f"  period:  {g.period:.8f}" + (f"  (steps {', '.join(f'{t:.8f}' for t in g.step_times)})" if g.k > 1 else ""))
     fmt = lambda v: f"{v.real:+.6f}{v.imag:+.6f}i" if abs(v.imag) > 0 else f"{v.real:+.6f}"  # noqa: E731
     lines.append("  multipliers: " + ", ".join(fmt(v) for v in g.multipliers) + f"   |max| = {max(abs(g.multipliers)):.6f}")
-    lines.append("  trivial (zero by the reset's rank): " + ", ".join(f"{abs(v):.1e}" for v in g.trivial_multipliers))
+    if g.domain_times is not None and len(g.domain_names) > 1:
+        for i, row in enumerate(g.domain_times):
+            lines.append(f"  stride {i + 1} by domain: " + ", ".join(f"{n} {t:.8f}" for n, t in zip(g.domain_names, row)))
+    lines.append("  trivial (the reset's rank; 1 for a conserved quantity the section fixes): "
+                 + ", ".join(f"{abs(v):.1e}" for v in g.trivial_multipliers))
     lines.append(f"  residual {g.residual:.2e} after {g.iterations} Newton steps")
     return "\n".join(lines)
 
@@ -230,7 +234,9 @@ def simulate_cmd(
     check_int(steps, what="--steps", low=1, example="20")
     if out is not None:
         check_output(out, suffixes=(".csv",))
-    phases, samples, n = len(m.system.guard.phases), 60, len(m.state_names)
+    doms = m.system.domains
+    phases, samples = sum(len(d.guard.phases) for d in doms), 60
+    n = max(d.dim or len(m.state_names) for d in doms)
     per_stride = phases * samples * (n + 2) * 8 * (3 if out else 2)  # samples kept, and their CSV text
     check_job(f"simulate --steps {steps}", memory=steps * per_stride, seconds=steps * SECONDS_PER_STRIDE,
               disk=steps * per_stride if out else 0.0, yes=yes, smaller="use fewer --steps")
@@ -252,9 +258,16 @@ def simulate_cmd(
         def write(path):
             with open(path, "w", newline="") as fh:
                 w = csv.writer(fh)
-                w.writerow(["t", "stride", *m.state_names])
-                for t, i, x in zip(walk.t, walk.stride_index, walk.x):
-                    w.writerow([f"{t:.12g}", int(i), *(f"{v:.12g}" for v in x)])
+                if len(doms) == 1:
+                    w.writerow(["t", "stride", *m.state_names])
+                    for t, i, x in zip(walk.t, walk.stride_index, walk.x):
+                        w.writerow([f"{t:.12g}", int(i), *(f"{v:.12g}" for v in x)])
+                    return
+                # several domains: each row its domain's name and state; x_k is the k-th coordinate of
+                # that domain (its names: `gaitcycle models`), blank beyond the domain's dimension
+                w.writerow(["t", "stride", "domain", *(f"x{k}" for k in range(n))])
+                for t, i, j, x in zip(walk.t, walk.stride_index, walk.domain, walk.x):
+                    w.writerow([f"{t:.12g}", int(i), doms[j].name, *(f"{v:.12g}" for v in x[: doms[j].dim])])
 
         write_output(out, write)
     result = {
@@ -267,6 +280,9 @@ def simulate_cmd(
         "reason": walk.reason,
         "final_state": [float(v) for v in walk.post_impact[-1]],
     }
+    if len(doms) > 1:
+        result["events"] = [{"t": float(t), "stride": int(i), "domain": doms[j].name, "event": label}
+                            for t, i, j, label in walk.events]
     if json:
         emit_json(result)
         return

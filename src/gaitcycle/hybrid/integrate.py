@@ -26,7 +26,7 @@ from .system import UP, HybridSystem
 if TYPE_CHECKING:  # for the annotation only: diffrax is imported where a solve is traced
     import diffrax
 
-__all__ = ["AbstractIntegrator", "Integrator", "StrideStatus", "flow_to_guard"]
+__all__ = ["AbstractIntegrator", "Integrator", "StrideStatus", "around", "flow_to_guard"]
 
 
 class StrideStatus(Status):
@@ -322,6 +322,35 @@ def _samples(system, integ, x0, p, t, x_end, phase, starts, n):
         all_xs.append(sol.ys)
         y = jnp.where(j < phase, sol.ys[-1], x_end)
     return jnp.stack(all_ts), jnp.stack(all_xs), jnp.arange(n_ph) <= phase
+
+
+def around(system, x, p, flow, reset, *, batch: bool = False):
+    """One pass around the domain cycle: ``flow(d, x) -> (t, x_minus, status)`` to each
+    domain's armed guard, then ``reset(d, x_minus)`` into the next domain. A stride that fails
+    in domain j enters the later domains with a NaN state, which the integrators end at once
+    (status SOLVER_FAILED), and keeps domain j's status and time. With ``batch`` the
+    arrays have a leading batch axis. Returns (x_plus, x_minus, time, status, domain_times),
+    the fields of ``maps.stride.Stride``."""
+    col = (lambda a: a[:, None]) if batch else (lambda a: a)  # noqa: E731
+    strike = StrideStatus.STRIKE
+    doms = system.domains
+    if len(doms) == 1:  # the one-domain stride, op for op as it always was
+        d = doms[0]
+        t, x_minus, status = flow(d, x)
+        x_plus = jnp.where(col(status == strike), reset(d, x_minus), jnp.nan)
+        return x_plus, x_minus, t, status, t[..., None]
+    times = []
+    for j, d in enumerate(doms):
+        t, x_minus, st = flow(d, x)
+        if j == 0:
+            status, entered, total = st, None, t
+        else:
+            status = jnp.where(entered, st, status)
+            total = total + jnp.where(entered, t, 0.0)
+        times.append(t if j == 0 else jnp.where(entered, t, jnp.nan))
+        entered = (status == strike) if j == 0 else (entered & (st == strike))
+        x = jnp.where(col(entered), reset(d, x_minus), jnp.nan)
+    return x, x_minus, total, status, jnp.stack(times, axis=-1)
 
 
 def flow_to_guard(system: HybridSystem, x0, p, integ: AbstractIntegrator, dense: int = 0):

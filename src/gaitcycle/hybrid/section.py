@@ -53,11 +53,15 @@ class PostImpactSection(Section):
     """The post-impact set parametrised by m of the state's coordinates.
 
     ``lift(z, p)`` must return a state on the reset's image, and ``chart(lift(z)) = z``.
+    ``constraint(x, p) -> (r,)``: further equations that hold on the lifted set beyond the
+    guard's, such as a conserved energy that the section fixes (a runner's apex map at fixed
+    energy); ``Model.check_section`` projects its samples onto them too. None: none.
     """
 
     chart_fn: Callable = eqx.field(static=True)
     lift_fn: Callable = eqx.field(static=True)
     coord_names: tuple[str, ...] = eqx.field(static=True)
+    constraint: Callable | None = eqx.field(static=True, default=None)
 
     def chart(self, x, p):
         return self.chart_fn(x, p)

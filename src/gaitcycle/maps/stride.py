@@ -9,7 +9,7 @@ around the cycle, each domain flowing to its own armed guard and jumping into th
 
 all intermediate events inside the one traced function, so that ``jit``, ``vmap`` and
 ``jacfwd`` see every event time and reset. A one-domain ``HybridSystem`` is the case J = 1
-and runs the very same code (``_around``).
+and runs the very same code (``hybrid.integrate.around``).
 
 Its Jacobian comes from forward-mode autodiff through the integrator and the event
 time; ``saltation_jacobian`` gives the same matrix from the variational equations,
@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import UsageError
-from ..hybrid.integrate import AbstractIntegrator, Integrator, StrideStatus, check_integrator  # noqa: F401  (Integrator: re-exported)
+from ..hybrid.integrate import AbstractIntegrator, Integrator, StrideStatus, around, check_integrator  # noqa: F401  (Integrator: re-exported)
 from ..hybrid.system import SYSTEM_TYPES, HybridSystem
 from .section import Section
 
@@ -80,34 +80,6 @@ class Stride(eqx.Module):
     domain_times: jax.Array
 
 
-def _around(system, x, p, flow, reset, lanes_axis: bool):
-    """One pass around the domain cycle: ``flow(d, x) -> (t, x_minus, status)`` to each
-    domain's armed guard, then ``reset(d, x_minus)`` into the next domain. A stride that fails
-    in domain j enters the later domains with a NaN state, which the integrators end at once
-    (status SOLVER_FAILED), and keeps domain j's status and time. With ``lanes_axis`` the
-    arrays have a leading batch axis."""
-    col = (lambda a: a[:, None]) if lanes_axis else (lambda a: a)  # noqa: E731
-    strike = StrideStatus.STRIKE
-    doms = system.domains
-    if len(doms) == 1:  # the one-domain stride, op for op as it always was
-        d = doms[0]
-        t, x_minus, status = flow(d, x)
-        x_plus = jnp.where(col(status == strike), reset(d, x_minus), jnp.nan)
-        return Stride(x_plus, x_minus, t, status, t[..., None])
-    times = []
-    for j, d in enumerate(doms):
-        t, x_minus, st = flow(d, x)
-        if j == 0:
-            status, entered, total = st, None, t
-        else:
-            status = jnp.where(entered, st, status)
-            total = total + jnp.where(entered, t, 0.0)
-        times.append(t if j == 0 else jnp.where(entered, t, jnp.nan))
-        entered = (status == strike) if j == 0 else (entered & (st == strike))
-        x = jnp.where(col(entered), reset(d, x_minus), jnp.nan)
-    return Stride(x, x_minus, total, status, jnp.stack(times, axis=-1))
-
-
 def _states(system, x, ndim: int, who: str):
     """``x`` as a float array of shape (n,) or (N, n); a UsageError names what is wrong (shapes and dtypes only:
     values may be traced). A NaN state is not an error: its stride ends with status SOLVER_FAILED."""
@@ -155,7 +127,7 @@ def stride(system: HybridSystem, x, p, *, integrator: AbstractIntegrator | None 
     x = _states(system, x, 1, "stride")
     p = _params(p, "stride")
     try:
-        return _around(system, x, p, lambda d, y: integ.flow_to_guard(d, y, p)[:3], lambda d, y: d.jump(y, p), False)
+        return Stride(*around(system, x, p, lambda d, y: integ.flow_to_guard(d, y, p)[:3], lambda d, y: d.jump(y, p)))
     except KeyError as e:
         raise _missing_key(e, "stride") from None
 
@@ -229,8 +201,8 @@ def _batch(system, integ, lanes, xs, p):
 def _stride_batch(system, xs, p, integ: AbstractIntegrator, lanes):
     # domain by domain, each a refilled batch of its own (a lane whose stride failed in an
     # earlier domain enters with a NaN state and ends at its first step)
-    return _around(system, xs, p, lambda d, ys: integ.flow_to_guard_batch(d, ys, p, lanes),
-                   lambda d, ys: jax.vmap(lambda y: d.jump(y, p))(ys), True)
+    return Stride(*around(system, xs, p, lambda d, ys: integ.flow_to_guard_batch(d, ys, p, lanes),
+                          lambda d, ys: jax.vmap(lambda y: d.jump(y, p))(ys), batch=True))
 
 
 @_keyword_only(4, "k", "integrator")

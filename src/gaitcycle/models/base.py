@@ -134,7 +134,7 @@ class Model:
     def walker(self):
         """The ``mechanics.Walker`` this model's impact map comes from (its energies, mass matrix,
         impact), or None for a model whose reset is written directly (``simplest``, ``rimless``)."""
-        reset = self.system.reset
+        reset = self.system.domains[-1].reset  # the strike that ends the stride
         return reset.walker if isinstance(reset, Reset) else None
 
     def param(self, name: str) -> Param:
@@ -187,7 +187,9 @@ class Model:
 
         - chart ∘ lift = id on the section: c(ℓ(z)) = z for z near the guesses' c(x);
         - the reset lands on the lifted section: ℓ(c(Δ(x))) = Δ(x) for x on the guard
-          h(x) = 0 (x projected onto it by Newton along ∇h).
+          h(x) = 0 (x projected onto it by Newton along ∇h, and onto the section's
+          ``constraint`` where it has one). With several domains, the guard and reset are
+          the last domain's, whose event ends the stride.
 
         The error of each is max |a − b| / (1 + max |b|). Returns a ``SectionCheck``; when an
         error exceeds ``tol`` (or a sample is not finite), raises a UsageError naming the
@@ -207,7 +209,16 @@ class Model:
         rng = np.random.default_rng(seed)
         base = np.stack([bases[i % len(bases)] for i in range(samples)])
         x = base + scale * (1.0 + np.abs(base)) * rng.standard_normal(base.shape)
-        sec, h, reset = self.section, self.system.guard.surface, self.system.reset
+        if len(self.system.domains) > 1:  # guard samples in the last domain's space: where the guesses' strides end
+            x = _last_domain_states(self.system, base, p)
+            x = x + scale * (1.0 + np.abs(x)) * rng.standard_normal(x.shape)
+        last = self.system.domains[-1]
+        sec, h, reset = self.section, last.guard.surface, last.jump
+        extra = getattr(sec, "constraint", None)
+
+        def residual(y):
+            r = jnp.atleast_1d(jnp.asarray(h(y, p), dtype=float))
+            return jnp.concatenate([r, jnp.atleast_1d(extra(y, p))]) if extra is not None else r
 
         def rel(a, b):
             return jnp.max(jnp.abs(a - b)) / (1.0 + jnp.max(jnp.abs(b)))
@@ -215,14 +226,17 @@ class Model:
         def round_trip(z):
             return rel(sec.chart(sec.lift(z, p), p), z)
 
-        def project(x):  # Newton along the gradient onto h(x) = 0
+        def project(x):  # minimum-norm Newton onto h(x) = 0 (and the section's constraint)
             def step(x, _):
-                v, g = jax.value_and_grad(lambda y: h(y, p))(x)
-                gg = jnp.dot(g, g)
-                return jnp.where(gg > 0, x - v * g / jnp.where(gg > 0, gg, 1.0), x), None
+                r = residual(x)
+                G = jax.jacfwd(residual)(x)
+                GG = G @ G.T
+                ok = jnp.all(jnp.isfinite(GG)) & (jnp.abs(jnp.linalg.det(GG)) > 0)
+                dx = G.T @ jnp.linalg.solve(jnp.where(ok, GG, jnp.eye(GG.shape[0])), r)
+                return jnp.where(ok, x - dx, x), None
 
             x, _ = jax.lax.scan(step, x, None, length=30)
-            return x, jnp.abs(h(x, p)) <= 1e-10 * (1.0 + jnp.max(jnp.abs(x)))
+            return x, jnp.max(jnp.abs(residual(x))) <= 1e-10 * (1.0 + jnp.max(jnp.abs(x)))
 
         def through_reset(x):
             xp = reset(x, p)
@@ -254,6 +268,17 @@ class Model:
             known = ", ".join(self.gaits) or "none"
             raise UsageError(f"model {self.name!r} has no catalogued gait {gait!r}; known: {known}", "see `gaitcycle models`")
         return jnp.asarray(self.gaits[gait].guess(params), dtype=float)
+
+
+def _last_domain_states(system, xs, p) -> np.ndarray:
+    """The last domain's states before its event on the strides from each row of ``xs``
+    (NaN rows where a stride fails: ``check_section`` counts them as off the guard)."""
+    from ..hybrid.integrate import Integrator, around
+
+    integ = Integrator()
+    run = jax.jit(jax.vmap(lambda x: around(system, x, p, lambda d, y: integ.flow_to_guard(d, y, p)[:3],
+                                            lambda d, y: d.jump(y, p))[1]))
+    return np.asarray(run(jnp.asarray(xs)))
 
 
 @dataclass(frozen=True)

@@ -36,33 +36,72 @@ def _label(name, dot=False, unit="rad"):
     return f"{s}{'̇' if dot else ''} [{unit}{'/s' if dot else ''}]"
 
 
+def _domains(model):
+    """(name, state names) of each of the model's domains (one for a one-domain walker)."""
+    return [(d.name, tuple(d.state_names) or tuple(model.state_names)) for d in model.system.domains]
+
+
 def phase_portrait(model, walk, gait=None, title=None):
-    """Each coordinate against its velocity over the walk, with the post-impact states marked."""
+    """Each coordinate against its velocity over the walk, with the post-impact states marked.
+
+    With several domains, one row of panels per domain in that domain's own coordinates, the
+    state entering it (circles) and leaving it at its event (squares) marked."""
     plt = _plt()
-    pairs = _pairs(model.state_names)
-    fig, axes = plt.subplots(1, len(pairs), figsize=(4.2 * len(pairs), 3.8), squeeze=False)
-    for ax, (i, j, n) in zip(axes[0], pairs):
-        for s in np.unique(walk.stride_index):
-            sel = walk.stride_index == s
-            ax.plot(walk.x[sel, i], walk.x[sel, j], lw=1.2, color="C0")
-        ax.plot(walk.post_impact[:, i], walk.post_impact[:, j], "o", ms=4, color="C3", label="post-impact")
-        if len(walk.pre_impact):
-            ax.plot(walk.pre_impact[:, i], walk.pre_impact[:, j], "s", ms=4, color="C2", label="pre-impact")
-        ax.set_xlabel(_label(n))
-        ax.set_ylabel(_label(n, dot=True))
-        ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=8)
+    doms = _domains(model)
+    rows = [(name, _pairs(names)) for name, names in doms]
+    cols = max(len(pr) for _, pr in rows)
+    fig, axes = plt.subplots(len(rows), cols, figsize=(4.2 * cols, 3.8 * len(rows)), squeeze=False)
+    for r, (name, pairs) in enumerate(rows):
+        t_d, x_d, s_d = walk.in_domain(r) if len(doms) > 1 else (walk.t, walk.x, walk.stride_index)
+        for c, ax in enumerate(axes[r]):
+            if c >= len(pairs):
+                ax.set_visible(False)
+                continue
+            i, j, n = pairs[c]
+            for s in np.unique(s_d):
+                sel = s_d == s
+                ax.plot(x_d[sel, i], x_d[sel, j], lw=1.2, color="C0")
+                if len(doms) > 1:
+                    ax.plot(x_d[sel, i][:1], x_d[sel, j][:1], "o", ms=4, color="C3", label="entering" if s == 0 else None)
+                    ax.plot(x_d[sel, i][-1:], x_d[sel, j][-1:], "s", ms=4, color="C2", label="at its event" if s == 0 else None)
+            if len(doms) == 1:
+                ax.plot(walk.post_impact[:, i], walk.post_impact[:, j], "o", ms=4, color="C3", label="post-impact")
+                if len(walk.pre_impact):
+                    ax.plot(walk.pre_impact[:, i], walk.pre_impact[:, j], "s", ms=4, color="C2", label="pre-impact")
+            ax.set_xlabel(_label(n))
+            ax.set_ylabel(_label(n, dot=True))
+            if len(doms) > 1:
+                ax.set_title(f"domain {r}: {name}", fontsize=9)
+            ax.grid(alpha=0.3)
+        if rows[r][1]:
+            axes[r][0].legend(fontsize=8)
     fig.suptitle(title or f"{model.title}: phase portrait")
     fig.tight_layout()
     return fig
 
 
 def time_series(model, walk, title=None, unit="s"):
-    """Joint angles against time over the walk (as in Fridman et al., Figs. 2–3)."""
+    """Joint angles against time over the walk (as in Fridman et al., Figs. 2–3); with several
+    domains, each coordinate where its domain has it (dotted lines: intermediate events)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7.5, 3.6))
-    for i, j, n in _pairs(model.state_names):
-        ax.plot(walk.t, walk.x[:, i], lw=1.3, label=_SYMBOLS.get(n, n))
+    doms = _domains(model)
+    if len(doms) == 1:
+        for i, j, n in _pairs(model.state_names):
+            ax.plot(walk.t, walk.x[:, i], lw=1.3, label=_SYMBOLS.get(n, n))
+    else:
+        names = list(dict.fromkeys(n for _, ns in doms for _, _, n in _pairs(ns)))
+        dom = walk.domain
+        for c, n in enumerate(names):
+            y = np.full(walk.t.shape, np.nan)
+            for r, (_, ns) in enumerate(doms):
+                if n in ns:
+                    sel = dom == r
+                    y[sel] = walk.x[sel, ns.index(n)]
+            ax.plot(walk.t, y, lw=1.3, color=f"C{c % 10}", label=_SYMBOLS.get(n, n))
+        for t, _, j, _ in walk.events:
+            if j < len(doms) - 1:
+                ax.axvline(t, color="0.8", lw=0.8, ls=":")
     for t in walk.strike_times:
         ax.axvline(t, color="0.7", lw=0.8, ls="--")
     ax.set_xlabel(f"t [{unit}]")

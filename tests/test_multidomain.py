@@ -1,0 +1,228 @@
+"""Hybrid systems with several domains: the stride goes once around the cycle of domains.
+
+Two oracles. (1) The compass gait walked as two domains, split by a dummy switch with no
+reset where the legs pass (its arming crossing), is the same physics as the one-domain
+compass gait, so it has the same gait and multipliers. (2) A ball bouncing with restitution
+c and a kick b, as two domains of different dimensions (2-D, then 3-D with the last impact
+speed carried along), has the closed-form stride v ↦ b + c (b + c v): fixed point
+v* = b / (1 − c), one multiplier c², each domain taking 2 v* / g.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gaitcycle as gc
+from gaitcycle.errors import UsageError
+from gaitcycle.hybrid.system import DOWN, Domain, Guard, MultiDomainSystem
+
+COMPASS = gc.get_model("compass")
+P = COMPASS.make_params()
+TIGHT = gc.LeanDOP853(rtol=1e-12, atol=1e-14)
+
+
+def _split_compass():
+    """The compass gait as two domains: swing until the legs pass (the one-domain guard's arming
+    crossing), a section with no reset, then swing to the heel strike."""
+    s = COMPASS.system
+    arming = s.guard.phases[0]
+    first = Domain(s.flow, Guard(arming.surface, arming.direction), None, s.fall, s.state_names,
+                   "legs apart", "legs side by side")
+    second = Domain(s.flow, Guard(s.guard.surface, s.guard.direction), s.reset, s.fall, s.state_names,
+                    "legs passed", "heel strike")
+    return dataclasses.replace(COMPASS, name="compass_split", system=MultiDomainSystem((first, second)),
+                               geometry=lambda x, p, domain: COMPASS.geometry(x, p))
+
+
+SPLIT = _split_compass()
+
+# --------------------------------------------------------------------------- the bouncing ball, closed form
+
+G, C, B = 1.0, 0.6, 0.8  # gravity, restitution, kick
+
+
+def _ballistic(x, p):
+    return jnp.concatenate([jnp.stack([x[1], -p["g"]]), jnp.zeros(x.shape[0] - 2)])
+
+
+def _height(x, p):
+    return x[0]
+
+
+def _bounce_up(x, p):  # 2-D -> 3-D: rebound, remember the impact speed
+    return jnp.stack([jnp.zeros(()), p["b"] - p["c"] * x[1], -x[1]])
+
+
+def _bounce_back(x, p):  # 3-D -> 2-D
+    return jnp.stack([jnp.zeros(()), p["b"] - p["c"] * x[1]])
+
+
+BALL = MultiDomainSystem((
+    Domain(_ballistic, Guard.rearming(_height, DOWN), _bounce_up, None, ("y", "v"), "first hop", "bounce"),
+    Domain(_ballistic, Guard.rearming(_height, DOWN), _bounce_back, None, ("y", "v", "w"), "second hop", "bounce"),
+))
+BALL_P = {"g": jnp.asarray(G), "c": jnp.asarray(C), "b": jnp.asarray(B)}
+V_STAR = B / (1.0 - C)
+
+
+def test_ball_closed_form_stride_through_a_change_of_dimension():
+    for v in (0.5, V_STAR, 3.0):
+        s = gc.stride(BALL, jnp.array([0.0, v]), BALL_P, integrator=TIGHT)
+        v1 = B + C * v
+        assert int(s.status) == gc.StrideStatus.STRIKE
+        np.testing.assert_allclose(np.asarray(s.x_plus), [0.0, B + C * v1], atol=1e-10)
+        np.testing.assert_allclose(np.asarray(s.domain_times), [2 * v / G, 2 * v1 / G], rtol=1e-10)
+        assert s.x_minus.shape == (3,)  # the last domain's state before its event
+        assert float(s.time) == pytest.approx(2 * (v + v1) / G, rel=1e-10)
+        _, J = gc.stride_jacobian(BALL, jnp.array([0.0, v]), BALL_P, integrator=TIGHT)
+        assert float(J[1, 1]) == pytest.approx(C * C, abs=1e-9)  # dv2/dv = c²
+
+
+def test_ball_gait_found_with_its_multiplier():
+    model = dataclasses.replace(COMPASS, name="ball", system=BALL, params=(), gaits={},
+                                section=gc.PostImpactSection(lambda x, p: x[1:2], lambda z, p: jnp.stack([0.0 * z[0], z[0]]),
+                                                             ("v",)), geometry=None, check=None)
+    p = {"g": np.float64(G), "c": np.float64(C), "b": np.float64(B)}
+    from gaitcycle.cycles.gait import _newton, _start
+    from gaitcycle.cycles.newton import Newton
+
+    g, _ = _newton(model, _start(model, z=np.array([1.0])), p, 1, TIGHT, Newton())
+    assert g.converged
+    assert g.state[1] == pytest.approx(V_STAR, abs=1e-10)
+    np.testing.assert_allclose(g.multipliers, [C * C], atol=1e-9)
+    np.testing.assert_allclose(g.domain_times, [[2 * V_STAR / G, 2 * V_STAR / G]], rtol=1e-10)
+    assert g.to_dict()["domain_times"] == [{"first hop": pytest.approx(2 * V_STAR), "second hop": pytest.approx(2 * V_STAR)}]
+    # exactly one trivial multiplier: the section y = 0 removes one direction (a zero)
+    assert g.trivial_multipliers.shape == (1,) and abs(g.trivial_multipliers[0]) < 1e-9
+
+
+# --------------------------------------------------------------------------- one domain or two: the same gait
+
+def test_compass_as_two_domains_has_the_same_gait_and_multipliers():
+    one = gc.find_gait(COMPASS, integrator=TIGHT)
+    two = gc.find_gait(SPLIT, integrator=TIGHT)
+    assert one.converged and two.converged
+    np.testing.assert_allclose(two.state, one.state, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(two.multipliers, one.multipliers, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(two.step_times, one.step_times, rtol=0, atol=1e-10)
+    assert two.domain_times.shape == (1, 2) and np.all(two.domain_times > 0)
+    assert float(np.sum(two.domain_times)) == pytest.approx(float(one.step_times[0]), abs=1e-10)
+    assert "domain_times" in two.to_dict() and "domain_times" not in one.to_dict()
+
+
+def test_two_domain_jacobian_against_differences_and_saltation_product():
+    g = gc.find_gait(COMPASS)
+    x = jnp.asarray(g.state)
+    _, J = gc.stride_jacobian(SPLIT.system, x, P)
+    S = gc.saltation_jacobian(SPLIT.system, x, P)  # the product of the two domains' saltation Jacobians
+    np.testing.assert_allclose(np.asarray(J), np.asarray(S), rtol=0, atol=1e-7)
+    h = 1e-5  # central differences at tight tolerances (their noise ~ tol / h)
+    _, J_tight = gc.stride_jacobian(SPLIT.system, x, P, integrator=TIGHT)
+    fd = np.stack([(np.asarray(gc.stride(SPLIT.system, x + h * e, P, integrator=TIGHT).x_plus)
+                    - np.asarray(gc.stride(SPLIT.system, x - h * e, P, integrator=TIGHT).x_plus)) / (2 * h)
+                   for e in jnp.eye(4)], axis=1)
+    np.testing.assert_allclose(np.asarray(J_tight), fd, rtol=0, atol=1e-6)
+    # and the product really is a product: the first domain alone is a different map
+    first = gc.HybridSystem(flow=SPLIT.system.domains[0].flow, guard=SPLIT.system.domains[0].guard,
+                            reset=SPLIT.system.domains[0].jump, state_names=COMPASS.state_names)
+    assert np.max(np.abs(np.asarray(gc.saltation_jacobian(first, x, P)) - np.asarray(S))) > 0.1
+
+
+def test_failure_in_the_first_domain_is_the_stride_status_and_later_domains_are_not_entered():
+    x = jnp.array([0.2, -0.3, 2.5, 0.0])  # falls forward before the legs pass
+    for integ in (gc.Integrator(), gc.LeanDOP853()):
+        s = gc.stride(SPLIT.system, x, P, integrator=integ)
+        assert int(s.status) == gc.StrideStatus.FELL
+        dt = np.asarray(s.domain_times)
+        assert dt[0] > 0 and np.isnan(dt[1])
+        assert float(s.time) == pytest.approx(dt[0])
+        assert np.all(np.isnan(np.asarray(s.x_plus)))
+
+
+def test_a_nan_state_ends_its_stride_at_once():
+    nan = jnp.full((4,), jnp.nan)
+    for integ in (gc.Integrator(), gc.LeanDOP853()):
+        s = gc.stride(COMPASS.system, nan, P, integrator=integ)
+        assert int(s.status) == gc.StrideStatus.SOLVER_FAILED and float(s.time) == 0.0
+
+
+def test_batches_are_deterministic_and_agree_with_single_strides():
+    g = gc.find_gait(COMPASS)
+    xs = jnp.asarray(g.state) + 0.02 * jax.random.normal(jax.random.PRNGKey(1), (40, 4))
+    xs = xs.at[5].set(jnp.array([0.2, -0.3, 2.5, 0.0]))  # falls in domain 0
+    lean = gc.LeanDOP853()
+    a = gc.stride_batch(SPLIT.system, xs, P, integrator=lean)
+    b = gc.stride_batch(SPLIT.system, xs, P, integrator=lean, lanes=7)
+    c = gc.stride_batch(SPLIT.system, xs[::-1], P, integrator=lean, lanes=3)
+    for f in ("x_plus", "time", "status", "domain_times"):
+        np.testing.assert_array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)))
+        np.testing.assert_array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(c, f))[::-1])
+    assert int(a.status[5]) == gc.StrideStatus.FELL and np.isnan(float(a.domain_times[5, 1]))
+    single = jax.vmap(lambda x: gc.stride(SPLIT.system, x, P, integrator=lean))(xs)
+    np.testing.assert_array_equal(np.asarray(single.status), np.asarray(a.status))
+    np.testing.assert_allclose(np.asarray(single.x_plus), np.asarray(a.x_plus), rtol=0, atol=1e-9)
+    one = gc.stride_batch(COMPASS.system, xs, P, integrator=lean)  # the same physics in one domain
+    np.testing.assert_allclose(np.asarray(one.x_plus), np.asarray(a.x_plus), rtol=0, atol=1e-9)
+
+
+def test_jit_and_vmap_give_the_eager_answer():
+    x = jnp.asarray(gc.find_gait(COMPASS).state)
+    eager = gc.stride(SPLIT.system, x, P)
+    jitted = jax.jit(lambda y: gc.stride(SPLIT.system, y, P))(x)
+    mapped = jax.vmap(lambda y: gc.stride(SPLIT.system, y, P))(x[None])
+    np.testing.assert_allclose(np.asarray(jitted.x_plus), np.asarray(eager.x_plus), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(mapped.domain_times[0]), np.asarray(eager.domain_times), rtol=0, atol=1e-12)
+
+
+def test_simulate_labels_every_event_and_keeps_each_domain_in_its_coordinates():
+    w = gc.simulate(BALL, jnp.array([0.0, 1.5]), BALL_P, 3, integrator=TIGHT)
+    assert w.steps == 3 and not w.fell
+    assert [(i, j, label) for _, i, j, label in w.events] == [(i, j, "bounce") for i in range(3) for j in range(2)]
+    assert w.x.shape[1] == 3 and w.domain_dims == (2, 3)
+    t0, x0, _ = w.in_domain(0)
+    t1, x1, _ = w.in_domain(1)
+    assert x0.shape[1] == 2 and x1.shape[1] == 3 and np.all(np.isnan(w.x[w.domain == 0, 2]))
+    # in the second hop w, the first hop's impact speed, stays constant
+    for i in range(3):
+        sel = w.stride_index[w.domain == 1] == i
+        assert np.ptp(x1[sel, 2]) == 0.0
+    assert w.pre_impact.shape == (3, 3) and w.post_impact.shape == (4, 2)
+    durations, v = [], 1.5
+    for _ in range(3):
+        v1 = B + C * v
+        durations.append(2 * (v + v1) / G)
+        v = B + C * v1
+    np.testing.assert_allclose(np.diff(np.concatenate([[0.0], w.strike_times])), durations, rtol=1e-9)
+
+
+def test_split_compass_simulates_and_draws_like_the_one_domain_walker():
+    from gaitcycle.plot.frames import walk_frames
+
+    x = jnp.asarray(gc.find_gait(COMPASS).state)
+    w1, w2 = gc.simulate(COMPASS.system, x, P, 2), gc.simulate(SPLIT.system, x, P, 2)
+    np.testing.assert_allclose(w2.strike_times, w1.strike_times, atol=1e-9)
+    assert [label for *_, label in w2.events] == ["legs side by side", "heel strike"] * 2
+    f1, f2 = walk_frames(COMPASS, w1, P), walk_frames(SPLIT, w2, P)
+    assert set(f1.lines) == set(f2.lines)
+    np.testing.assert_allclose(f2.lines["swing_foot"][-1], f1.lines["swing_foot"][-1], atol=1e-6)
+
+
+def test_check_section_on_the_last_domain():
+    assert SPLIT.check_section().ok
+
+
+def test_bad_systems_and_inputs_are_refused():
+    with pytest.raises(ValueError, match="non-empty"):
+        MultiDomainSystem(())
+    d = BALL.domains[0]
+    with pytest.raises(ValueError, match="distinct name"):
+        MultiDomainSystem((d, d))
+    with pytest.raises(ValueError, match="Domain objects"):
+        MultiDomainSystem((d, COMPASS.system))
+    with pytest.raises(UsageError, match="shape"):
+        gc.stride(BALL, jnp.zeros(3), BALL_P)
+    with pytest.raises(UsageError, match="MultiDomainSystem"):
+        gc.stride(object(), jnp.zeros(2), BALL_P)
