@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/run.py [--quick] [--repeats 5] [--cli]
     .venv/bin/python benchmarks/run.py --latency [--skip-reproduce]
     .venv/bin/python benchmarks/run.py --sensitivity [--walkers simplest,compass]
+    .venv/bin/python benchmarks/run.py --domains
 
 For the simplest walker (slope 0.009, long gait) and the compass gait (slope 2.87 deg,
 stable gait), at rtol 1e-10, atol 1e-12, it times one stride (single, batched over 1e4
@@ -265,6 +266,65 @@ def bench_sensitivity(args):
             f"{t['sens'] / t['find']:.2f}x one find_gait ({_fmt_time(t['find'])}); first calls {c_sens:.1f} s / {c_find:.1f} s")
 
 
+def _domains_alone(system):
+    """Each domain of ``system`` as a one-domain system of its own (its flow to its guard, then its reset)."""
+    return [gc.HybridSystem(flow=d.flow, guard=d.guard, reset=d.jump, fall=d.fall, state_names=d.state_names)
+            for d in system.domains]
+
+
+def bench_domains(args):
+    """Issue 16's measure: a multi-domain stride against the sum of its domains' flows, each
+    domain batched alone from the states that enter it, and the one-domain compass gait against
+    the same physics in two domains (``MultiDomainSystem.by_phases``). ``stride_batch`` with
+    ``LeanDOP853``, 1e4 states 2% around each gait, timed round-robin; target: at most 1.10x."""
+    from gaitcycle.hybrid.system import MultiDomainSystem
+
+    n = 10_000
+    lean = LeanDOP853()
+    W = Walker("compass")
+    split = MultiDomainSystem.by_phases(W.model.system)
+    cases = [("compass", W.model.system, split, W.p, W.states(n))]
+    for name in ("kneed", "slip"):
+        try:
+            m = gc.get_model(name)
+        except gc.UsageError:
+            continue
+        g = gc.find_gait(m)
+        p = m.make_params()
+        rng = np.random.default_rng(0)
+        z = np.asarray(g.section_state) * (1.0 + 0.02 * rng.standard_normal((n, len(g.section_state))))
+        xs = jax.jit(jax.vmap(lambda z: m.section.lift(z, p)))(jnp.asarray(z))
+        cases.append((name, None, m.system, p, xs))
+    for name, one, multi, p, xs in cases:
+        run = lambda sys_: jax.jit(lambda xs, p: gc.stride_batch(sys_, xs, p, integrator=lean))  # noqa: E731
+        f_multi = run(multi)
+        res = f_multi(xs, p)
+        ok = np.asarray(res.status) == 0
+        xs = xs[np.flatnonzero(ok)]
+        entries, y = [], xs
+        alone = _domains_alone(multi)
+        for d in alone:  # the states that enter each domain, domain by domain
+            entries.append(y)
+            y = run(d)(y, p).x_plus
+        fns = {"multi": lambda: jax.block_until_ready(f_multi(xs, p).x_plus)}
+        for j, d in enumerate(alone):
+            f = run(d)
+            f(entries[j], p)
+            fns[f"d{j}"] = lambda f=f, e=entries[j]: jax.block_until_ready(f(e, p).x_plus)
+        if one is not None:
+            f_one = run(one)
+            f_one(xs, p)
+            fns["one"] = lambda: jax.block_until_ready(f_one(xs, p).x_plus)
+        t = round_robin(fns, max(3, args.repeats))
+        total = sum(t[f"d{j}"] for j in range(len(alone)))
+        m = len(xs)
+        row(name, f"{len(alone)}-domain stride, batch {m}", "gaitcycle lean refill", t["multi"] / m, "",
+            f"{t['multi'] / total:.3f}x the sum of its domains alone ({_fmt_time(total / m)})")
+        if one is not None:
+            row(name, f"{len(alone)}-domain stride, batch {m}", "gaitcycle lean refill, one domain", t["one"] / m, "",
+                f"the {len(alone)}-domain stride is {t['multi'] / t['one']:.3f}x this")
+
+
 def bench_gpu(args):
     """Strides per minute on a GPU (JAX's CUDA build), beside the same batch on the CPU."""
     try:
@@ -408,6 +468,8 @@ def main():
     ap.add_argument("--timeout", type=float, default=1800.0, help="with --latency: seconds allowed per call")
     ap.add_argument("--sensitivity", action="store_true",
                     help="only the sensitivity rows (a full table against one find_gait, per walker)")
+    ap.add_argument("--domains", action="store_true",
+                    help="only the multi-domain rows (a stride against the sum of its domains' flows; issue 16)")
     args = ap.parse_args()
     t0 = time.perf_counter()
     if args.latency:
@@ -420,6 +482,10 @@ def main():
         bench_sensitivity(args)
         _print_table(t0, args)
         return
+    if args.domains:
+        bench_domains(args)
+        _print_table(t0, args)
+        return
     if floor is None:
         raise SystemExit(f"benchmarks/run.py: the stride tables need numba for the compiled floor ({_NUMBA_MISSING})")
     for name in args.walkers.split(","):
@@ -429,6 +495,7 @@ def main():
         bench_continuation(args)
     bench_gpu(args)
     bench_sensitivity(args)
+    bench_domains(args)
     if args.cli:
         bench_cli()
     _print_table(t0, args)

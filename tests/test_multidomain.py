@@ -27,13 +27,10 @@ TIGHT = gc.LeanDOP853(rtol=1e-12, atol=1e-14)
 def _split_compass():
     """The compass gait as two domains: swing until the legs pass (the one-domain guard's arming
     crossing), a section with no reset, then swing to the heel strike."""
-    s = COMPASS.system
-    arming = s.guard.phases[0]
-    first = Domain(s.flow, Guard(arming.surface, arming.direction), None, s.fall, s.state_names,
-                   "legs apart", "legs side by side")
-    second = Domain(s.flow, Guard(s.guard.surface, s.guard.direction), s.reset, s.fall, s.state_names,
-                    "legs passed", "heel strike")
-    return dataclasses.replace(COMPASS, name="compass_split", system=MultiDomainSystem((first, second)),
+    system = MultiDomainSystem.by_phases(COMPASS.system, ("legs apart", "legs passed"), ("legs side by side", "heel strike"))
+    first, second = system.domains
+    assert first.reset is None and second.reset is COMPASS.system.reset  # a section, then the strike
+    return dataclasses.replace(COMPASS, name="compass_split", system=system,
                                geometry=lambda x, p, domain: COMPASS.geometry(x, p))
 
 

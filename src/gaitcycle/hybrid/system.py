@@ -192,6 +192,27 @@ class MultiDomainSystem(eqx.Module):
         if len(set(names)) != len(names) or not all(names):
             raise ValueError(f"MultiDomainSystem: each domain needs a distinct name, got {names!r}")
 
+    @classmethod
+    def by_phases(cls, system: HybridSystem, names: tuple[str, ...] = (), events: tuple[str, ...] = ()) -> "MultiDomainSystem":
+        """The one-domain ``system`` with each crossing of its arming rule made a domain boundary:
+        a section (no reset), then the next phase as a domain of its own, the strike ending the
+        last. The same physics as ``system`` in as many domains as its guard has phases, a check
+        of the multi-domain engine (``tests/test_multidomain.py``) and a way to time or sample
+        a stride phase by phase. ``names`` and ``events`` label the domains and their events."""
+        if not isinstance(system, HybridSystem):
+            raise ValueError(f"MultiDomainSystem.by_phases: system must be a HybridSystem, got {system!r}")
+        phases = system.guard.phases
+        n = len(phases)
+        names = tuple(names) or tuple(f"phase {j}" for j in range(n))
+        events = tuple(events) or tuple(["arming"] * (n - 1) + ["strike"])
+        if len(names) != n or len(events) != n:
+            raise ValueError(f"MultiDomainSystem.by_phases: the guard has {n} phases, got {len(names)} names "
+                             f"and {len(events)} events")
+        return cls(tuple(
+            Domain(system.flow, Guard(c.surface, c.direction), system.reset if j == n - 1 else None, system.fall,
+                   system.state_names, names[j], events[j])
+            for j, c in enumerate(phases)))
+
     @property
     def state_names(self) -> tuple[str, ...]:
         return self.domains[0].state_names
