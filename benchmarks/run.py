@@ -281,20 +281,18 @@ def bench_domains(args):
 
     n = 10_000
     lean = LeanDOP853()
-    W = Walker("compass")
-    split = MultiDomainSystem.by_phases(W.model.system)
-    cases = [("compass", W.model.system, split, W.p, W.states(n))]
-    for name in ("kneed", "slip"):
-        try:
-            m = gc.get_model(name)
-        except gc.UsageError:
-            continue
+    cases = []
+    for name in ("compass", "kneed", "slip"):
+        if name not in {i.name for i in gc.models.describe_models()}:
+            continue  # not built in (yet)
+        m = gc.get_model(name)
         g = gc.find_gait(m)
         p = m.make_params()
         rng = np.random.default_rng(0)
         z = np.asarray(g.section_state) * (1.0 + 0.02 * rng.standard_normal((n, len(g.section_state))))
-        xs = jax.jit(jax.vmap(lambda z: m.section.lift(z, p)))(jnp.asarray(z))
-        cases.append((name, None, m.system, p, xs))
+        xs = jax.jit(jax.vmap(lambda z, m=m, p=p: m.section.lift(z, p)))(jnp.asarray(z))
+        one = m.system if name == "compass" else None
+        cases.append((name, one, MultiDomainSystem.by_phases(one) if one is not None else m.system, p, xs))
     for name, one, multi, p, xs in cases:
         run = lambda sys_: jax.jit(lambda xs, p: gc.stride_batch(sys_, xs, p, integrator=lean))  # noqa: E731
         f_multi = run(multi)
