@@ -97,6 +97,8 @@ def models_cmd(model_file: ModelFileOpt = None, json: JsonOpt = False):
                     for p in m.params
                 ],
                 "gaits": {k: {"k": e.k, "doc": e.doc} for k, e in m.gaits.items()},
+                **({"domains": [{"name": n, "state": list(s), "event": ev} for n, s, ev in m.domains]}
+                   if m.domains else {}),
             }
         )
     if json:
@@ -104,7 +106,11 @@ def models_cmd(model_file: ModelFileOpt = None, json: JsonOpt = False):
         return
     for m in out:
         print(f"{m['name']}: {m['title']}")
-        print(f"  state: ({', '.join(m['state'])})")
+        if "domains" in m:
+            for j, d in enumerate(m["domains"]):
+                print(f"  domain {j} {d['name']!r}: ({', '.join(d['state'])}), until the {d['event']}")
+        else:
+            print(f"  state: ({', '.join(m['state'])})")
         for p in m["params"]:
             print(f"  {p['name']:<12} = {p['default']:<8g} {p['unit']:<6} {p['range']:<16} {p['doc']}")
         for k, e in m["gaits"].items():

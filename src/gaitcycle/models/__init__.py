@@ -51,7 +51,11 @@ def _builtin(name: str) -> "Model":
         info, module = BUILTIN[name]
         model = importlib.import_module(module).model
         if model.info != info:  # the module builds from the description; a mismatch is a bug here
-            raise RuntimeError(f"built-in model {name!r} does not match its description in models/_catalogue.py")
+            built = model.info
+            differ = [f for f in ("name", "title", "citation", "state_names", "params", "gaits", "fall_text", "domains")
+                      if getattr(built, f) != getattr(info, f)]
+            raise RuntimeError(f"built-in model {name!r} does not match its description in models/_catalogue.py "
+                               f"(they differ in: {', '.join(differ)})")
         _BUILT[name] = model
         _REGISTRY.setdefault(name, model)
     return _BUILT[name]

@@ -135,7 +135,9 @@ class ModelInfo:
     ``Model.info`` gives it for any model; a built-in model's is known before the model is
     built (``gaitcycle.models.describe_models``). ``fields(**gaits)`` gives the keyword
     arguments of ``Model`` (and of ``Walker.model``, less ``name``) that come from it, given
-    each catalogued gait's ``(guess, accepts)``.
+    each catalogued gait's ``(guess, accepts)``. ``domains``: for a model with several domains,
+    each one's ``(name, state names, event)`` in the order of the cycle (empty for one domain;
+    ``state_names`` are then domain 0's).
     """
 
     name: str
@@ -145,12 +147,15 @@ class ModelInfo:
     params: tuple[Param, ...]
     gaits: Mapping[str, GaitInfo] = field(default_factory=dict)
     fall_text: str = ""
+    domains: tuple[tuple[str, tuple[str, ...], str], ...] = ()
 
     @classmethod
     def of(cls, model) -> "ModelInfo":
         """The description of a built ``Model``."""
+        doms = model.system.domains
+        domains = tuple((d.name, tuple(d.state_names), d.event) for d in doms) if len(doms) > 1 else ()
         return cls(model.name, model.title, model.citation, tuple(model.state_names), tuple(model.params),
-                   {k: GaitInfo(e.k, e.doc, dict(e.seed)) for k, e in model.gaits.items()}, model.fall_text)
+                   {k: GaitInfo(e.k, e.doc, dict(e.seed)) for k, e in model.gaits.items()}, model.fall_text, domains)
 
     @property
     def coordinates(self) -> tuple[str, ...]:

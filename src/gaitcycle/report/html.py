@@ -114,7 +114,11 @@ def render_report(*, title, model, params, gait, frames, figures, tables=(), not
     if gait is not None:
         mu = ", ".join(f"{v.real:+.6f}{v.imag:+.6f}i" if abs(v.imag) > 0 else f"{v.real:+.6f}" for v in gait.multipliers)
         rows = [(n, f"{v:+.10f}") for n, v in zip(model.state_names, gait.state)]
-        rows += [("period", f"{gait.period:.8f}"), ("multipliers", mu),
+        rows += [("period", f"{gait.period:.8f}")]
+        if gait.domain_times is not None and len(gait.domain_names) > 1:
+            rows += [(f"time in domain {n!r}" + (f", stride {i + 1}" if gait.k > 1 else ""), f"{t:.8f}")
+                     for i, row in enumerate(gait.domain_times) for n, t in zip(gait.domain_names, row)]
+        rows += [("multipliers", mu),
                  ("max |μ|", f"{np.max(np.abs(gait.multipliers)):.6f}"),
                  ("stability", "stable" if gait.stable else "unstable"),
                  ("Newton residual", f"{gait.residual:.2e} ({gait.iterations} steps)")]
