@@ -223,3 +223,22 @@ def test_bad_systems_and_inputs_are_refused():
         gc.stride(BALL, jnp.zeros(3), BALL_P)
     with pytest.raises(UsageError, match="MultiDomainSystem"):
         gc.stride(object(), jnp.zeros(2), BALL_P)
+
+
+def test_continuation_and_basin_see_the_same_physics_in_two_domains():
+    from gaitcycle.families import ContinuationOptions, GaitProblem, PseudoArclength, continuation
+    from gaitcycle.families.basin import BasinGrid, compute_basin
+
+    opts = ContinuationOptions(p_min=0.04, p_max=0.06, ds=4e-3, ds_max=4e-3, max_points=5)
+    branches = [continuation(GaitProblem(m, "slope", params={"slope": 0.05}), PseudoArclength(), opts)
+                for m in (COMPASS, SPLIT)]
+    one, two = branches
+    assert len(one) == len(two) == 5
+    np.testing.assert_allclose(two.param, one.param, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(two.section_state, one.section_state, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(two.multipliers, one.multipliers, rtol=0, atol=1e-6)
+    z = gc.find_gait(COMPASS).section_state
+    grid = BasinGrid(("q1_dot",), (z[1] - 0.6,), (z[1] + 0.6,), (12,))
+    b1, b2 = (compute_basin(m, grid, steps=25, workers=0, chunk=6) for m in (COMPASS, SPLIT))
+    np.testing.assert_array_equal(b2.labels, b1.labels)
+    assert len(set(np.asarray(b1.labels).tolist())) >= 2  # the slice has both a gait's points and falls
