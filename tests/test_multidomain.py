@@ -14,6 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import gaitcycle as gc
 from gaitcycle.errors import UsageError
@@ -158,6 +160,9 @@ def test_batches_are_deterministic_and_agree_with_single_strides():
         np.testing.assert_array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)))
         np.testing.assert_array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(c, f))[::-1])
     assert int(a.status[5]) == gc.StrideStatus.FELL and np.isnan(float(a.domain_times[5, 1]))
+    d2 = gc.stride_batch(SPLIT.system, xs, P, integrator=lean, devices=2)  # split over two CPU devices
+    np.testing.assert_array_equal(np.asarray(d2.x_plus), np.asarray(a.x_plus))
+    np.testing.assert_array_equal(np.asarray(d2.domain_times), np.asarray(a.domain_times))
     single = jax.vmap(lambda x: gc.stride(SPLIT.system, x, P, integrator=lean))(xs)
     np.testing.assert_array_equal(np.asarray(single.status), np.asarray(a.status))
     np.testing.assert_allclose(np.asarray(single.x_plus), np.asarray(a.x_plus), rtol=0, atol=1e-9)
@@ -223,6 +228,8 @@ def test_bad_systems_and_inputs_are_refused():
         gc.stride(BALL, jnp.zeros(3), BALL_P)
     with pytest.raises(UsageError, match="MultiDomainSystem"):
         gc.stride(object(), jnp.zeros(2), BALL_P)
+    with pytest.raises(UsageError, match="one flow per domain"):
+        gc.maps.flow_map(BALL, jnp.zeros(2), BALL_P, 1.0)
 
 
 def test_continuation_and_basin_see_the_same_physics_in_two_domains():
@@ -242,3 +249,17 @@ def test_continuation_and_basin_see_the_same_physics_in_two_domains():
     b1, b2 = (compute_basin(m, grid, steps=25, workers=0, chunk=6) for m in (COMPASS, SPLIT))
     np.testing.assert_array_equal(b2.labels, b1.labels)
     assert len(set(np.asarray(b1.labels).tolist())) >= 2  # the slice has both a gait's points and falls
+
+
+_BALL_STRIDE = jax.jit(lambda x, p: gc.stride(BALL, x, p, integrator=TIGHT))
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(c=st.floats(0.05, 0.95), b=st.floats(0.1, 2.0), v=st.floats(0.05, 3.0))
+def test_ball_stride_is_the_closed_form_for_any_restitution_kick_and_speed(c, b, v):
+    p = {"g": jnp.asarray(G), "c": jnp.asarray(c), "b": jnp.asarray(b)}
+    s = _BALL_STRIDE(jnp.array([0.0, v]), p)
+    v1 = b + c * v
+    assert int(s.status) == gc.StrideStatus.STRIKE
+    assert float(s.x_plus[1]) == pytest.approx(b + c * v1, rel=1e-10, abs=1e-12)
+    np.testing.assert_allclose(np.asarray(s.domain_times), [2 * v / G, 2 * v1 / G], rtol=1e-9)

@@ -290,9 +290,15 @@ def stride_jacobian(system: HybridSystem, x, p, *, integrator=None, k: int = 1):
 
 @_keyword_only(4, "integrator")
 def flow_map(system: HybridSystem, x, p, t, *, integrator=None):
-    """φ_t(x; p) for a fixed time t, with no events (for state-transition matrices)."""
+    """φ_t(x; p) for a fixed time t, with no events (for state-transition matrices). ``system``: a
+    ``HybridSystem`` or one ``Domain`` (a ``MultiDomainSystem`` has a flow per domain: pass one
+    of its ``domains``)."""
     import diffrax
 
+    from ..hybrid.system import MultiDomainSystem
+
+    if isinstance(system, MultiDomainSystem):
+        raise UsageError("flow_map: a MultiDomainSystem has one flow per domain", "pass one of system.domains")
     integ = check_integrator(integrator, "flow_map")
     term = diffrax.ODETerm(lambda s, y, args: system.flow(y, args))
     sol = diffrax.diffeqsolve(
