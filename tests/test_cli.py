@@ -119,3 +119,14 @@ def test_every_command_has_help():
 def test_installed_script_runs():
     r = subprocess.run([sys.executable, "-m", "gaitcycle", "--help"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and "cycle" in r.stdout
+
+
+def test_a_reader_that_closes_stdout_early_is_not_an_error():
+    # `gaitcycle models --json | head -c 5`: the pipe closes under the command's output
+    proc = subprocess.Popen([sys.executable, "-m", "gaitcycle", "models", "--json"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.read(5)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0
+    assert "error" not in err.lower() and "Traceback" not in err

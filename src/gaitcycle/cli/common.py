@@ -140,6 +140,13 @@ def handle(exc: BaseException) -> int:
     gait_mod = sys.modules.get("gaitcycle.cycles.gait")  # not loaded: exc cannot be a GaitNotFound
     GaitNotFound = getattr(gait_mod, "GaitNotFound", ())
 
+    if isinstance(exc, BrokenPipeError):  # the reader of stdout closed it (`gaitcycle ... | head`): not an error
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())  # so that the flush at exit does not fail again
+        except (OSError, ValueError):
+            pass
+        return 0
     if isinstance(exc, KeyboardInterrupt):
         note = STATE.interrupt_note or "no partial output was written"
         fresh = "\n" if sys.stderr.isatty() else ""  # past the terminal's "^C"
