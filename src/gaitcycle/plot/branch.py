@@ -11,27 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._mpl import pyplot as _plt
+
 __all__ = ["figure", "plot_branch", "plot_multipliers", "plot_orbit_diagram", "save"]
 
 _MARK = {"fold": ("s", "tab:red"), "branch-point": ("D", "tab:brown"), "period-doubling": ("o", "tab:purple"),
          "neimark-sacker": ("^", "tab:green"), "fall": ("X", "black")}
 _COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive"]
-
-
-def _plt():
-    import matplotlib
-
-    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "cairo") and not _interactive():
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _interactive() -> bool:
-    import os
-
-    return bool(os.environ.get("DISPLAY") or os.environ.get("MPLBACKEND"))
 
 
 def figure(ncols: int = 1, nrows: int = 1, size=(6.4, 4.4)):

@@ -7,16 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._mpl import pyplot as _plt
+
 __all__ = ["phase_portrait", "time_series", "multipliers_plot", "save"]
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _pairs(names):

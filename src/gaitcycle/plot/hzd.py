@@ -10,19 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._mpl import pyplot as _plt
+
 __all__ = ["plot_invariance"]
-
-
-def _plt():
-    import os
-
-    import matplotlib
-
-    if not (os.environ.get("DISPLAY") or os.environ.get("MPLBACKEND")):
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def plot_invariance(model, cycle, invariance, *, neighbours=(-0.1, 0.1), path=None):

@@ -7,19 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._mpl import pyplot as _plt
+
 __all__ = ["plot_theta_asymptotics"]
-
-
-def _plt():
-    import os
-
-    import matplotlib
-
-    if not (os.environ.get("DISPLAY") or os.environ.get("MPLBACKEND")):
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def plot_theta_asymptotics(branches, coefficients, *, garcia=None, path=None):
