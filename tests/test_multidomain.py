@@ -263,3 +263,18 @@ def test_ball_stride_is_the_closed_form_for_any_restitution_kick_and_speed(c, b,
     assert int(s.status) == gc.StrideStatus.STRIKE
     assert float(s.x_plus[1]) == pytest.approx(b + c * v1, rel=1e-10, abs=1e-12)
     np.testing.assert_allclose(np.asarray(s.domain_times), [2 * v / G, 2 * v1 / G], rtol=1e-9)
+
+
+def test_a_domain_entered_already_fallen_ends_with_fell():
+    # its fall surface is positive from the start, so it is never crossed upward: the rule is the start's sign
+    fallen = gc.HybridSystem(flow=lambda x, p: jnp.stack([x[1], -1.0 + 0 * x[0]]), guard=Guard(lambda x, p: x[0] + 1.0, DOWN),
+                             reset=lambda x, p: x, fall=lambda x, p: 1.0 + 0 * x[0], state_names=("y", "v"))
+    p = {"a": jnp.asarray(0.0)}
+    assert int(gc.stride(fallen, jnp.zeros(2), p).status) == gc.StrideStatus.FELL
+    assert np.all(np.asarray(gc.stride_batch(fallen, jnp.zeros((3, 2)), p, integrator=gc.LeanDOP853()).status)
+                  == gc.StrideStatus.FELL)
+    second = MultiDomainSystem((BALL.domains[0], Domain(_ballistic, Guard.rearming(_height, DOWN), _bounce_back,
+                                                        lambda x, p: x[2] - 1.0, ("y", "v", "w"), "second hop")))
+    s_ok, s_fell = (gc.stride(second, jnp.array([0.0, v]), BALL_P) for v in (0.5, 1.5))  # w = v enters the second hop
+    assert int(s_ok.status) == gc.StrideStatus.STRIKE
+    assert int(s_fell.status) == gc.StrideStatus.FELL and float(s_fell.domain_times[1]) == 0.0

@@ -74,9 +74,19 @@ def _tests(J, t, mu, m):
     }
 
 
+_AT_CRITICAL = 0.05  # a located period doubling or branch point has a multiplier this close to -1 or +1
+
+
 def _describe(kind: str, best: _Rec, m: int):
-    """(note, eigenvector) of a located special point at its best record; None for a neutral saddle."""
+    """(note, eigenvector) of a located special point at its best record; None for a neutral saddle,
+    or for a test function that changed sign through a pole (a multiplier passing through infinity,
+    where det(DP − I ± I) changes sign with no multiplier near ∓1)."""
     note, vec = "", None
+    mu = np.asarray(best.mu)
+    if kind == "period-doubling" and not (mu.size and np.min(np.abs(mu + 1.0)) <= _AT_CRITICAL):
+        return None
+    if kind == "branch-point" and not (mu.size and np.min(np.abs(mu - 1.0)) <= _AT_CRITICAL):
+        return None
     if kind == "period-doubling":
         vals, vecs = np.linalg.eig(best.J[:, :m] + np.eye(m))
         i = int(np.argmin(np.abs(vals + 1.0)))
@@ -213,7 +223,7 @@ class Runner:
         best = ra if abs(fa_true) <= abs(fb_true) else rb
         described = _describe(kind, best, self.m)
         if described is None:
-            return None  # a neutral saddle (real μᵢμⱼ = 1), not a Neimark–Sacker point
+            return None  # a neutral saddle (real μᵢμⱼ = 1) or a pole: no special point
         note, vec = described
         return SpecialPoint(
             kind=kind,

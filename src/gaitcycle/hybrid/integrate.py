@@ -326,7 +326,8 @@ def _samples(system, integ, x0, p, t, x_end, phase, starts, n):
 
 def around(system, x, p, flow, reset, *, batch: bool = False):
     """One pass around the domain cycle: ``flow(d, x) -> (t, x_minus, status)`` to each
-    domain's armed guard, then ``reset(d, x_minus)`` into the next domain. A stride that fails
+    domain's armed guard, then ``reset(d, x_minus)`` into the next domain. A domain entered with
+    its fall predicate already positive ends at once with status FELL (time 0). A stride that fails
     in domain j enters the later domains with a NaN state, which the integrators end at once
     (status SOLVER_FAILED), and keeps domain j's status and time. With ``batch`` the
     arrays have a leading batch axis. Returns (x_plus, x_minus, time, status, domain_times),
@@ -334,14 +335,25 @@ def around(system, x, p, flow, reset, *, batch: bool = False):
     col = (lambda a: a[:, None]) if batch else (lambda a: a)  # noqa: E731
     strike = StrideStatus.STRIKE
     doms = system.domains
-    if len(doms) == 1:  # the one-domain stride, op for op as it always was
+
+    def run(d, x):
+        t, x_minus, st = flow(d, x)
+        if d.fall is None:
+            return t, x_minus, st
+        # a domain entered already fallen (fall(x) > 0 at its start: its surface is never crossed
+        # upward, so the integrator would not see it) ends there, with status FELL
+        fallen = (jax.vmap(lambda y: d.fall(y, p))(x) if batch else d.fall(x, p)) > 0
+        return (jnp.where(fallen, jnp.zeros_like(t), t), jnp.where(col(fallen), x, x_minus),
+                jnp.where(fallen, StrideStatus.FELL, st).astype(st.dtype))
+
+    if len(doms) == 1:  # the one-domain stride
         d = doms[0]
-        t, x_minus, status = flow(d, x)
+        t, x_minus, status = run(d, x)
         x_plus = jnp.where(col(status == strike), reset(d, x_minus), jnp.nan)
         return x_plus, x_minus, t, status, t[..., None]
     times = []
     for j, d in enumerate(doms):
-        t, x_minus, st = flow(d, x)
+        t, x_minus, st = run(d, x)
         if j == 0:
             status, entered, total = st, None, t
         else:
