@@ -139,10 +139,42 @@ TORSO3 = ModelInfo(
     fall_text="the biped fell back (the stance leg turned back, qdot1 = 0)",
 )
 
+# --------------------------------------------------------------------------- spring-loaded inverted pendulum runner
+
+SLIP_ALPHA0 = math.radians(68.0)  # inside the self-stable band (about 66.3 to 68.8 deg at these values)
+
+SLIP = ModelInfo(
+    name="slip",
+    title="Spring-loaded inverted pendulum runner (Blickhan 1989; Seyfarth et al. 2002)",
+    citation="Blickhan, J. Biomech. 22 (1989); Seyfarth, Geyer, Guenther, Blickhan, J. Biomech. 35 (2002)",
+    state_names=("x", "y", "x_dot", "y_dot"),
+    params=(
+        Param("mass", 80.0, "kg", "point mass m", low=0.0, symbol="m", hint="the mass must be positive"),
+        Param("leg_length", 1.0, "m", "rest length of the spring leg l0", low=0.0, symbol="l_0",
+              hint="the leg's rest length must be positive"),
+        Param("stiffness", 20000.0, "N/m", "leg stiffness k", low=0.0, symbol="k", hint="the stiffness must be positive"),
+        Param("gravity", 9.81, "m/s^2", "gravitational acceleration g", low=0.0, symbol="g",
+              hint="gravity must be positive"),
+        Param("alpha0", SLIP_ALPHA0, "rad", "angle of attack α0: the leg's angle from the horizontal at touchdown",
+              low=0.0, high=0.5 * math.pi, angle=True, symbol="α_0",
+              hint="the leg must point down and forward at touchdown, 0 < alpha0 < 90 deg"),
+        Param("h0", 1.0, "m", "reference apex height: the system energy is E = m (g h0 + v0^2 / 2)", low=0.0,
+              closed="low", symbol="h_0", hint="the reference apex height cannot be negative"),
+        Param("v0", 5.0, "m/s", "forward speed at an apex of height h0 (fixes the system energy with h0)", low=0.0,
+              symbol="v_0", hint="the runner must move forward, v0 > 0"),
+    ),
+    gaits={
+        "period1": GaitInfo(1, "period-1 running, one stance per stride, apex to apex; self-stable for alpha0 "
+                               "between about 66.3 and 68.8 deg at the default energy", {"alpha0": SLIP_ALPHA0}),
+    },
+    fall_text="the runner fell: the mass reached the ground, or it stopped or fell back in stance",
+)
+
 #: name -> (description, the private module that builds the model from it)
 BUILTIN = {
     "simplest": (SIMPLEST, "gaitcycle.models._simplest"),
     "rimless": (RIMLESS, "gaitcycle.models._rimless"),
     "compass": (COMPASS, "gaitcycle.models._compass"),
     "torso3": (TORSO3, "gaitcycle.models._torso3"),
+    "slip": (SLIP, "gaitcycle.models._slip"),
 }
