@@ -1,0 +1,262 @@
+"""The SLIP runner: energy, the apex map against an independent scipy oracle, guards, falls, transforms.
+
+The oracle integrates the stance in Cartesian coordinates (the model uses polar ones about
+the foot) with scipy's DOP853 at rtol = atol = 1e-12, with scipy's own events, and writes
+the flights in closed form; it shares no code with the model.
+"""
+
+import importlib
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+import gaitcycle as gc
+
+S = importlib.import_module("gaitcycle.models._slip")
+model = S.model
+RTOL = 1e-10  # the default integrator's rtol (gc.Integrator())
+
+
+def deg(a):
+    return math.radians(a)
+
+
+def params(**kw):
+    return model.make_params(kw)
+
+
+# --------------------------------------------------------------------------- the independent oracle
+
+def oracle_apex_map(y0, alpha, m=80.0, l0=1.0, k=20000.0, g=9.81, h0=1.0, v0=5.0):
+    """(next apex height, (descent, stance, ascent) times), or None where the runner falls."""
+    e = g * h0 + 0.5 * v0**2  # E / m
+    if 2.0 * (e - g * y0) <= 0.0:
+        return None
+    vx = math.sqrt(2.0 * (e - g * y0))
+    y_td = l0 * math.sin(alpha)
+    if y0 <= y_td:
+        return None  # never touches down
+    t1 = math.sqrt(2.0 * (y0 - y_td) / g)
+    xf = vx * t1 + l0 * math.cos(alpha)
+
+    def rhs(t, s):
+        x, y, u, v = s
+        dx, r = x - xf, math.hypot(x - xf, y)
+        f = k * (l0 - r) / (m * r)
+        return [u, v, f * dx, f * y - g]
+
+    def takeoff(t, s):
+        return math.hypot(s[0] - xf, s[1]) - l0
+
+    takeoff.terminal, takeoff.direction = True, 1
+
+    def ground(t, s):
+        return s[1]
+
+    ground.terminal, ground.direction = True, -1
+    sol = solve_ivp(rhs, (0.0, 5.0), [vx * t1, y_td, vx, -g * t1], method="DOP853", rtol=1e-12, atol=1e-12,
+                    events=[takeoff, ground], first_step=1e-6)
+    if len(sol.t_events[0]) == 0:
+        return None
+    x, y, u, v = sol.y_events[0][0]
+    if v <= 0.0 or u <= 0.0:
+        return None  # takes off moving down (no apex) or backwards
+    return y + v**2 / (2.0 * g), (t1, float(sol.t_events[0][0]), v / g)
+
+
+def oracle_fixed_point(alpha, lo=None, hi=1.2):
+    lo = math.sin(alpha) + 1e-6 if lo is None else lo
+    ys = np.linspace(lo, hi, 40)
+    f = [oracle_apex_map(y, alpha) for y in ys]
+    for i in range(len(ys) - 1):
+        if f[i] is not None and f[i + 1] is not None and (f[i][0] - ys[i]) * (f[i + 1][0] - ys[i + 1]) < 0:
+            return brentq(lambda y: oracle_apex_map(y, alpha)[0] - y, ys[i], ys[i + 1], xtol=1e-14)
+    raise AssertionError("no fixed point")
+
+
+# --------------------------------------------------------------------------- the model, domain by domain
+
+def one_domain(d):
+    return gc.HybridSystem(flow=d.flow, guard=d.guard, reset=d.jump, fall=d.fall, state_names=d.state_names)
+
+
+DOMAINS = [one_domain(d) for d in S.system.domains]
+
+
+def run_stride(z, p):
+    """The stride domain by domain: [(status, time, x_start, x_minus, x_plus)], stopping at a fall."""
+    x, out = model.section.lift(jnp.atleast_1d(jnp.asarray(z, dtype=float)), p), []
+    for s in DOMAINS:
+        st = gc.stride(s, x, p)
+        out.append((int(st.status), float(st.time), np.asarray(x), np.asarray(st.x_minus), np.asarray(st.x_plus)))
+        if int(st.status) != 0:
+            break
+        x = st.x_plus
+    return out
+
+
+def apex_map(z, p):
+    """Traceable apex map: the next apex height (NaN-free only where all three domains succeed)."""
+    x = model.section.lift(z, p)
+    for s in DOMAINS:
+        x = gc.stride(s, x, p).x_plus
+    return model.section.chart(x, p)
+
+
+# --------------------------------------------------------------------------- tests
+
+def test_section_round_trip_and_energy_level():
+    p = params()
+    for y in (0.93, 1.0, 1.5):
+        x = model.section.lift(jnp.array([y]), p)
+        assert float(model.section.chart(x, p)[0]) == y
+        assert float(S.flight_energy(x, p)) == pytest.approx(9.81 * 1.0 + 12.5, rel=1e-15)
+
+
+@pytest.mark.parametrize("alpha_deg, y0", [(68.0, 0.94), (67.0, 1.0), (66.5, 1.1), (69.0, 0.96), (60.0, 1.0)])
+def test_energy_conserved_over_whole_strides(alpha_deg, y0):
+    p = params(alpha0=deg(alpha_deg))
+    out = run_stride(y0, p)
+    assert [o[0] for o in out] == [0, 0, 0]
+    e0 = 9.81 * 1.0 + 12.5
+    for j, (_, _, x_start, x_minus, x_plus) in enumerate(out):
+        energy = S.ENERGY[j]
+        nxt = S.ENERGY[(j + 1) % 3]
+        for v in (energy(x_start, p), energy(x_minus, p), nxt(x_plus, p)):  # in the flow and through each reset
+            assert abs(float(v) - e0) <= 20 * RTOL * e0
+    # the apex reset only relabels: the pre-apex state already has y_dot = 0 and the level's speed
+    x_minus = out[2][3]
+    assert abs(x_minus[3]) <= 1e-9
+    assert abs(x_minus[2] - float(S.apex_speed(x_minus[1], p))) <= 20 * RTOL * 5.0
+
+
+@pytest.mark.parametrize("alpha_deg", [66.5, 68.0, 69.5])
+@pytest.mark.parametrize("y0", [0.95, 1.0, 1.08])
+def test_apex_map_against_scipy(alpha_deg, y0):
+    p = params(alpha0=deg(alpha_deg))
+    out = run_stride(y0, p)
+    ref = oracle_apex_map(y0, deg(alpha_deg))
+    assert ref is not None and [o[0] for o in out] == [0, 0, 0]
+    y1 = out[2][4][1]
+    assert abs(y1 - ref[0]) <= 100 * RTOL * (1.0 + ref[0])
+    for (_, t, *_), t_ref in zip(out, ref[1]):  # time in each domain
+        assert abs(t - t_ref) <= 100 * RTOL * (1.0 + t_ref)
+
+
+def test_apex_map_other_parameters_against_scipy():
+    kw = dict(m=70.0, l0=0.9, k=15000.0, g=9.81, h0=0.95, v0=4.0)
+    p = params(mass=70.0, leg_length=0.9, stiffness=15000.0, h0=0.95, v0=4.0, alpha0=deg(66.0))
+    y0 = 0.9
+    ref = oracle_apex_map(y0, deg(66.0), **kw)
+    assert ref is not None
+    out = run_stride(y0, p)
+    assert abs(out[2][4][1] - ref[0]) <= 100 * RTOL * (1.0 + ref[0])
+
+
+def test_slope_of_the_apex_map_against_scipy_differences():
+    p = params()
+    ys = oracle_fixed_point(deg(68.0))
+    h = 1e-5
+    slope_ref = (oracle_apex_map(ys + h, deg(68.0))[0] - oracle_apex_map(ys - h, deg(68.0))[0]) / (2 * h)
+    slope = float(jax.jacfwd(lambda z: apex_map(z, p))(jnp.array([ys]))[0, 0])
+    assert abs(slope - slope_ref) <= 1e-6  # central-difference error ~ h² P''' and 1e-12 / h
+    assert abs(ys - S.APEX_GUESS) < 1e-3  # the catalogued guess is the oracle's fixed point, rounded
+
+
+def test_touchdown_is_not_taken_at_t0():
+    p = params()
+    y_td = float(jnp.sin(p["alpha0"]))
+    # on the touchdown height moving up: rises first, touches down on the way back after 2 v / g
+    x = jnp.array([0.0, y_td, 5.0, 1.0])
+    st = gc.stride(DOMAINS[0], x, p)
+    assert int(st.status) == 0
+    assert abs(float(st.time) - 2.0 / 9.81) <= 100 * RTOL
+    # from an apex below the touchdown height the foot is already under ground: no touchdown, a fall
+    st = gc.stride(DOMAINS[0], jnp.array([0.0, y_td - 0.01, 5.0, 0.0]), p)
+    assert int(st.status) == int(gc.StrideStatus.FELL)
+
+
+def test_takeoff_only_after_compression():
+    p = params()
+    out = run_stride(0.94, p)
+    _, t_stance, s0, s_minus, _ = out[1]
+    assert s0[0] == pytest.approx(1.0, abs=1e-15) and s0[2] < 0  # starts at rest length, compressing
+    assert t_stance > 0.1  # not at t = 0: the whole stance
+    assert abs(s_minus[0] - 1.0) <= 1e-9 and s_minus[2] > 0  # leaves at rest length, extending
+    # a stance started at rest length while extending has not compressed: it is not a take-off at t = 0; the
+    # stretched spring pulls the mass back, the leg compresses, and it takes off at rest length later
+    st = gc.stride(DOMAINS[1], jnp.array([1.0, deg(80.0), 0.3, 3.0, 0.0]), p)
+    assert int(st.status) == 0
+    assert float(st.time) > 0.2
+    assert abs(float(st.x_minus[0]) - 1.0) <= 1e-9 and float(st.x_minus[2]) > 0
+
+
+@pytest.mark.parametrize("alpha_deg, y0, why", [
+    (40.0, 1.0, "too flat: the leg turns back"),
+    (30.0, 1.0, "too flat"),
+    (80.0, 1.0, "too steep: takes off moving down, no apex"),
+    (68.0, 0.9, "apex below the touchdown height"),
+    (68.0, 2.3, "above the energy's ceiling: no forward speed"),
+])
+def test_falls(alpha_deg, y0, why):
+    p = params(alpha0=deg(alpha_deg))
+    out = run_stride(y0, p)
+    assert out[-1][0] == int(gc.StrideStatus.FELL), why
+    assert oracle_apex_map(y0, deg(alpha_deg)) is None  # the oracle has no apex either
+
+
+def test_jit_vmap_jacfwd_agree():
+    p = params()
+    ys = jnp.array([[0.94], [1.0], [1.05]])
+    one = np.array([np.asarray(apex_map(y, p)) for y in ys])
+    batched = np.asarray(jax.jit(jax.vmap(lambda y: apex_map(y, p)))(ys))
+    np.testing.assert_allclose(batched, one, rtol=0, atol=1e-12)
+    jac = float(jax.jit(jax.jacfwd(lambda y: apex_map(y, p)))(ys[1])[0, 0])
+    h = 1e-6
+    fd = float((apex_map(ys[1] + h, p) - apex_map(ys[1] - h, p))[0]) / (2 * h)
+    assert abs(jac - fd) <= 1e-5
+    # the derivative in a parameter, the angle of attack, against the oracle
+    d_alpha = float(jax.jacfwd(lambda a: apex_map(ys[1], p.replace(alpha0=a))[0])(p["alpha0"]))
+    ha = 1e-6
+    fd_a = (oracle_apex_map(1.0, float(p["alpha0"]) + ha)[0] - oracle_apex_map(1.0, float(p["alpha0"]) - ha)[0]) / (2 * ha)
+    assert abs(d_alpha - fd_a) <= 1e-4 * (1 + abs(fd_a))
+
+
+def test_full_state_jacobian_has_rank_one():
+    """The stride on the full state has eigenvalues (slope, 0, 0, 0): the apex reset places the state on
+    the energy level with x = 0, y_dot = 0, so the trivial multipliers are exact zeros."""
+    p = params()
+    x0 = model.section.lift(jnp.array([S.APEX_GUESS]), p)
+
+    def full(x):
+        for s in DOMAINS:
+            x = gc.stride(s, x, p).x_plus
+        return x
+
+    ev = np.linalg.eigvals(np.asarray(jax.jacfwd(full)(x0)))
+    ev = ev[np.argsort(-np.abs(ev))]
+    slope = float(jax.jacfwd(lambda z: apex_map(z, p))(jnp.array([S.APEX_GUESS]))[0, 0])
+    assert abs(ev[0] - slope) <= 1e-8
+    assert np.all(np.abs(ev[1:]) <= 1e-9)
+
+
+def test_geometry_same_keys_in_every_domain():
+    p = params()
+    out = run_stride(0.94, p)
+    keys = None
+    for j, (_, _, x_start, x_minus, _) in enumerate(out):
+        for x in (x_start, x_minus):
+            geo = model.geometry(jnp.asarray(x), p, j)
+            keys = keys or {k: v.shape for k, v in geo.items()}
+            assert {k: v.shape for k, v in geo.items()} == keys
+            assert float(jnp.linalg.norm(geo["leg"][1] - geo["leg"][0])) <= 1.0 + 1e-12  # the leg, foot to mass
+    # at touchdown the flight drawing and the stance drawing put the foot at the same place on the ground
+    g_flight = model.geometry(jnp.asarray(out[0][3]), p, 0)
+    g_stance = model.geometry(jnp.asarray(out[1][2]), p, 1)
+    np.testing.assert_allclose(np.asarray(g_flight["swing_foot"]), np.asarray(g_stance["swing_foot"]), atol=1e-9)
+    np.testing.assert_allclose(np.asarray(g_stance["swing_foot"])[0, 1], 0.0, atol=1e-9)
