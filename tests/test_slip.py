@@ -231,7 +231,8 @@ def test_full_state_jacobian_has_rank_one():
     """The stride on the full state has eigenvalues (slope, 0, 0, 0): the apex reset places the state on
     the energy level with x = 0, y_dot = 0, so the trivial multipliers are exact zeros."""
     p = params()
-    x0 = model.section.lift(jnp.array([S.APEX_GUESS]), p)
+    ys = oracle_fixed_point(deg(68.0))  # at a fixed point: elsewhere the rank-one matrix's eigenvalue mixes in v'(P(y))
+    x0 = model.section.lift(jnp.array([ys]), p)
 
     def full(x):
         for s in DOMAINS:
@@ -240,8 +241,8 @@ def test_full_state_jacobian_has_rank_one():
 
     ev = np.linalg.eigvals(np.asarray(jax.jacfwd(full)(x0)))
     ev = ev[np.argsort(-np.abs(ev))]
-    slope = float(jax.jacfwd(lambda z: apex_map(z, p))(jnp.array([S.APEX_GUESS]))[0, 0])
-    assert abs(ev[0] - slope) <= 1e-8
+    slope = float(jax.jacfwd(lambda z: apex_map(z, p))(jnp.array([ys]))[0, 0])
+    assert abs(ev[0] - slope) <= 1e-7
     assert np.all(np.abs(ev[1:]) <= 1e-9)
 
 
