@@ -261,3 +261,80 @@ def test_geometry_same_keys_in_every_domain():
     g_stance = model.geometry(jnp.asarray(out[1][2]), p, 1)
     np.testing.assert_allclose(np.asarray(g_flight["swing_foot"]), np.asarray(g_stance["swing_foot"]), atol=1e-9)
     np.testing.assert_allclose(np.asarray(g_stance["swing_foot"])[0, 1], 0.0, atol=1e-9)
+
+
+# --------------------------------------------------------------------------- the model through the multi-domain engine
+
+def test_multi_domain_stride_equals_the_domains_in_turn_and_the_oracle():
+    p = params(alpha0=deg(67.0))
+    for y0 in (0.96, 1.05):
+        st = gc.stride(model.system, model.section.lift(jnp.array([y0]), p), p)
+        assert int(st.status) == 0
+        chain = run_stride(y0, p)
+        np.testing.assert_allclose(np.asarray(st.x_plus), chain[2][4], rtol=0, atol=1e-13)
+        ref = oracle_apex_map(y0, deg(67.0))
+        assert abs(float(st.x_plus[1]) - ref[0]) <= 100 * RTOL * (1.0 + ref[0])
+        np.testing.assert_allclose(np.asarray(st.domain_times), ref[1], rtol=0, atol=100 * RTOL)
+        assert float(st.time) == pytest.approx(sum(ref[1]), abs=300 * RTOL)
+
+
+def test_batch_and_jacobians_through_the_engine():
+    p = params()
+    ys = jnp.array([0.93, 0.94, 1.0, 1.2, 0.9])  # the last one falls (below the touchdown height)
+    xs = jax.vmap(lambda y: model.section.lift(y[None], p))(ys)
+    batch = gc.stride_batch(model.system, xs, p)
+    for i in range(len(ys)):
+        one = gc.stride(model.system, xs[i], p)
+        assert int(batch.status[i]) == int(one.status)
+        if int(one.status) == 0:
+            np.testing.assert_allclose(np.asarray(batch.x_plus[i]), np.asarray(one.x_plus), rtol=0, atol=1e-12)
+    assert int(batch.status[-1]) == int(gc.StrideStatus.FELL)
+    x0 = xs[2]
+    J = np.asarray(gc.stride_jacobian(model.system, x0, p)[1])
+    Js = np.asarray(gc.saltation_jacobian(model.system, x0, p))
+    np.testing.assert_allclose(J, Js, rtol=0, atol=1e-7)
+
+
+def test_gait_and_multiplier_against_the_oracle():
+    g = gc.find_gait(model, gait="period1")
+    ys = oracle_fixed_point(deg(68.0))
+    h = 1e-5
+    slope_ref = (oracle_apex_map(ys + h, deg(68.0))[0] - oracle_apex_map(ys - h, deg(68.0))[0]) / (2 * h)
+    assert abs(float(g.state[1]) - ys) <= 100 * RTOL
+    assert float(g.state[0]) == 0.0 and float(g.state[3]) == 0.0
+    assert abs(float(np.real(g.multipliers[0])) - slope_ref) <= 1e-6
+    assert np.all(np.abs(np.asarray(g.trivial_multipliers)) <= 1e-9)  # x, y_dot and energy: exact zeros
+    assert g.stable
+    times = oracle_apex_map(ys, deg(68.0))[1]
+    np.testing.assert_allclose(np.asarray(g.domain_times).ravel(), times, rtol=0, atol=100 * RTOL)
+    assert float(g.period) == pytest.approx(sum(times), abs=300 * RTOL)
+
+
+def test_section_identities_on_the_apex_guard():
+    """What ``Model.check_section`` checks, for the domain that ends at the section (the last one):
+    chart(lift(z)) = z, and lift(chart(Δ2(x))) = Δ2(x) for random x on the apex guard y_dot = 0, off the
+    energy level too (Δ2 puts them on it)."""
+    p = params()
+    rng = np.random.default_rng(0)
+    last = model.system.domains[-1]
+    for _ in range(16):
+        y = 0.94 + 0.05 * rng.standard_normal()
+        assert float(model.section.chart(model.section.lift(jnp.array([y]), p), p)[0]) == y
+        x = jnp.array([rng.normal(1.0, 0.3), y, rng.normal(5.0, 0.3), 0.0])
+        assert float(last.guard.surface(x, p)) == 0.0
+        xp = last.jump(x, p)
+        np.testing.assert_allclose(np.asarray(model.section.lift(model.section.chart(xp, p), p)), np.asarray(xp),
+                                   rtol=0, atol=1e-15)
+
+
+def test_simulate_labels_domains_and_events():
+    p = params()
+    g = gc.find_gait(model, gait="period1")
+    walk = gc.simulate(model.system, np.asarray(g.state), p, 3)
+    assert not walk.fell
+    assert [e[3] for e in walk.events] == ["touchdown", "take-off", "apex"] * 3
+    assert set(np.unique(walk.domain)) == {0, 1, 2}
+    t, xs, _ = walk.in_domain(1)
+    assert xs.shape[1] == 5
+    e = np.array([float(S.stance_energy(jnp.asarray(x), p)) for x in xs])
+    assert np.max(np.abs(e - (9.81 + 12.5))) <= 20 * RTOL * 22.31
