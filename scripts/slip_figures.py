@@ -95,8 +95,9 @@ def main():
     # ---- continuation in alpha0, both ways from 68 deg
     prob = GaitProblem(model, "alpha0", params={"alpha0": math.radians(68.0)})
     branches = []
-    for sign, lim in ((+1, dict(p_max=math.radians(71.0))), (-1, dict(p_min=math.radians(65.0)))):
-        opts = ContinuationOptions(ds=sign * 2e-3, ds_max=5e-3, max_points=300, **lim)
+    for sign in (+1, -1):  # up to the loss of the gait near 70.8 deg; down through the fold onto the upper branch
+        opts = ContinuationOptions(p_min=math.radians(65.0), p_max=math.radians(72.0), ds=sign * 2e-3, ds_max=5e-3,
+                                   max_points=300)
         branches.append(continuation(prob, PseudoArclength(), opts))
     specials = []
     for b in branches:

@@ -338,3 +338,23 @@ def test_simulate_labels_domains_and_events():
     assert xs.shape[1] == 5
     e = np.array([float(S.stance_energy(jnp.asarray(x), p)) for x in xs])
     assert np.max(np.abs(e - (9.81 + 12.5))) <= 20 * RTOL * 22.31
+
+
+def test_a_runner_that_reverses_falls_and_is_not_run_backwards():
+    """alpha0 = 65 deg has no gait: the apex climbs stride by stride until the forward speed is nearly gone;
+    the oracle's stride 7 takes off backwards. The model must report FELL there (in stance: the leg turns
+    back at once, theta_dot < 0 at touchdown), not carry on with x_dot < 0."""
+    p = params(alpha0=deg(65.0))
+    y, oracle_fell_at = 0.96, None
+    for i in range(12):
+        nxt = oracle_apex_map(y, deg(65.0))
+        if nxt is None:
+            oracle_fell_at = i
+            break
+        y = nxt[0]
+    walk = gc.simulate(model.system, np.asarray(model.section.lift(jnp.array([0.96]), p)), p, 12)
+    assert walk.fell and walk.fell_at == oracle_fell_at == 7
+    assert int(walk.fall_status) == int(gc.StrideStatus.FELL)
+    # one descent state with |y_dot| >= x_dot tan(alpha0): theta_dot <= 0 at touchdown, a fall at once
+    st = gc.stride(model.system, jnp.array([0.0, 2.0, 1.0, 0.0]), params())
+    assert int(st.status) == int(gc.StrideStatus.FELL)

@@ -20,13 +20,14 @@ vary v0.
    touchdown height with ẏ = 0, so h falls from positive values; a flight that starts on
    the touchdown height moving up (ẏ > 0) rises first and touches down on the way back,
    and one that starts below it never touches down and falls (tests/test_slip.py).
-   Reset Δ0 (lossless, the leg's foot placed at x_f = x + l0 cos α0 on the ground): polar
-   coordinates of the mass about the foot, d = (x − x_f, y) = r (−cos θ, sin θ),
+   Reset Δ0 (lossless): the foot is placed at x_f = x + l0 cos α0 on the ground, and
+   the mass is written in polar coordinates about it, d = (x − x_f, y) = r (−cos θ, sin θ),
+   θ the leg's angle from the backward horizontal (α0 at touchdown, π/2 at mid-stance,
+   about π − α0 at take-off). On the guard r = l0 and θ = α0 exactly, so Δ0 writes them so
+   (only its values on the guard enter the stride map and its Jacobian), and
 
-       r = |d|,  θ = atan2(y, x_f − x),  ṙ = −ẋ cos θ + ẏ sin θ,  θ̇ = (ẋ sin θ + ẏ cos θ) / r,
+       ṙ = −ẋ cos α0 + ẏ sin α0,   θ̇ = (ẋ sin α0 + ẏ cos α0) / l0.
 
-   so r = l0 and θ = α0 at touchdown (θ is the leg's angle from the backward horizontal:
-   α0 at touchdown, π/2 at mid-stance, about π − α0 at take-off).
 1. *stance* — spring-mass dynamics about the foot, state (r, θ, ṙ, θ̇, x_f), from the
    Lagrangian L = ½ m (ṙ² + r² θ̇²) − m g r sin θ − ½ k (l0 − r)²:
 
@@ -70,9 +71,16 @@ upward):
 - descent and ascent: the mass reaches the ground, −y. An apex below the touchdown
   height never touches down and ends here; so does a take-off while moving down (ẏ < 0),
   after which no apex follows and the apex map is undefined.
-- stance: max(−r sin θ, −θ̇, −ẋ): the mass reaches the ground, the leg turns back (the
-  runner falls back over the foot it came from), or the runner stops (ẋ ≤ 0). In flight
-  ẋ is constant, so a runner that stops does so in stance.
+- stance: max(−r sin θ, α0 − θ, −ẋ): the mass reaches the ground, the leg turns back
+  behind its touchdown angle (the runner falls back; this is also what happens when θ̇ ≤ 0
+  at touchdown, a vertical speed too large for the forward speed, |ẏ| ≥ ẋ tan α0), or the
+  runner stops (ẋ ≤ 0). In flight ẋ is constant, so a runner that stops does so in stance.
+  Why α0 − θ and not −θ̇: the engine reports a fall when the predicate *crosses* zero
+  upward, so a predicate that is already positive when the domain starts is never seen
+  (and, inside the max, it would hide the others). Each term here is ≤ 0 at touchdown:
+  −l0 sin α0, exactly 0 (Δ0 writes θ = α0), −ẋ < 0; with θ̇ < 0 at touchdown α0 − θ
+  becomes positive at once and the stride is FELL (tests/test_slip.py: a runner that
+  reverses is a fall, not a gait run backwards).
 
 **Gaits.** Period-1 running (one stance per stride). At the defaults (α0 = 68 deg) an
 independent scipy computation (tests/test_slip.py) gives the apex height y* ≈ 0.9403 m
@@ -118,13 +126,12 @@ def touchdown(x, p):
 
 
 def to_stance(x, p):
-    """Δ0: the foot placed at x_f = x + l0 cos α0, the mass in polar coordinates about it."""
-    xf = x[0] + p["leg_length"] * jnp.cos(p["alpha0"])
-    dx, y = x[0] - xf, x[1]
-    r = jnp.sqrt(dx**2 + y**2)
-    theta = jnp.arctan2(y, -dx)
-    c, s = jnp.cos(theta), jnp.sin(theta)
-    return jnp.stack([r, theta, -x[2] * c + x[3] * s, (x[2] * s + x[3] * c) / r, xf])
+    """Δ0: the foot placed at x_f = x + l0 cos α0, the mass in polar coordinates about it (r = l0, θ = α0)."""
+    a, l0 = p["alpha0"], p["leg_length"]
+    c, s = jnp.cos(a), jnp.sin(a)
+    r = l0 * jnp.ones_like(x[0])
+    theta = a * jnp.ones_like(x[0])
+    return jnp.stack([r, theta, -x[2] * c + x[3] * s, (x[2] * s + x[3] * c) / l0, x[0] + l0 * c])
 
 
 def apex(x, p):
@@ -176,7 +183,8 @@ def stance_velocity_x(s, p):
 
 def stance_fall(s, p):
     height = s[0] * jnp.sin(s[1])
-    return jnp.maximum(jnp.maximum(-height, -s[3]), -stance_velocity_x(s, p))  # ground, falls back, stops
+    turned_back = p["alpha0"] - s[1]
+    return jnp.maximum(jnp.maximum(-height, turned_back), -stance_velocity_x(s, p))  # ground, falls back, stops
 
 
 def stance_energy(s, p):
