@@ -358,3 +358,38 @@ def test_a_runner_that_reverses_falls_and_is_not_run_backwards():
     # one descent state with |y_dot| >= x_dot tan(alpha0): theta_dot <= 0 at touchdown, a fall at once
     st = gc.stride(model.system, jnp.array([0.0, 2.0, 1.0, 0.0]), params())
     assert int(st.status) == int(gc.StrideStatus.FELL)
+
+
+@pytest.mark.slow
+def test_stable_band_ends_located_by_continuation_against_the_oracle():
+    """Continuation in alpha0 locates the fold (multiplier 1) and the period doubling (multiplier -1) that end
+    the self-stable band; the oracle finds the same ends by root-finding on its own apex map."""
+    from scipy.optimize import minimize_scalar
+
+    from gaitcycle.families import ContinuationOptions, GaitProblem, PseudoArclength, continuation
+
+    def slope_at_fixed_point(a):
+        al = deg(a)
+        y = brentq(lambda y: oracle_apex_map(y, al)[0] - y, math.sin(al) + 1e-6, 1.0, xtol=1e-14)
+        h = 1e-5
+        return (oracle_apex_map(y + h, al)[0] - oracle_apex_map(y - h, al)[0]) / (2 * h)
+
+    pd_ref = brentq(lambda a: slope_at_fixed_point(a) + 1.0, 68.5, 69.2, xtol=1e-9)
+
+    def lowest_gap(a):  # min over y of P(y) - y: zero at the fold, where the two fixed points meet
+        r = minimize_scalar(lambda y: oracle_apex_map(y, deg(a))[0] - y, bounds=(0.95, 1.3), method="bounded",
+                            options={"xatol": 1e-10})
+        return r.fun
+
+    fold_ref = brentq(lowest_gap, 66.0, 66.5, xtol=1e-9)
+    prob = GaitProblem(model, "alpha0", params={"alpha0": deg(68.0)})
+    found = {}
+    for sign in (+1, -1):
+        opts = ContinuationOptions(p_min=deg(65.0), p_max=deg(70.0), ds=sign * 2e-3, ds_max=5e-3, max_points=200)
+        for s in continuation(prob, PseudoArclength(), opts).special_points:
+            found.setdefault(s.kind, s)
+    pd, fold = found["period-doubling"], found["fold"]
+    assert abs(math.degrees(pd.param) - pd_ref) <= 1e-5  # the oracle's finite-difference slope limits this
+    assert abs(math.degrees(fold.param) - fold_ref) <= 1e-5
+    assert abs(float(np.real(pd.multipliers[0])) + 1.0) <= 1e-6
+    assert abs(float(np.real(fold.multipliers[0])) - 1.0) <= 1e-4  # located on lambda; mu - 1 ~ sqrt(lambda error)
