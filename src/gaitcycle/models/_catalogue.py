@@ -168,6 +168,9 @@ SLIP = ModelInfo(
                                "between about 66.3 and 68.8 deg at the default energy", {"alpha0": SLIP_ALPHA0}),
     },
     fall_text="the runner fell: the mass reached the ground, or it stopped or fell back in stance",
+    domains=(("descent", ("x", "y", "x_dot", "y_dot"), "touchdown"),
+             ("stance", ("r", "theta", "r_dot", "theta_dot", "x_foot"), "take-off"),
+             ("ascent", ("x", "y", "x_dot", "y_dot"), "apex")),
 )
 
 #: name -> (description, the private module that builds the model from it)
