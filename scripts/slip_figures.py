@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import gaitcycle as gc
-from gaitcycle.families import ContinuationOptions, GaitProblem, PseudoArclength, continuation
+from gaitcycle.families import ContinuationOptions, GaitProblem, PseudoArclength, continuation, switch_branch
 from gaitcycle.families.basin import BasinGrid, compute_basin
 
 OUT = pathlib.Path(__file__).resolve().parent.parent / "docs" / "figures"
@@ -109,6 +109,18 @@ def main():
     results["special_points"] = specials
     print("special points", specials)
 
+    # ---- the period-2 branch born at the doubling: which way does it go (super- or subcritical)?
+    up = branches[0]
+    pd = next(s for s in up.special_points if s.kind == "period-doubling")
+    b2 = switch_branch(prob, up, pd, PseudoArclength(),
+                       ContinuationOptions(p_min=math.radians(66.0), p_max=math.radians(70.0), ds=1e-3, ds_max=2e-3,
+                                           max_points=80))
+    results["period2"] = {"alpha0_deg": np.degrees(b2.param).tolist(), "apex_heights": b2.orbit[:, :, 1].tolist(),
+                          "multiplier": np.real(b2.multipliers[:, 0]).tolist(), "stable": np.asarray(b2.stable).tolist(),
+                          "special_points": [(s.kind, math.degrees(s.param)) for s in b2.special_points],
+                          "stop_reason": b2.stop_reason}
+    print("period 2:", results["period2"]["special_points"], "stable anywhere:", bool(np.any(b2.stable)))
+
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4.2))
     for b in branches:
         a = np.degrees(b.param)
@@ -118,6 +130,10 @@ def main():
         ax0.plot(a, np.where(st, y, np.nan), "b-", lw=2)
         ax0.plot(a, np.where(~st, y, np.nan), "r--", lw=1)
         ax1.plot(a, mu, "k-")
+    a2 = np.degrees(b2.param)
+    for i in range(2):
+        ax0.plot(a2, b2.orbit[:, i, 1], "m:", lw=1.5, label="period 2 (unstable)" if i == 0 else None)
+    ax0.legend(fontsize=8, loc="upper left")
     for s in specials:
         ax0.plot(s["alpha0_deg"], s["apex_height"], "ko")
         ax0.annotate(s["kind"], (s["alpha0_deg"], s["apex_height"]), fontsize=8)

@@ -393,3 +393,9 @@ def test_stable_band_ends_located_by_continuation_against_the_oracle():
     assert abs(math.degrees(fold.param) - fold_ref) <= 1e-5
     assert abs(float(np.real(pd.multipliers[0])) + 1.0) <= 1e-6
     assert abs(float(np.real(fold.multipliers[0])) - 1.0) <= 1e-4  # located on lambda; mu - 1 ~ sqrt(lambda error)
+
+
+def test_check_section_passes():
+    report = model.check_section()
+    assert report.ok and report.guard_samples == report.samples
+    assert report.chart_lift_error <= 1e-15 and report.reset_lift_error <= 1e-15
