@@ -141,7 +141,7 @@ TORSO3 = ModelInfo(
 
 # --------------------------------------------------------------------------- spring-loaded inverted pendulum runner
 
-SLIP_ALPHA0 = math.radians(68.0)  # inside the self-stable band (about 66.3 to 68.8 deg at these values)
+SLIP_ALPHA0 = math.radians(68.0)  # inside the self-stable band (66.31 to 68.85 deg at these values, docs/slip.md)
 
 SLIP = ModelInfo(
     name="slip",
@@ -165,7 +165,7 @@ SLIP = ModelInfo(
     ),
     gaits={
         "period1": GaitInfo(1, "period-1 running, one stance per stride, apex to apex; self-stable for alpha0 "
-                               "between about 66.3 and 68.8 deg at the default energy", {"alpha0": SLIP_ALPHA0}),
+                               "between about 66.31 and 68.85 deg at the default energy", {"alpha0": SLIP_ALPHA0}),
     },
     fall_text="the runner fell: the mass reached the ground, or it stopped or fell back in stance",
     domains=(("descent", ("x", "y", "x_dot", "y_dot"), "touchdown"),

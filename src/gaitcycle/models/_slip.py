@@ -85,8 +85,8 @@ upward):
 **Gaits.** Period-1 running (one stance per stride). At the defaults (α0 = 68 deg) an
 independent scipy computation (tests/test_slip.py) gives the apex height y* ≈ 0.9403 m
 and the slope −0.161; the band where |slope| < 1 runs from a fold (slope 1, where this
-gait meets an unstable higher-apex gait) near 66.3 deg to a period doubling (slope −1)
-near 68.8 deg (docs/slip.md). The catalogued guess is that apex height, and away from
+gait meets an unstable higher-apex gait) at 66.305 deg to a subcritical period doubling
+(slope −1) at 68.854 deg (docs/slip.md). The catalogued guess is that apex height, and away from
 α0 = 68 deg the gait is continued from there.
 
 The parameters (units, defaults, valid ranges), the catalogued gait's description and the
