@@ -147,26 +147,28 @@ def main():
     fig.savefig(OUT / "slip_branch.png", dpi=120)
     plt.close(fig)
 
-    # ---- basin: apex height x alpha0 (a 1-D basin over the apex height at each alpha0)
-    alphas = np.linspace(65.0, 71.0, 25)
-    ys = np.linspace(0.88, 1.4, 105)
-    labels = np.full((alphas.size, ys.size), -2, dtype=int)
-    for i, a in enumerate(alphas):
-        grid = BasinGrid(("y",), (ys[0],), (ys[-1],), (ys.size,))
-        try:
-            bas = compute_basin(model, grid, params={"alpha0": math.radians(a)}, steps=200, tol=1e-5, workers=0,
-                                chunk=ys.size)
-            labels[i] = np.asarray(bas.labels).ravel()
-        except gc.GaitcycleError as e:  # no stable gait at this angle: every point falls or stays undecided
-            print(f"alpha0 = {a:.2f} deg: {e}")
-            labels[i] = -3
-    results["basin"] = {"alpha0_deg": alphas.tolist(), "apex_height": ys.tolist(), "labels": labels.tolist()}
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    # ---- basins: apex height x alpha0, and apex height x speed v0 (a 1-D basin over the apex height at each value)
     cmap = matplotlib.colors.ListedColormap(["#bbbbbb", "#ffcc66", "#cc3333", "#3366cc"])
-    show = np.select([labels >= 0, labels == -1, labels == -2], [3, 2, 1], 0)
-    ax.pcolormesh(alphas, ys, show.T, cmap=cmap, vmin=0, vmax=3, shading="nearest")
-    ax.set_xlabel("alpha0 (deg)"), ax.set_ylabel("initial apex height (m)")
-    ax.set_title("basin: blue runs onto the gait, red falls, yellow undecided")
+    ys = np.linspace(0.88, 1.4, 105)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    for ax, name, values, unit, key in ((axes[0], "alpha0", np.linspace(65.0, 71.0, 25), "deg", "basin"),
+                                        (axes[1], "v0", np.linspace(3.0, 8.0, 21), "m/s", "basin_speed")):
+        labels = np.full((values.size, ys.size), -2, dtype=int)
+        for i, v in enumerate(values):
+            grid = BasinGrid(("y",), (ys[0],), (ys[-1],), (ys.size,))
+            value = math.radians(v) if unit == "deg" else float(v)
+            try:
+                bas = compute_basin(model, grid, params={name: value}, steps=200, tol=1e-5, workers=0, chunk=ys.size)
+                labels[i] = np.asarray(bas.labels).ravel()
+            except gc.GaitcycleError as e:  # no gait found to label against at this value
+                print(f"{name} = {v:g} {unit}: {e}")
+                labels[i] = -3
+        results[key] = {name: values.tolist(), "unit": unit, "apex_height": ys.tolist(), "labels": labels.tolist()}
+        show = np.select([labels >= 0, labels == -1, labels == -2], [3, 2, 1], 0)
+        ax.pcolormesh(values, ys, show.T, cmap=cmap, vmin=0, vmax=3, shading="nearest")
+        ax.set_xlabel(f"{name} ({unit})"), ax.set_ylabel("initial apex height (m)")
+    axes[0].set_title("basin at v0 = 5 m/s: blue runs onto the gait, red falls")
+    axes[1].set_title("basin at alpha0 = 68 deg (energy m (g h0 + v0^2/2))")
     fig.tight_layout()
     fig.savefig(OUT / "slip_basin.png", dpi=120)
     plt.close(fig)
