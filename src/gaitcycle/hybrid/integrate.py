@@ -324,10 +324,20 @@ def _samples(system, integ, x0, p, t, x_end, phase, starts, n):
     return jnp.stack(all_ts), jnp.stack(all_xs), jnp.arange(n_ph) <= phase
 
 
+def _entered_fallen(d, x, p):
+    """Whether domain d starts fallen at x: its fall predicate positive and not decreasing (on the
+    fallen side and not on its way back), or positive beyond rounding, 1e-9 (1 + ‖x‖∞). A walker
+    that starts on its fall surface (the rimless wheel starts where rolling back would end it) sits
+    at zero up to rounding, moving to the upright side, and is not fallen."""
+    x = jax.lax.stop_gradient(x)
+    f0, df0 = jax.jvp(lambda y: jnp.asarray(d.fall(y, p), x.dtype), (x,), (d.flow(x, p),))
+    return (f0 > 0) & ((df0 >= 0) | (f0 > 1e-9 * (1.0 + jnp.max(jnp.abs(x)))))
+
+
 def around(system, x, p, flow, reset, *, batch: bool = False):
     """One pass around the domain cycle: ``flow(d, x) -> (t, x_minus, status)`` to each
     domain's armed guard, then ``reset(d, x_minus)`` into the next domain. A domain entered with
-    its fall predicate already positive ends at once with status FELL (time 0). A stride that fails
+    its fall predicate already positive (``_entered_fallen``) ends at once with status FELL (time 0). A stride that fails
     in domain j enters the later domains with a NaN state, which the integrators end at once
     (status SOLVER_FAILED), and keeps domain j's status and time. With ``batch`` the
     arrays have a leading batch axis. Returns (x_plus, x_minus, time, status, domain_times),
@@ -340,9 +350,9 @@ def around(system, x, p, flow, reset, *, batch: bool = False):
         t, x_minus, st = flow(d, x)
         if d.fall is None:
             return t, x_minus, st
-        # a domain entered already fallen (fall(x) > 0 at its start: its surface is never crossed
-        # upward, so the integrator would not see it) ends there, with status FELL
-        fallen = (jax.vmap(lambda y: d.fall(y, p))(x) if batch else d.fall(x, p)) > 0
+        # a domain entered already fallen (its fall surface is never crossed upward, so the
+        # integrator would not see it) ends there, with status FELL
+        fallen = jax.vmap(lambda y: _entered_fallen(d, y, p))(x) if batch else _entered_fallen(d, x, p)
         return (jnp.where(fallen, jnp.zeros_like(t), t), jnp.where(col(fallen), x, x_minus),
                 jnp.where(fallen, StrideStatus.FELL, st).astype(st.dtype))
 
