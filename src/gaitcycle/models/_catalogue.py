@@ -139,10 +139,33 @@ TORSO3 = ModelInfo(
     fall_text="the biped fell back (the stance leg turned back, qdot1 = 0)",
 )
 
+# --------------------------------------------------------------------------- powered simplest walker
+
+POWERED = ModelInfo(
+    name="powered",
+    title="Powered simplest walker: push-off and hip spring (Kuo 2002)",
+    citation="Kuo, J. Biomech. Eng. 124 (2002) 113-120; Garcia, Chatterjee, Ruina, Coleman, J. Biomech. Eng. 120 (1998)",
+    state_names=("theta", "theta_dot", "phi", "phi_dot"),
+    params=(
+        Param("push_off", 0.04, "1", "push-off impulse P along the trailing leg, in units of M sqrt(g l)", low=0.0,
+              high=1.0, closed="low", symbol="P",
+              hint="the push-off pushes the hip away from the trailing foot, 0 <= P < 1 (level gaits need P > 0)"),
+        Param("hip_stiffness", 0.0, "1", "hip spring stiffness κ on the swing leg, in units of m g l", low=0.0,
+              high=100.0, closed="low", symbol="κ", hint="the spring pulls the swing leg towards the stance leg, "
+                                                            "0 <= hip_stiffness < 100"),
+        Param("slope", 0.0, "rad", "ground slope γ (downhill positive; 0 is level ground)", low=-0.5, high=0.5,
+              angle=True, symbol="γ", hint="|slope| must be below 0.5 rad"),
+    ),
+    gaits={"long": GaitInfo(1, "long-period gait (near Garcia's long gait at κ = 0; the small-angle step time τ(κ))",
+                            {"slope": 0.0, "push_off": 0.01})},
+    fall_text="the hip reached the ground (|θ − γ| = π/2)",
+)
+
 #: name -> (description, the private module that builds the model from it)
 BUILTIN = {
     "simplest": (SIMPLEST, "gaitcycle.models._simplest"),
     "rimless": (RIMLESS, "gaitcycle.models._rimless"),
     "compass": (COMPASS, "gaitcycle.models._compass"),
     "torso3": (TORSO3, "gaitcycle.models._torso3"),
+    "powered": (POWERED, "gaitcycle.models._powered"),
 }
