@@ -133,15 +133,33 @@ def cycle_cmd(
     """Find a gait (a fixed point of the k-stride map) by damped Newton, with its multipliers."""
     m = resolve_model(model, model_file)
     g, note = gait_from_options(m, set_, guess, gait, k, period, max_iter, tol)
+    quantities = gait_quantities(m, g)
     if json:
         out = {"model": m.name, **g.to_dict()}
+        if quantities:
+            out["quantities"] = quantities
         if note:
             out["note"] = note
         emit_json(out)
     else:
         print(_gait_text(g, m))
+        if quantities:
+            print("  quantities: " + ", ".join(f"{n}={v:.10g}" for n, v in quantities.items()))
         if note:
             print(f"  note: {note}")
+
+
+def gait_quantities(m, g) -> dict:
+    """The gait quantities model ``m`` declares in ``m.parts["gait_quantities"]`` (name -> g(state,
+    period, params), the signature of ``gc.sensitivity``'s functions), evaluated at the gait ``g``
+    as floats; empty for a model that declares none."""
+    fns = m.parts.get("gait_quantities") if m.parts else None
+    if not fns:
+        return {}
+    import jax.numpy as jnp
+
+    p = m.make_params(g.params)
+    return {n: float(f(jnp.asarray(g.state), g.period, p)) for n, f in fns.items()}
 
 
 def gait_from_options(m, set_, guess, gait, k, period, max_iter, tol):
