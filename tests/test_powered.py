@@ -165,3 +165,27 @@ def test_cli_cycle_prints_the_gait_quantities():
     assert "quantities" not in plain  # a model that declares none
     bad = _cli("cycle", "powered", "--set", "hip_stiffness=-1", "--json")
     assert bad.exit_code == 2 and "hip_stiffness" in bad.output
+
+
+def test_design_optimum_at_speed_is_on_the_spring_bound_and_matches_identify():
+    """docs/design.md: the work per distance at speed 0.3 over (P, κ) ∈ [0.01, 0.2] × [0, 10], by a
+    penalty raised in steps; checked against gc.identify solving v = 0.3 exactly at κ = 10 and κ = 9."""
+    v_star, vary = 0.3, {"push_off": (0.01, 0.2), "hip_stiffness": (0.0, 10.0)}
+    start = {"push_off": 0.1, "hip_stiffness": 1.0, "slope": 0.0}
+    for w in (10.0, 1e2, 1e3, 1e4):
+        f = lambda x, T, p, w=w: Q["work_per_distance"](x, T, p) + w * (Q["speed"](x, T, p) - v_star) ** 2  # noqa: E731
+        r = gc.optimize(M, f, vary, params=start)
+        assert r.success, r.message
+        start = {**start, **r.optimum}
+    assert r.optimum["hip_stiffness"] == 10.0 and r.gradient["hip_stiffness"] < 0  # on the bound, pointing out
+    line = {}
+    for kappa in (9.0, 10.0):
+        fit = gc.identify(M, {"speed": v_star}, ["push_off"], params={**start, "hip_stiffness": kappa}, functions=Q)
+        assert fit.success and abs(fit.values["speed"] - v_star) < 1e-9
+        g, p = fit.gait, M.make_params(fit.gait.params)
+        line[kappa] = (fit.fitted["push_off"], float(Q["work_per_distance"](g.state, g.period, p)))
+    p_opt = M.make_params(r.gait.params)
+    w_opt = float(Q["work_per_distance"](r.gait.state, r.gait.period, p_opt))
+    assert abs(r.optimum["push_off"] - line[10.0][0]) < 1e-5
+    assert abs(w_opt - line[10.0][1]) < 1e-6  # the penalty's slack in the speed (~2e-6) moves W/d by ~1e-7
+    assert line[9.0][1] > line[10.0][1] + 1e-5  # along v = v*, W/d still falls towards the bound
