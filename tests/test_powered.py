@@ -189,3 +189,9 @@ def test_design_optimum_at_speed_is_on_the_spring_bound_and_matches_identify():
     assert abs(r.optimum["push_off"] - line[10.0][0]) < 1e-5
     assert abs(w_opt - line[10.0][1]) < 1e-6  # the penalty's slack in the speed (~2e-6) moves W/d by ~1e-7
     assert line[9.0][1] > line[10.0][1] + 1e-5  # along v = v*, W/d still falls towards the bound
+
+
+def test_reset_lands_on_the_simplest_walkers_section():
+    """lift(chart(Δ(x))) = Δ(x) on the guard, with the push-off: the section (and lift) of ``simplest`` hold."""
+    for params in ({"push_off": 0.1, "hip_stiffness": 2.0}, {"push_off": 0.3, "slope": 0.05}):
+        assert M.check_section(params).ok
