@@ -2,8 +2,9 @@
 
 * ``identify``: the unprinted torso inertia I3 and offset r3 (for a given leg inertia I)
   in one of two readings: ``"tq"`` fits the printed step time T = 0.2310 s and fixed
-  point Q* = 2.4408 (near-singular), ``"impact"`` fits the impact group J = q̇1(0)/q̇1(T)
-  and q̇3(0)/q̇1(0) (Newton, Jacobian by forward-mode autodiff). ``reading_params`` gives
+  point Q* = 2.4408 of the 1-D map (near-singular; Newton, Jacobian by forward-mode
+  autodiff), ``"impact"`` fits the impact group J = q̇1(0)/q̇1(T) and q̇3(0)/q̇1(0) of the
+  gait (``gc.identify``: least squares on gait quantities with exact Jacobians). ``reading_params`` gives
   the identified parameter sets; the default is ``("impact", 0.0406)``.
 * ``delta_bound``: the lower bound on δ (39) over every physical model (docs/torso3.md):
   the printed δ = 0.8377 lies below it, so no model produces it.
@@ -141,29 +142,44 @@ def _newton(residual, guess, tol: float, max_iter: int):
     return jax.jit(run)(jnp.asarray(guess, dtype=float))
 
 
+#: the impact group as gait quantities g(state, period, params) (``gc.identify``'s functions). On the
+#: gait the reference's slopes at q1(T) are (1, 0), so the strike is the one from q̇⁻ ∝ (1, 1, 0) that
+#: ``impact_ratios`` computes: J = q̇1(0)/q̇1(T) and q̇3(0)/q̇1(0) of the gait itself (the latter equal
+#: to state[5]/state[3] to rounding).
+IMPACT_QUANTITIES = {
+    "J": lambda x, T, p: parts.impact_ratios(p)[2],
+    "qdot3_ratio": lambda x, T, p: parts.impact_ratios(p)[1],
+}
+
+
 def identify(I: float, *, reading: str = "tq", targets=None, guess=None, base: Mapping | None = None,
              tol: float = 1e-12, max_iter: int = 30) -> dict:
     """(I3, r3) for leg inertia ``I`` in one reading of the printed numbers.
 
-    ``reading="tq"``: step time and Q* equal ``targets`` (default the printed 0.2310 s,
-    2.4408); ``reading="impact"``: J = q̇1⁺/q̇1⁻ and q̇3⁺/q̇1⁺ of the strike from
-    q̇⁻ ∝ (1, 1, 0) equal ``targets`` (default 1.5623/1.8599 and 0.8015/1.5623).
-    Damped Newton (``cycles.solve``) on the two equations in (I3, r3), Jacobian by jacfwd. Raises
-    ``ComputationError`` when it does not converge or lands outside I3 ≥ 0, r3 ≥ 0.
+    ``reading="impact"``: J = q̇1⁺/q̇1⁻ and q̇3⁺/q̇1⁺ of the gait's strike (from q̇⁻ ∝ (1, 1, 0))
+    equal ``targets`` (default 1.5623/1.8599 and 0.8015/1.5623). This is ``gc.identify`` on the
+    full model's gait: least squares on the gait quantities ``IMPACT_QUANTITIES``, with exact
+    Jacobians, the gait re-solved at each iterate (started at ``guess`` = (I3, r3)).
+
+    ``reading="tq"``: step time and Q* of the 1-D map (37) equal ``targets`` (default the printed
+    0.2310 s, 2.4408). These are quantities of the reduced map, computed by quadrature along the
+    reference (``zero_dynamics().analyse``), not of a gait of the full closed loop: with I = 0.0406
+    the fitted torso makes f_σ change sign along the step, so (31) is singular and the closed loop
+    has no gait there for ``gc.identify`` to solve (docs/torso3.md). Damped Newton
+    (``cycles.solve``) on the two equations in (I3, r3), Jacobian by jacfwd.
+
+    Raises ``ComputationError`` when the fit does not converge or lands outside I3 ≥ 0, r3 ≥ 0.
     """
     default_targets, default_guess = _targets(reading)
     targets = default_targets if targets is None else targets
     guess = default_guess if guess is None else guess
     p0 = params(base, I=I)
+    if reading == "impact":
+        return _identify_impact(I, p0, targets, guess, tol, max_iter)
 
-    if reading == "tq":
-        def residual(v):
-            a = parts.zero_dynamics().analyse({**p0, "I3": v[0], "r3": v[1]})
-            return jnp.stack([a["step_time"] - targets[0], a["Q_star"] - targets[1]])
-    else:
-        def residual(v):
-            _, r3, J = parts.impact_ratios({**p0, "I3": v[0], "r3": v[1]})
-            return jnp.stack([J - targets[0], r3 - targets[1]])
+    def residual(v):
+        a = parts.zero_dynamics().analyse({**p0, "I3": v[0], "r3": v[1]})
+        return jnp.stack([a["step_time"] - targets[0], a["Q_star"] - targets[1]])
 
     sol = _newton(residual, guess, tol, max_iter)
     status, v, it = NewtonStatus(int(sol.status)), sol.u, int(sol.iterations)
@@ -173,13 +189,36 @@ def identify(I: float, *, reading: str = "tq", targets=None, guess=None, base: M
     if status != NewtonStatus.CONVERGED:
         raise ComputationError(f"identify: Newton did not converge for I = {I} (last I3, r3 = {np.asarray(v)}; "
                                f"{status.name.lower().replace('_', ' ')})", "try another guess")
-    I3, r3 = float(v[0]), float(v[1])
+    return _identified(reading, I, p0, float(v[0]), float(v[1]), it, float(sol.residual))
+
+
+def _identify_impact(I, p0, targets, guess, tol, max_iter):
+    from ..cycles.sensitivity import identify as fit_gait
+
+    goal = {"J": float(targets[0]), "qdot3_ratio": float(targets[1])}
+    start = {**p0.as_floats(), "I3": float(guess[0]), "r3": float(guess[1])}
+    try:
+        fit = fit_gait(model, goal, ["I3", "r3"], params=start, functions=IMPACT_QUANTITIES, tol=tol,
+                       max_nfev=max_iter)
+    except ComputationError as e:  # no gait at the start or at an iterate (or a fold)
+        raise ComputationError(f"identify: no gait of the closed loop to fit for I = {I}: {e.reason}",
+                               "try another guess, or parameters where the nominal gait exists") from None
+    I3, r3 = fit.fitted["I3"], fit.fitted["r3"]
+    residual = max(abs(fit.values[n] - goal[n]) for n in goal)
+    if not (fit.success and residual <= 1e-10):
+        raise ComputationError(f"identify: the fit did not converge for I = {I} (I3, r3 = {I3:g}, {r3:g}; "
+                               f"largest residual {residual:.2e}; {fit.message})",
+                               "the printed numbers admit no torso with I3 >= 0, r3 >= 0 here, or try another guess")
+    return _identified("impact", I, p0, I3, r3, fit.nfev, residual)
+
+
+def _identified(reading, I, p0, I3, r3, iterations, residual) -> dict:
     if I3 < 0 or r3 < 0:
         raise ComputationError(f"identify: no physical solution for I = {I}: I3 = {I3:g}, r3 = {r3:g}",
                                "the printed numbers admit no torso with I3 >= 0, r3 >= 0 here")
     a = predict({**p0, "I3": I3, "r3": r3})
-    return {"reading": reading, "I": float(I), "I3": I3, "r3": r3, "iterations": it,
-            "residual": float(sol.residual), "f_sigma_min": a["f_sigma_min"],
+    return {"reading": reading, "I": float(I), "I3": I3, "r3": r3, "iterations": iterations,
+            "residual": residual, "f_sigma_min": a["f_sigma_min"],
             "f_sigma_ratio": a["f_sigma_min"] / a["f_sigma_0"], "regular": a["f_sigma_min"] > 0}
 
 
