@@ -1,9 +1,9 @@
 """Built-in walker models and the model registry.
 
-``gaitcycle.models.simplest``, ``rimless``, ``compass`` and ``torso3`` are the built-in
-``Model``\\ s, each built (and JAX imported) the first time it is asked for; the modules
-that build them are private. Their descriptions (``describe_models``, ``Model.info``) are
-known without building them.
+``gaitcycle.models.simplest``, ``rimless``, ``compass``, ``torso3``, ``powered``, ``kneed``
+and ``slip`` are the built-in ``Model``\\ s (the last two with several domains), each built
+(and JAX imported) the first time it is asked for; the modules that build them are private.
+Their descriptions (``describe_models``, ``Model.info``) are known without building them.
 
 Models come from three places: the built-in ones, ``register(model)`` in the running
 process, and installed packages that declare an entry point in the group
@@ -32,8 +32,11 @@ if TYPE_CHECKING:
     from .base import Model, Params, SectionCheck
 
     compass: Model
+    kneed: Model
+    powered: Model
     rimless: Model
     simplest: Model
+    slip: Model
     torso3: Model
 
 ENTRY_POINT_GROUP = "gaitcycle.models"
@@ -171,4 +174,4 @@ def describe_models() -> list[ModelInfo]:
 
 __all__ = ["ENTRY_POINT_GROUP", "GaitEntry", "GaitInfo", "Model", "ModelInfo", "Param", "Params", "Parts",
            "SectionCheck", "compass", "describe_models", "get_model", "is_registered", "list_models", "register",
-           "rimless", "simplest", "torso3"]
+           "kneed", "powered", "rimless", "simplest", "slip", "torso3"]
