@@ -139,10 +139,43 @@ TORSO3 = ModelInfo(
     fall_text="the biped fell back (the stance leg turned back, qdot1 = 0)",
 )
 
+# --------------------------------------------------------------------------- kneed passive walker
+
+KNEED_SLOPE = 0.0504  # Hsu Chen's slope (rad), of her stable gait
+
+KNEED = ModelInfo(
+    name="kneed",
+    title="Kneed passive walker (McGeer 1990; Hsu Chen 2007)",
+    citation="McGeer, Passive walking with knees, IEEE ICRA (1990); Hsu Chen, Passive dynamic walking with "
+             "knees: a point foot model, MIT (2007)",
+    state_names=("q1", "q2", "q3", "q1_dot", "q2_dot", "q3_dot"),
+    params=(
+        Param("a1", 0.375, "m", "shank: foot to shank mass", low=0.0, symbol="a_1", hint="lengths must be positive"),
+        Param("b1", 0.125, "m", "shank: shank mass to knee", low=0.0, symbol="b_1", hint="lengths must be positive"),
+        Param("a2", 0.175, "m", "thigh: knee to thigh mass", low=0.0, symbol="a_2", hint="lengths must be positive"),
+        Param("b2", 0.325, "m", "thigh: thigh mass to hip", low=0.0, symbol="b_2", hint="lengths must be positive"),
+        Param("hip_mass", 0.5, "kg", "hip mass m_H", low=0.0, symbol="m_H", hint="masses must be positive"),
+        Param("thigh_mass", 0.5, "kg", "mass m_t on each thigh", low=0.0, symbol="m_t", hint="masses must be positive"),
+        Param("shank_mass", 0.05, "kg", "mass m_s on each shank", low=0.0, symbol="m_s",
+              hint="masses must be positive"),
+        Param("gravity", 9.81, "m/s^2", "gravitational acceleration g", low=0.0, symbol="g",
+              hint="gravity must be positive"),
+        Param("slope", KNEED_SLOPE, "rad", "ground slope γ (downhill positive)", low=-0.5 * math.pi,
+              high=0.5 * math.pi, angle=True, symbol="γ",
+              hint="|slope| must be below 90 deg; passive gaits exist for small downhill slopes"),
+    ),
+    gaits={
+        "period1": GaitInfo(1, "Hsu Chen's period-1 gait: knee bends after heel strike, locks mid-swing",
+                            {"slope": KNEED_SLOPE}),
+    },
+    fall_text="the hip reached the ground (|q1 + slope| = pi/2), or the free knee hyperextended",
+)
+
 #: name -> (description, the private module that builds the model from it)
 BUILTIN = {
     "simplest": (SIMPLEST, "gaitcycle.models._simplest"),
     "rimless": (RIMLESS, "gaitcycle.models._rimless"),
     "compass": (COMPASS, "gaitcycle.models._compass"),
     "torso3": (TORSO3, "gaitcycle.models._torso3"),
+    "kneed": (KNEED, "gaitcycle.models._kneed"),
 }

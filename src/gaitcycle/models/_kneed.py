@@ -1,0 +1,250 @@
+"""The kneed passive walker (McGeer 1990; Hsu Chen 2007): point feet, a straight stance leg, a swing
+leg of thigh and shank with a free knee, as a two-domain hybrid system.
+
+**Links and masses** (Hsu Chen's model; lengths in m, masses in kg). Each leg is a shank
+of length l_s = a1 + b1 (a point mass m_s at a1 from the foot, b1 below the knee) and a
+thigh of length l_t = a2 + b2 (a point mass m_t at a2 above the knee, b2 below the hip);
+the leg length is L = l_s + l_t. A point mass m_H sits at the hip. The slope is γ
+(downhill positive, walking towards +x), gravity g.
+
+**Coordinates.** Absolute angles from the vertical, measured as in the compass gait
+(``models/_compass.py``): q1 the stance leg, q2 the swing thigh, q3 the swing shank. With
+the stance foot at (x₀, y₀), e(θ) = (sin θ, −cos θ) pointing from the hip towards a foot,
+
+    stance shank mass = foot − a1 e(q1),          stance thigh mass = foot − (l_s + a2) e(q1),
+    hip   = foot − L e(q1),
+    swing thigh mass = hip + b2 e(q2),            knee = hip + l_t e(q2),
+    swing shank mass = knee + b1 e(q3),           swing foot = knee + l_s e(q3).
+
+Nothing is written in closed form: the kinetic energy Σ ½ mᵢ |ṙᵢ|² and the potential
+g Σ mᵢ yᵢ of these five points (extended coordinates q_e = (q, x₀, y₀)) go to
+``gaitcycle.mechanics``, which derives both domains' Euler–Lagrange equations, the knee
+lock (``mechanics.chain.JointLock``) and the heel strike (``mechanics.impact``).
+
+**Domains.**
+
+0. *knee free* (x = (q1, q2, q3, q̇1, q̇2, q̇3), three links pinned at the stance foot),
+   until the **knee strike**: the knee angle κ = q2 − q3 (positive while the shank trails
+   the thigh, bent) comes back to zero. **Guard rule:** a stride starts with the knee
+   straight (κ = 0, κ̇ = 0, the legs just relabelled), so the strike is κ crossing DOWN,
+   *armed after κ has crossed UP* (the knee has bent; ``Guard.rearming``). A crossing from
+   κ = 0 at t = 0 into κ > 0 counts as the arming, so a knee that starts to bend at once
+   arms the guard then. Reset: the **knee lock**, a plastic impact that adds the constraint
+   q2 − q3 = 0 (``JointLock``), into domain 1's x = (q1, q2, q̇1, q̇2).
+1. *knee locked* (two links, the swing leg straight), until the **heel strike**: the swing
+   foot's height above the slope is L (cos(q1 + γ) − cos(q2 + γ)) = 2 L sin(s/2) sin(φ/2),
+   s = q1 + q2 + 2γ, φ = q2 − q1, as for the compass gait. **Guard rule:** s crossing DOWN
+   with the swing leg in front, *with no arming crossing*. The compass's arming (φ
+   crossed UP) is not available here: the knee locks *after* the legs have passed each
+   other (φ > 0 already at the start of domain 1; for the catalogued gait φ ≈ 0.32 rad
+   at the knee strike), so s > 0 there and its first DOWN crossing is the heel strike. A
+   locked leg still behind the stance leg could only get in front by passing through the
+   ground, which is a scuff, and a scuff is a fall (below), before any s crossing.
+   Reset: the plastic heel strike of the
+   straight-legged walker (``mechanics.impact``, the old stance foot leaves the ground),
+   then the relabelling (q1, q2) ↦ (q2, q1, q1) into domain 0 with the new swing knee
+   unlocked and straight (q3 = q2, q̇3 = q̇2).
+
+**Fall.** Negative while upright, in both domains the largest of:
+the hip reaching the slope, |q1 + γ| − π/2; a scuff, −(foot clearance) − SCUFF_DEPTH;
+and in domain 0 a knee hyperextension, −κ − KNEE_HYPEREXTENSION (the stop would hold a
+knee that starts to hyperextend; such a start is refused, not walked). The engine counts
+a fall when this crosses zero upward.
+
+**Scuffing: clearance checked, a scuff counted as a fall.** The swing foot leaves the
+slope at the heel strike and comes back to it at the next one; between the two its
+height above the slope (``foot_clearance``) must stay positive. With a straight stance
+leg the foot dips back towards the slope while the knee straightens before the knee
+strike (for the catalogued gait to about 1.7 cm); the rule here is that the foot going
+more than SCUFF_DEPTH = 0.1 mm below the slope, in either domain, is a fall. (A straight
+swing leg scuffs near mid-stance; the knee is what clears the foot. The literature
+ignores a scuff of a straight-legged walker; this walker's gait does not need that.)
+The depth keeps the start (the foot on the slope, to rounding) and the heel strike (the
+foot reaching it) from counting as scuffs.
+
+**Section.** The post-heel-strike set in domain-0 coordinates: q2 = −q1 − 2γ (the new
+swing foot on the slope), q3 = q2, q̇3 = q̇2 (the knee straight and unlocked), with section
+coordinates z = (q1, q̇1, q̇2).
+
+The parameters (units, defaults, valid ranges) and the catalogued gait are in
+``_catalogue.KNEED`` (readable without JAX); this module builds the model from it.
+"""
+
+import jax.numpy as jnp
+
+from ..hybrid.section import PostImpactSection
+from ..hybrid.system import DOWN, Domain, Guard, MultiDomainSystem
+from ..mechanics import Walker, point_masses
+from ..mechanics.chain import JointLock
+from ._catalogue import KNEED as info
+from .base import Model
+
+NAMES = info.state_names  # domain 0, knee free
+LOCKED_NAMES = ("q1", "q2", "q1_dot", "q2_dot")  # domain 1, knee locked
+
+KNEE_HYPEREXTENSION = 1e-3  # rad: a free knee more than this past straight has started the wrong way
+SCUFF_DEPTH = 1e-4  # m: the swing foot this far below the slope has scuffed
+
+
+def _e(theta):
+    return jnp.stack([jnp.sin(theta), -jnp.cos(theta)])  # unit vector from the hip towards a foot
+
+
+def _lengths(p):
+    shank, thigh = p["a1"] + p["b1"], p["a2"] + p["b2"]
+    return shank, thigh, shank + thigh
+
+
+def positions(qe, p):
+    """Stance shank mass, stance thigh mass, hip, swing thigh mass, swing shank mass (knee free);
+    qe = (q1, q2, q3, x0, y0)."""
+    q1, q2, q3, foot = qe[0], qe[1], qe[2], qe[3:]
+    shank, thigh, L = _lengths(p)
+    hip = foot - L * _e(q1)
+    knee = hip + thigh * _e(q2)
+    return jnp.stack([foot - p["a1"] * _e(q1), foot - (shank + p["a2"]) * _e(q1), hip,
+                      hip + p["b2"] * _e(q2), knee + p["b1"] * _e(q3)])
+
+
+def masses(p):
+    return jnp.stack([p["shank_mass"], p["thigh_mass"], p["hip_mass"], p["thigh_mass"], p["shank_mass"]])
+
+
+def joints(q, p):
+    """Hip, knee and swing foot (knee free, stance foot at the origin): a (3, 2) array."""
+    shank, thigh, L = _lengths(p)
+    hip = -L * _e(q[0])
+    knee = hip + thigh * _e(q[1])
+    return jnp.stack([hip, knee, knee + shank * _e(q[2])])
+
+
+def swing_foot(qe, p):
+    return qe[3:] + joints(qe[:3], p)[2]
+
+
+def unlock(q):
+    """Knee-locked coordinates (q1, q2) (any trailing foot coordinates kept) into knee-free ones, q3 = q2."""
+    return jnp.concatenate([q[:2], q[1:2], q[2:]])
+
+
+def positions_locked(qe, p):
+    return positions(unlock(qe), p)
+
+
+def swing_foot_locked(qe, p):
+    return swing_foot(unlock(qe), p)
+
+
+def relabel(q, p):
+    """Heel strike: the old swing leg is the new stance leg, the old stance leg the new swing leg,
+    its knee straight: (q1, q2) ↦ (q2, q1, q1)."""
+    return jnp.stack([q[1], q[0], q[0]])
+
+
+def lock_constraint(q, p):
+    return q[1:2] - q[2:3]  # c(q) = q2 − q3 = 0: the shank in line with the thigh
+
+
+def reduce_locked(q, p):
+    return q[:2]  # (q1, q2, q3) ↦ (q1, q2) on q3 = q2
+
+
+kinetic, potential = point_masses(positions, masses, "gravity")
+kinetic_locked, potential_locked = point_masses(positions_locked, masses, "gravity")
+walker_free = Walker(kinetic, potential, swing_foot, relabel, NAMES[:3])  # relabel unused: domain 0 ends at the lock
+walker_locked = Walker(kinetic_locked, potential_locked, swing_foot_locked, relabel, LOCKED_NAMES[:2])
+knee_lock = JointLock(walker_free.stance, lock_constraint, reduce_locked)
+heel_strike_reset = walker_locked.reset()
+
+
+def knee_angle(x, p):
+    return x[1] - x[2]  # κ = q2 − q3: positive while the knee is bent
+
+
+def heel_strike(x, p):
+    return x[0] + x[1] + 2.0 * p["slope"]  # s = q1 + q2 + 2γ: the strike branch of the foot height
+
+
+def _hip_down(x, p):
+    return jnp.abs(x[0] + p["slope"]) - 0.5 * jnp.pi  # hip on the slope
+
+
+def foot_clearance(x, p, domain: int):
+    """Height of the swing foot above the slope, in domain ``domain``'s state x."""
+    q = x[:3] if domain == 0 else unlock(x[:2])
+    foot = joints(q, p)[2]
+    return jnp.sin(p["slope"]) * foot[0] + jnp.cos(p["slope"]) * foot[1]  # along the slope's normal (downhill +x)
+
+
+def fall_free(x, p):
+    """Negative while upright (knee free): hip above the slope, no scuff, the knee not hyperextended."""
+    return jnp.maximum(jnp.maximum(_hip_down(x, p), -foot_clearance(x, p, 0) - SCUFF_DEPTH),
+                       -knee_angle(x, p) - KNEE_HYPEREXTENSION)
+
+
+def fall_locked(x, p):
+    """Negative while upright (knee locked): hip above the slope, no scuff."""
+    return jnp.maximum(_hip_down(x, p), -foot_clearance(x, p, 1) - SCUFF_DEPTH)
+
+
+knee_strike_guard = Guard.rearming(knee_angle, DOWN)
+heel_strike_guard = Guard(heel_strike, DOWN)
+
+knee_free = Domain(walker_free.flow(), knee_strike_guard, knee_lock, fall_free, NAMES, "knee free", "knee strike")
+knee_locked = Domain(walker_locked.flow(), heel_strike_guard, heel_strike_reset, fall_locked, LOCKED_NAMES,
+                     "knee locked", "heel strike")
+system = MultiDomainSystem((knee_free, knee_locked))
+
+
+def lift(z, p):
+    q2 = -z[0] - 2.0 * p["slope"]
+    return jnp.stack([z[0], q2, q2, z[1], z[2], z[2]])
+
+
+def chart(x, p):
+    return jnp.stack([x[0], x[3], x[4]])
+
+
+section = PostImpactSection(chart, lift, ("q1", "q1_dot", "q2_dot"))
+
+
+def geometry(x, p, domain: int):
+    """The walker as drawn (world coordinates, stance foot at the origin), in either domain:
+    the same keys and polyline sizes in both."""
+    q = x[:3] if domain == 0 else unlock(x[:2])
+    qe = jnp.concatenate([q, jnp.zeros(2, dtype=q.dtype)])
+    stance_shank, stance_thigh, hip, thigh_mass, shank_mass = positions(qe, p)
+    _, knee, foot = joints(q, p)
+    _, _, L = _lengths(p)
+    stance_knee = -(p["a1"] + p["b1"]) * _e(q[0])
+    zero = jnp.zeros(2, dtype=q.dtype)
+    return {"stance_leg": jnp.stack([zero, stance_knee, hip]), "swing_leg": jnp.stack([hip, knee, foot]),
+            "hip": hip[None], "knee": knee[None], "stance_masses": jnp.stack([stance_shank, stance_thigh]),
+            "swing_masses": jnp.stack([thigh_mass, shank_mass]), "swing_foot": foot[None]}
+
+
+_LITERATURE = (0.1877, -1.1014, -0.0399)  # Hsu Chen's post-heel-strike (q1, q1_dot, q2_dot), her stable gait
+
+
+def _section_guess(p):
+    import numpy as np
+
+    return np.asarray(_LITERATURE, dtype=np.float64)
+
+
+def _guess(p):
+    return lift(jnp.asarray(_LITERATURE, dtype=float), p)
+
+
+def _walks(gait):
+    """A real step: the legs apart at the heel strike (not the legs-together degenerate root)."""
+    return float(gait.state[0]) > 0.02
+
+
+model = Model(
+    name=info.name,
+    system=system,
+    section=section,
+    geometry=geometry,
+    **info.fields(period1=(_guess, _walks, _section_guess)),
+)
