@@ -1,0 +1,334 @@
+"""The kneed passive walker (McGeer 1990; Hsu Chen 2007): physics of both domains and both impacts,
+the guard and fall rules, and the period-1 gait.
+
+The oracle for the physics is written out here, independently of the model module: the
+five point masses' positions in closed form (``points``), their velocities by forward
+differentiation of those, and energy and angular momentum as sums over the points.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gaitcycle as gc
+from gaitcycle.models import _kneed as K
+
+DEFAULTS = dict(a1=0.375, b1=0.125, a2=0.175, b2=0.325, hip_mass=0.5, thigh_mass=0.5, shank_mass=0.05,
+                gravity=9.81, slope=0.0504)
+Z_GUESS = np.array([0.1877, -1.1014, -0.0399])  # Hsu Chen's printed start (q1, q1_dot, q2_dot)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return gc.get_model("kneed")
+
+
+@pytest.fixture(scope="module")
+def p(model):
+    return model.make_params()
+
+
+def one_domain(d, *, keep=False):
+    """Domain d alone as a one-domain system; ``keep``: the reset replaced by the identity (for dense
+    samples of that domain only)."""
+    return gc.HybridSystem(flow=d.flow, guard=d.guard, reset=(lambda x, p: x) if keep else d.jump, fall=d.fall,
+                           state_names=d.state_names)
+
+
+# ------------------------------------------------------------------------------- the oracle
+
+def points(q, v=DEFAULTS, foot=(0.0, 0.0)):
+    """(5, 2) positions in the model's order: stance shank mass, stance thigh mass, hip, swing thigh
+    mass, swing shank mass; plus hip, knee, swing foot. q = (q1, q2, q3), absolute angles from the vertical."""
+    q1, q2, q3 = q[0], q[1], q[2]
+    ls, lt = v["a1"] + v["b1"], v["a2"] + v["b2"]
+    fx, fy = foot
+    up = lambda r, th: (fx - r * jnp.sin(th), fy + r * jnp.cos(th))  # noqa: E731  along the stance leg
+    hip = up(ls + lt, q1)
+    knee = (hip[0] + lt * jnp.sin(q2), hip[1] - lt * jnp.cos(q2))
+    pts = [up(v["a1"], q1), up(ls + v["a2"], q1), hip,
+           (hip[0] + v["b2"] * jnp.sin(q2), hip[1] - v["b2"] * jnp.cos(q2)),
+           (knee[0] + v["b1"] * jnp.sin(q3), knee[1] - v["b1"] * jnp.cos(q3))]
+    swing_foot = (knee[0] + ls * jnp.sin(q3), knee[1] - ls * jnp.cos(q3))
+    arr = lambda ps: jnp.stack([jnp.stack(pp) for pp in ps])  # noqa: E731
+    return arr(pts), arr([hip, knee, swing_foot])
+
+
+MASSES = np.array([DEFAULTS[k] for k in ("shank_mass", "thigh_mass", "hip_mass", "thigh_mass", "shank_mass")])
+
+
+def full_q(x, domain):
+    """(q, q̇) with three angles: domain 1's locked knee has q3 = q2."""
+    x = jnp.asarray(x)
+    if domain == 0:
+        return x[:3], x[3:]
+    return jnp.stack([x[0], x[1], x[1]]), jnp.stack([x[2], x[3], x[3]])
+
+
+def kinematics(x, domain, foot=(0.0, 0.0)):
+    q, qd = full_q(x, domain)
+    (r, joints), (v, vj) = jax.jvp(lambda q_: points(q_, foot=foot), (q,), (qd,))
+    return np.asarray(r), np.asarray(v), np.asarray(joints), np.asarray(vj)
+
+
+def energy(x, domain):
+    r, v, _, _ = kinematics(x, domain)
+    return float(0.5 * np.sum(MASSES * np.sum(v**2, axis=1)) + DEFAULTS["gravity"] * np.sum(MASSES * r[:, 1]))
+
+
+def cross(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def momentum(r, v, about, which=slice(None)):
+    """Angular momentum Σ m (r − about) × v of the points ``which``, absolute velocities."""
+    return float(np.sum(MASSES[which] * cross(r[which] - about, v[which])))
+
+
+# ------------------------------------------------------------------------------- model pieces
+
+def test_positions_are_the_closed_form(p):
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        q, foot = rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 2)
+        r, j = points(q, foot=tuple(foot))
+        np.testing.assert_allclose(K.positions(jnp.concatenate([q, foot]), p), r, atol=1e-15)
+        np.testing.assert_allclose(K.swing_foot(jnp.concatenate([q, foot]), p), j[2], atol=1e-15)
+        np.testing.assert_allclose(K.positions_locked(jnp.concatenate([q[:2], foot]), p),
+                                   points(np.array([q[0], q[1], q[1]]), foot=tuple(foot))[0], atol=1e-15)
+
+
+def test_parameters_and_the_leg(model):
+    assert [q.name for q in model.params] == list(DEFAULTS)
+    assert {q.name: q.default for q in model.params} == DEFAULTS
+    assert model.state_names == ("q1", "q2", "q3", "q1_dot", "q2_dot", "q3_dot")
+    assert [d.name for d in model.system.domains] == ["knee free", "knee locked"]
+    assert [d.event for d in model.system.domains] == ["knee strike", "heel strike"]
+    assert [d.dim for d in model.system.domains] == [6, 4]
+    with pytest.raises(gc.UsageError, match="thigh_mass"):
+        model.make_params(thigh_mass=-1.0)
+
+
+def test_lift_is_on_both_guards_with_the_knee_straight(p):
+    x = K.lift(jnp.asarray(Z_GUESS), p)
+    assert float(K.heel_strike(jnp.stack([x[0], x[1], x[3], x[4]]), p)) == pytest.approx(0.0, abs=1e-15)
+    assert float(K.knee_angle(x, p)) == 0.0 and float(x[5]) == float(x[4])
+    assert float(K.foot_clearance(x, p, 0)) == pytest.approx(0.0, abs=1e-15)  # the new swing foot on the slope
+    np.testing.assert_array_equal(K.chart(x, p), Z_GUESS)
+
+
+# ------------------------------------------------------------------------------- energy within each domain
+
+@pytest.fixture(scope="module")
+def domain_walks(p):
+    """Dense samples of one stride from Hsu Chen's start: domain 0 to the knee strike, the lock, domain 1."""
+    d0, d1 = K.system.domains
+    x0 = K.lift(jnp.asarray(Z_GUESS), p)
+    w0 = gc.simulate(one_domain(d0, keep=True), x0, p, 1, samples_per_phase=80)
+    x1 = K.knee_lock(jnp.asarray(w0.pre_impact[0]), p)
+    w1 = gc.simulate(one_domain(d1, keep=True), x1, p, 1, samples_per_phase=80)
+    assert not w0.fell and not w1.fell
+    return w0, w1
+
+
+@pytest.mark.parametrize("domain", [0, 1])
+def test_energy_conserved_within_each_domain(domain_walks, p, domain):
+    w = domain_walks[domain]
+    E = np.array([energy(x, domain) for x in w.x])
+    model_E = (K.walker_free if domain == 0 else K.walker_locked).energy
+    np.testing.assert_allclose([float(model_E(jnp.asarray(x), p)) for x in w.x[::40]], E[::40], rtol=1e-13)
+    # the default integrator's tolerance is 1e-10 relative
+    assert np.max(np.abs(E - E[0])) < 1e-8 * abs(E[0])
+
+
+def test_impacts_lose_energy(domain_walks, p):
+    w0, w1 = domain_walks
+    assert energy(w0.pre_impact[0], 0) > energy(K.knee_lock(jnp.asarray(w0.pre_impact[0]), p), 1) + 1e-3
+    x_plus = K.heel_strike_reset(jnp.asarray(w1.pre_impact[0]), p)
+    foot = kinematics(w1.pre_impact[0], 1)[2][2]  # the new stance foot: the heel-strike point
+    r, v, _, _ = kinematics(x_plus, 0, foot=tuple(foot))
+    E_plus = float(0.5 * np.sum(MASSES * np.sum(v**2, axis=1)) + DEFAULTS["gravity"] * np.sum(MASSES * r[:, 1]))
+    assert energy(w1.pre_impact[0], 1) > E_plus + 1e-3
+
+
+# ------------------------------------------------------------------------------- the knee strike
+
+def test_knee_strike_conserves_angular_momentum(domain_walks, p):
+    """About the stance foot for the whole walker, and about the hip for the swing leg (thigh and
+    shank): the stop's couples are internal to the swing leg, the hip's and the foot's impulses act
+    through those points. The shank alone about the knee is not conserved: it changes by the stop's
+    couple impulse λ (the generalized impulse on q3)."""
+    x_minus = jnp.asarray(domain_walks[0].pre_impact[0])
+    assert abs(float(K.knee_angle(x_minus, p))) < 1e-10 and float(x_minus[4] - x_minus[5]) < 0  # extending
+    x_plus = K.knee_lock(x_minus, p)
+    r0, v0, j0, vj0 = kinematics(x_minus, 0)
+    r1, v1, j1, vj1 = kinematics(x_plus, 1)
+    np.testing.assert_allclose(r1, r0, atol=1e-15)  # an impact: positions do not jump
+    H = lambda r, v, about, which=slice(None): momentum(r, v, about, which)  # noqa: E731
+    whole = H(r0, v0, np.zeros(2))
+    assert H(r1, v1, np.zeros(2)) == pytest.approx(whole, rel=1e-12, abs=1e-13)
+    leg = H(r0, v0, j0[0], slice(3, 5))  # swing thigh and shank masses about the hip
+    assert H(r1, v1, j1[0], slice(3, 5)) == pytest.approx(leg, rel=1e-12, abs=1e-13)
+    # the shank about the knee: changed, by the couple impulse on the shank (q3's component of Aᵀλ = -λ)
+    _, lam = K.knee_lock.impact(x_minus, p)
+    shank0, shank1 = H(r0, v0, j0[1], slice(4, 5)), H(r1, v1, j1[1], slice(4, 5))
+    assert abs(shank1 - shank0) > 1e-3
+    # the stop's force at the knee passes through the knee; its couple is -λ on the shank (A = (0, 1, -1))
+    assert shank1 - shank0 == pytest.approx(-float(lam[0]), rel=1e-10)
+
+
+def test_knee_lock_is_the_constrained_plastic_impact(p):
+    """An independent solve: with q = G u on the lock (G = ∂(q1, q2, q2)/∂(q1, q2)) and A G = 0, the
+    impact M (q̇⁺ − q̇⁻) = Aᵀ λ projected by Gᵀ gives (Gᵀ M G) u̇⁺ = Gᵀ M q̇⁻: the locked chain's mass
+    matrix (from its own energies) times the locked velocities is the projected momentum."""
+    rng = np.random.default_rng(2)
+    G = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 1.0]])
+    for _ in range(4):
+        q = np.array([rng.uniform(-0.3, 0.3), *(2 * [rng.uniform(-0.4, 0.4)])])
+        qd = rng.uniform(-3, 3, 3)
+        M = np.asarray(K.walker_free.mass_matrix(jnp.asarray(q), p))
+        M_locked = np.asarray(K.walker_locked.mass_matrix(jnp.asarray(q[:2]), p))
+        np.testing.assert_allclose(G.T @ M @ G, M_locked, rtol=1e-13)
+        expected = np.linalg.solve(M_locked, G.T @ M @ qd)
+        x_plus = np.asarray(K.knee_lock(jnp.asarray(np.concatenate([q, qd])), p))
+        np.testing.assert_allclose(x_plus, np.concatenate([q[:2], expected]), rtol=1e-12, atol=1e-13)
+
+
+# ------------------------------------------------------------------------------- the heel strike
+
+def test_heel_strike_conserves_angular_momentum_about_the_new_stance_foot(domain_walks, p):
+    x_minus = jnp.asarray(domain_walks[1].pre_impact[0])
+    assert abs(float(K.heel_strike(x_minus, p))) < 1e-10
+    x_plus = np.asarray(K.heel_strike_reset(x_minus, p))
+    r0, v0, j0, _ = kinematics(x_minus, 1)
+    foot = j0[2]
+    assert float(K.foot_clearance(x_minus, p, 1)) == pytest.approx(0.0, abs=1e-10)
+    r1, v1, j1, _ = kinematics(x_plus, 0, foot=tuple(foot))
+    # relabelled: the new stance leg's masses are the old swing leg's, and the reverse
+    order = [4, 3, 2, 1, 0]
+    np.testing.assert_allclose(r1, r0[order], atol=1e-14)
+    assert momentum(r1, v1, foot) == pytest.approx(momentum(r0[order], v0[order], foot), rel=1e-12)
+    # the old stance leg (the new swing leg) about the hip: the hip's impulse passes through it
+    hip = j0[0]
+    assert momentum(r1, v1, hip, slice(3, 5)) == pytest.approx(momentum(r0, v0, hip, slice(0, 2)), rel=1e-12)
+    # the new swing knee leaves straight and unlocked
+    assert x_plus[1] == x_plus[2] and x_plus[4] == x_plus[5]
+    np.testing.assert_allclose(K.chart(jnp.asarray(x_plus), p), K.chart(K.lift(K.chart(jnp.asarray(x_plus), p), p), p))
+    np.testing.assert_allclose(K.lift(K.chart(jnp.asarray(x_plus), p), p), x_plus, atol=1e-14)
+
+
+# ------------------------------------------------------------------------------- jit, vmap, jacfwd
+
+@pytest.mark.parametrize("domain", [0, 1])
+def test_flow_reset_guard_under_jit_vmap_jacfwd(p, domain):
+    d = K.system.domains[domain]
+    rng = np.random.default_rng(3 + domain)
+    xs = jnp.asarray(rng.uniform(-0.4, 0.4, (5, d.dim)))
+    for fn in (d.flow, d.jump, lambda x, p: d.guard.surface(x, p)[None], lambda x, p: d.fall(x, p)[None]):
+        eager = np.stack([np.asarray(fn(x, p)) for x in xs])
+        np.testing.assert_allclose(jax.jit(fn)(xs[0], p), eager[0], rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(jax.vmap(fn, in_axes=(0, None))(xs, p), eager, rtol=1e-13, atol=1e-14)
+        J = np.asarray(jax.jacfwd(fn)(xs[0], p))
+        h = 1e-6
+        fd = np.stack([(np.asarray(fn(xs[0] + h * e, p)) - np.asarray(fn(xs[0] - h * e, p))) / (2 * h)
+                       for e in np.eye(d.dim)], axis=-1)
+        np.testing.assert_allclose(J, fd, rtol=1e-6, atol=1e-7)
+    # and with respect to the slope, a parameter
+    dslope = jax.jacfwd(lambda s: d.flow(xs[0], p.replace(slope=s)))(jnp.asarray(p["slope"]))
+    h = 1e-6
+    fd = (np.asarray(d.flow(xs[0], p.replace(slope=float(p["slope"]) + h)))
+          - np.asarray(d.flow(xs[0], p.replace(slope=float(p["slope"]) - h)))) / (2 * h)
+    np.testing.assert_allclose(dslope, fd, rtol=1e-6, atol=1e-7)
+
+
+# ------------------------------------------------------------------------------- guards and falls
+
+def test_guard_sign_cases(p):
+    slope = DEFAULTS["slope"]
+    # knee angle κ = q2 − q3: positive when the shank trails the thigh (the foot behind the knee)
+    bent = jnp.array([0.1, 0.2, -0.1, 0, 0, 0])
+    assert float(K.knee_angle(bent, p)) > 0
+    _, j = points(np.array([0.1, 0.2, -0.1]))
+    assert float(j[2][0]) < float(j[1][0] + 0.5 * np.sin(0.2))  # the foot behind the straight-leg foot
+    g0 = K.knee_strike_guard
+    assert g0.direction == gc.DOWN and [c.direction for c in g0.armed_after] == [gc.UP]
+    assert g0.armed_after[0].surface is K.knee_angle and g0.surface is K.knee_angle
+    # heel strike: s = q1 + q2 + 2γ crossing DOWN, no arming; the foot height is 2 L sin(s/2) sin(φ/2)
+    g1 = K.heel_strike_guard
+    assert g1.direction == gc.DOWN and g1.armed_after == ()
+    rng = np.random.default_rng(5)
+    for q1, q2 in rng.uniform(-0.5, 0.5, (6, 2)):
+        x = jnp.array([q1, q2, 0.0, 0.0])
+        s, phi = q1 + q2 + 2 * slope, q2 - q1
+        assert float(K.heel_strike(x, p)) == pytest.approx(s, abs=1e-15)
+        assert float(K.foot_clearance(x, p, 1)) == pytest.approx(2 * math.sin(s / 2) * math.sin(phi / 2), abs=1e-14)
+        # in domain 0, the clearance is the foot's distance along the slope's normal
+        q3 = rng.uniform(-0.5, 0.5)
+        foot = np.asarray(points(np.array([q1, q2, q3]))[1][2])
+        assert float(K.foot_clearance(jnp.array([q1, q2, q3, 0, 0, 0]), p, 0)) == pytest.approx(
+            foot[0] * math.sin(slope) + foot[1] * math.cos(slope), abs=1e-14)
+    # swing leg in front and above the slope: s > 0, φ > 0, the fall predicate negative
+    front = jnp.array([-0.1, 0.25, 0.0, 0.0])
+    assert float(K.heel_strike(front, p)) > 0 and float(K.fall_locked(front, p)) < 0
+    # a locked swing leg behind the stance leg, below the slope: a scuff, a fall
+    behind = jnp.array([0.05, -0.02, 0.0, 0.0])
+    assert float(K.foot_clearance(behind, p, 1)) < -K.SCUFF_DEPTH and float(K.fall_locked(behind, p)) > 0
+
+
+def test_knee_strike_is_armed_by_the_knee_bending(domain_walks, p):
+    """The stride starts on κ = 0 with κ̇ = 0; the knee strike is the later return of κ to zero."""
+    w0 = domain_walks[0]
+    kappa = w0.x[:, 1] - w0.x[:, 2]
+    assert kappa[0] == 0.0 and kappa.max() > 0.4  # bent by about 30 deg
+    assert 0.3 < w0.strike_times[0] < 0.4
+    xm = w0.pre_impact[0]
+    assert abs(xm[1] - xm[2]) < 1e-10 and xm[4] - xm[5] < -1.0  # the shank swings through, extending
+
+
+def test_a_straight_start_is_not_a_knee_strike(p):
+    """From a start on the guard (κ = 0) the knee-free domain does not end at t = 0."""
+    d0 = K.system.domains[0]
+    st = gc.stride(one_domain(d0), K.lift(jnp.asarray(Z_GUESS), p), p)
+    assert int(st.status) == 0 and float(st.time) > 0.3
+
+
+def test_scuff_is_a_fall(p):
+    """The rule: the swing foot more than SCUFF_DEPTH below the slope is a fall. A start whose swing
+    foot moves into the slope (the new swing leg flung forward) falls there."""
+    d0 = K.system.domains[0]
+    x = K.lift(jnp.asarray([Z_GUESS[0], Z_GUESS[1], 3.0]), p)
+    foot_speed = jax.jvp(lambda y: K.foot_clearance(y, p, 0), (x,), (d0.flow(x, p),))[1]
+    assert float(foot_speed) < 0  # into the slope
+    st = gc.stride(one_domain(d0), x, p)
+    assert int(st.status) == int(gc.StrideStatus.FELL)
+    assert float(K.foot_clearance(st.x_minus, p, 0)) == pytest.approx(-K.SCUFF_DEPTH, abs=1e-9)
+    # Hsu Chen's start lifts the foot off the slope
+    x = K.lift(jnp.asarray(Z_GUESS), p)
+    assert float(jax.jvp(lambda y: K.foot_clearance(y, p, 0), (x,), (d0.flow(x, p),))[1]) > 0.2
+    assert float(K.fall_free(x, p)) < 0
+
+
+def test_gait_clears_the_slope(domain_walks, p):
+    """The knee clears the foot: above the slope all through the stride, by about 1.7 cm at the dip
+    before the knee strike (and at least 4 cm in the locked phase until it comes down to strike)."""
+    w0, w1 = domain_walks
+    c0 = np.array([float(K.foot_clearance(jnp.asarray(x), p, 0)) for x in w0.x])
+    c1 = np.array([float(K.foot_clearance(jnp.asarray(x), p, 1)) for x in w1.x])
+    assert c0.min() > -1e-12 and c0[w0.t > 1e-6].min() > 0
+    t, c = w0.t[w0.t > 1e-6], c0[w0.t > 1e-6]
+    dips = [i for i in range(1, len(c) - 1) if c[i - 1] > c[i] < c[i + 1]]  # the local minima
+    assert len(dips) == 1 and 0.01 < c[dips[0]] < 0.025 and t[dips[0]] > 0.25  # one dip, before the knee strike
+    assert c1[:-1].min() > 0 and abs(c1[-1]) < 1e-10
+
+
+def test_hyperextending_knee_is_a_fall(p):
+    """A start with the shank swinging forward of the thigh (κ̇ < 0) would hyperextend the free knee:
+    refused as a fall at κ = −KNEE_HYPEREXTENSION."""
+    d0 = K.system.domains[0]
+    x = K.lift(jnp.asarray(Z_GUESS), p).at[5].add(2.0)
+    st = gc.stride(one_domain(d0), x, p)
+    assert int(st.status) == int(gc.StrideStatus.FELL)
+    assert float(K.knee_angle(st.x_minus, p)) == pytest.approx(-K.KNEE_HYPEREXTENSION, abs=1e-9)
