@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 import gaitcycle as gc
 from gaitcycle.models import _kneed as K
@@ -86,6 +87,104 @@ def cross(a, b):
 def momentum(r, v, about, which=slice(None)):
     """Angular momentum Σ m (r − about) × v of the points ``which``, absolute velocities."""
     return float(np.sum(MASSES[which] * cross(r[which] - about, v[which])))
+
+
+# ------------------------------------------------------------------------------- the scipy oracle
+
+def lever_arms(v, locked):
+    """r_i = foot + Σ_k ℓ_ik e(q_k), e(θ) = (sin θ, −cos θ): the five masses' and the swing foot's
+    lever arms along each link (absolute angles); locked: the shank's column added to the thigh's."""
+    ls, lt = v["a1"] + v["b1"], v["a2"] + v["b2"]; L = ls + lt
+    ell = np.array([[-v["a1"], 0, 0], [-(ls + v["a2"]), 0, 0], [-L, 0, 0], [-L, v["b2"], 0], [-L, lt, v["b1"]]])
+    foot = np.array([-L, lt, ls])
+    if locked:
+        ell = np.column_stack([ell[:, 0], ell[:, 1] + ell[:, 2]]); foot = np.array([foot[0], foot[1] + foot[2]])
+    return ell, foot
+
+def chain(v, locked):
+    """The chain's closed-form equations: with H_kj = Σ_i m_i ℓ_ik ℓ_ij, M_kj = H_kj cos(q_k − q_j),
+    c_k = Σ_j H_kj sin(q_k − q_j) q̇_j², G_k = g Σ_i m_i ℓ_ik sin q_k."""
+    ell, foot = lever_arms(v, locked)
+    m = np.array([v["shank_mass"], v["thigh_mass"], v["hip_mass"], v["thigh_mass"], v["shank_mass"]])
+    H = (ell * m[:, None]).T @ ell        # H_kj = sum_i m_i l_ik l_ij
+    Gm = v["gravity"] * (m @ ell)          # G_k = g sum_i m_i l_ik sin q_k
+    def rhs(t, x):
+        n = len(x) // 2; q, qd = x[:n], x[n:]
+        d = q[:, None] - q[None, :]
+        M = H * np.cos(d); c = (H * np.sin(d)) @ (qd**2)
+        return np.concatenate([qd, np.linalg.solve(M, -c - Gm * np.sin(q))])
+    def energy(x):
+        n = len(x) // 2; q, qd = x[:n], x[n:]
+        return 0.5 * qd @ (H * np.cos(q[:, None] - q[None, :])) @ qd - Gm @ np.cos(q)
+    def pos(q, origin=np.zeros(2)):
+        e = np.stack([np.sin(q), -np.cos(q)], axis=1)
+        return origin + ell @ e, origin + foot @ e
+    def vel(q, qd):
+        de = np.stack([np.cos(q), np.sin(q)], axis=1) * qd[:, None]
+        return ell @ de
+    return rhs, energy, pos, vel, m
+
+def oracle_momentum(r, v, m, about):
+    d = r - about
+    return np.sum(m * (d[:, 0] * v[:, 1] - d[:, 1] * v[:, 0]))
+
+def oracle_knee_lock(x, v):
+    """(GᵀMG) u̇⁺ = GᵀM q̇⁻ on q = G u (the knee-lock impact, projected)."""
+    ell, _ = lever_arms(v, False)
+    m = np.array([v["shank_mass"], v["thigh_mass"], v["hip_mass"], v["thigh_mass"], v["shank_mass"]])
+    H = (ell * m[:, None]).T @ ell
+    q, qd = x[:3], x[3:]
+    M = H * np.cos(q[:, None] - q[None, :])
+    G = np.array([[1.0, 0], [0, 1], [0, 1]])
+    u = np.linalg.solve(G.T @ M @ G, G.T @ M @ qd)
+    return np.concatenate([q[:2], u])
+
+def oracle_heel_strike(x, v):
+    """Angular momentum of the whole walker about the new stance foot and of the new swing leg
+    about the hip, conserved; both legs straight; returned in knee-free coordinates."""
+    _, _, pos, vel, m = chain(v, True)
+    q, qd = x[:2], x[2:]
+    r, foot = pos(q); vv = vel(q, qd)
+    hip = r[2]
+    Hw = oracle_momentum(r, vv, m, foot); Hl = oracle_momentum(r[:2], vv[:2], m[:2], hip)
+    qn = q[::-1]
+    rn, _ = pos(qn, foot)
+    A = np.zeros((2, 2))
+    for j in range(2):
+        e = np.zeros(2); e[j] = 1.0; vn = vel(qn, e)
+        A[0, j] = oracle_momentum(rn, vn, m, foot); A[1, j] = oracle_momentum(rn[3:], vn[3:], m[3:], hip)
+    w = np.linalg.solve(A, [Hw, Hl])
+    return np.array([qn[0], qn[1], qn[1], w[0], w[1], w[1]])
+
+def oracle_stride(z, v, rtol=1e-12, atol=1e-12):
+    """The stride map z ↦ z' by scipy's DOP853 with events, and (knee-strike time, heel-strike time)."""
+    g = v["slope"]
+    q2 = -z[0] - 2 * g
+    x = np.array([z[0], q2, q2, z[1], z[2], z[2]])
+    rhs0, _, _, _, _ = chain(v, False); rhs1, _, _, _, _ = chain(v, True)
+    arm = lambda t, x: x[1] - x[2] - K.KNEE_ARMING; arm.terminal = True; arm.direction = 1
+    ks = lambda t, x: x[1] - x[2]; ks.terminal = True; ks.direction = -1
+    hs = lambda t, x: x[0] + x[1] + 2 * g; hs.terminal = True; hs.direction = -1
+    a = solve_ivp(rhs0, (0, 5), x, method="DOP853", rtol=rtol, atol=atol, events=arm)
+    t1 = a.t_events[0][0]
+    b = solve_ivp(rhs0, (t1, 5), a.y_events[0][0], method="DOP853", rtol=rtol, atol=atol, events=ks)
+    tk = b.t_events[0][0]; x1 = oracle_knee_lock(b.y_events[0][0], v)
+    c = solve_ivp(rhs1, (0, 5), x1, method="DOP853", rtol=rtol, atol=atol, events=hs)
+    th = c.t_events[0][0]; xp = oracle_heel_strike(c.y_events[0][0], v)
+    return np.array([xp[0], xp[3], xp[4]]), (tk, th)
+
+
+@pytest.fixture(scope="module")
+def oracle_gait():
+    """The period-1 gait of the scipy oracle from Hsu Chen's start: z*, domain times, multipliers
+    (central differences, h = 1e-6)."""
+    from scipy.optimize import fsolve
+
+    z = fsolve(lambda z: oracle_stride(z, DEFAULTS)[0] - z, Z_GUESS, xtol=1e-13)
+    h = 1e-6
+    J = np.column_stack([(oracle_stride(z + h * e, DEFAULTS)[0] - oracle_stride(z - h * e, DEFAULTS)[0]) / (2 * h)
+                         for e in np.eye(3)])
+    return z, np.array(oracle_stride(z, DEFAULTS)[1]), J
 
 
 # ------------------------------------------------------------------------------- model pieces
@@ -255,7 +354,8 @@ def test_guard_sign_cases(p):
     assert float(j[2][0]) < float(j[1][0] + 0.5 * np.sin(0.2))  # the foot behind the straight-leg foot
     g0 = K.knee_strike_guard
     assert g0.direction == gc.DOWN and [c.direction for c in g0.armed_after] == [gc.UP]
-    assert g0.armed_after[0].surface is K.knee_angle and g0.surface is K.knee_angle
+    assert g0.surface is K.knee_angle and g0.armed_after[0].surface is K.knee_bent
+    assert float(K.knee_bent(bent, p)) == pytest.approx(0.3 - K.KNEE_ARMING, abs=1e-15)
     # heel strike: s = q1 + q2 + 2γ crossing DOWN, no arming; the foot height is 2 L sin(s/2) sin(φ/2)
     g1 = K.heel_strike_guard
     assert g1.direction == gc.DOWN and g1.armed_after == ()
@@ -289,10 +389,31 @@ def test_knee_strike_is_armed_by_the_knee_bending(domain_walks, p):
 
 
 def test_a_straight_start_is_not_a_knee_strike(p):
-    """From a start on the guard (κ = 0) the knee-free domain does not end at t = 0."""
+    """From a start on the guard (κ = 0) the knee-free domain does not end at t = 0; a knee that
+    starts by extending a little (κ̇(0) < 0, κ dipping below zero by less than KNEE_HYPEREXTENSION)
+    and then bends does not strike at that first DOWN crossing, only after it has bent."""
     d0 = K.system.domains[0]
     st = gc.stride(one_domain(d0), K.lift(jnp.asarray(Z_GUESS), p), p)
     assert int(st.status) == 0 and float(st.time) > 0.3
+    x = K.lift(jnp.asarray(Z_GUESS), p).at[5].add(0.05)  # κ̇(0) = −0.05 rad/s
+    w = gc.simulate(one_domain(d0, keep=True), x, p, 1, samples_per_phase=40)
+    kappa = w.x[:, 1] - w.x[:, 2]
+    assert not w.fell and -K.KNEE_HYPEREXTENSION < kappa.min() < -1e-5 and kappa.max() > 0.4
+    assert 0.3 < w.strike_times[0] < 0.4
+
+
+def test_knee_strike_jacobian_is_finite(p):
+    """The arming surface κ − KNEE_ARMING is crossed transversally: the Jacobian of the knee-free
+    domain's flow to the knee strike is finite and matches central differences."""
+    d0 = K.system.domains[0]
+    sys0 = one_domain(d0)
+    x = K.lift(jnp.asarray(Z_GUESS), p)
+    J = np.asarray(jax.jacfwd(lambda y: gc.stride(sys0, y, p).x_plus)(x))
+    h = 1e-6
+    fd = np.stack([(np.asarray(gc.stride(sys0, x + h * e, p).x_plus) - np.asarray(gc.stride(sys0, x - h * e, p).x_plus))
+                   / (2 * h) for e in np.eye(6)], axis=-1)
+    assert np.all(np.isfinite(J))
+    np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-5 * np.max(np.abs(fd)))
 
 
 def test_scuff_is_a_fall(p):
@@ -332,3 +453,40 @@ def test_hyperextending_knee_is_a_fall(p):
     st = gc.stride(one_domain(d0), x, p)
     assert int(st.status) == int(gc.StrideStatus.FELL)
     assert float(K.knee_angle(st.x_minus, p)) == pytest.approx(-K.KNEE_HYPEREXTENSION, abs=1e-9)
+
+
+# ------------------------------------------------------------------------------- the stride, domain by domain
+
+def composed_stride(z, p):
+    """P(z) by the one-domain engine, domain by domain: lift, knee free to the knee strike and the lock,
+    knee locked to the heel strike and the relabelling, chart."""
+    d0, d1 = K.system.domains
+    a = gc.stride(one_domain(d0), K.lift(z, p), p)
+    b = gc.stride(one_domain(d1), a.x_plus, p)
+    return K.chart(b.x_plus, p), jnp.stack([a.time, b.time]), jnp.stack([a.status, b.status])
+
+
+def test_oracle_conserves_energy_and_matches_the_model_equations(p):
+    rng = np.random.default_rng(7)
+    for locked, d in ((False, K.system.domains[0]), (True, K.system.domains[1])):
+        rhs, E, _, _, _ = chain(DEFAULTS, locked)
+        for _ in range(3):
+            x = rng.uniform(-0.5, 0.5, d.dim)
+            np.testing.assert_allclose(d.flow(jnp.asarray(x), p), rhs(0.0, x), rtol=1e-12, atol=1e-12)
+            assert E(x) == pytest.approx(energy(x, 1 if locked else 0), rel=1e-13, abs=1e-13)
+
+
+def test_composed_stride_matches_the_oracle_gait(oracle_gait, p):
+    """The fixed point of the scipy oracle is one of the model's stride map, domain by domain, with
+    the same domain times; the multipliers of jacfwd through both domains match the oracle's central
+    differences."""
+    z, times, J_fd = oracle_gait
+    z_next, t, status = composed_stride(jnp.asarray(z), p)
+    assert np.all(np.asarray(status) == 0)
+    np.testing.assert_allclose(z_next, z, atol=1e-9)
+    np.testing.assert_allclose(t, times, rtol=1e-9)
+    J = np.asarray(jax.jacfwd(lambda y: composed_stride(y, p)[0])(jnp.asarray(z)))
+    np.testing.assert_allclose(J, J_fd, atol=2e-6)
+    mu, mu_fd = np.sort_complex(np.linalg.eigvals(J)), np.sort_complex(np.linalg.eigvals(J_fd))
+    np.testing.assert_allclose(mu, mu_fd, atol=2e-6)
+    assert np.max(np.abs(mu)) < 0.7  # stable: |μ| ≈ 0.655, 0.655, 0.144

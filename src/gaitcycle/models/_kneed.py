@@ -27,9 +27,12 @@ lock (``mechanics.chain.JointLock``) and the heel strike (``mechanics.impact``).
    until the **knee strike**: the knee angle κ = q2 − q3 (positive while the shank trails
    the thigh, bent) comes back to zero. **Guard rule:** a stride starts with the knee
    straight (κ = 0, κ̇ = 0, the legs just relabelled), so the strike is κ crossing DOWN,
-   *armed after κ has crossed UP* (the knee has bent; ``Guard.rearming``). A crossing from
-   κ = 0 at t = 0 into κ > 0 counts as the arming, so a knee that starts to bend at once
-   arms the guard then. Reset: the **knee lock**, a plastic impact that adds the constraint
+   *armed after κ has crossed KNEE_ARMING = 0.01 rad UP* (the knee has bent). The arming
+   surface is not κ itself: κ leaves zero tangentially at t = 0 (κ ≈ ½ κ̈ t²), and the
+   arming crossing's time would then have an infinite derivative (its implicit-function
+   tangent divides by κ̇ = 0), which made the stride Jacobian NaN; κ − 0.01 is crossed
+   transversally, about 0.02 s into the stride. A knee that bends by less than that and
+   straightens again does not strike: it hyperextends, which is a fall (below). Reset: the **knee lock**, a plastic impact that adds the constraint
    q2 − q3 = 0 (``JointLock``), into domain 1's x = (q1, q2, q̇1, q̇2).
 1. *knee locked* (two links, the swing leg straight), until the **heel strike**: the swing
    foot's height above the slope is L (cos(q1 + γ) − cos(q2 + γ)) = 2 L sin(s/2) sin(φ/2),
@@ -73,7 +76,7 @@ The parameters (units, defaults, valid ranges) and the catalogued gait are in
 import jax.numpy as jnp
 
 from ..hybrid.section import PostImpactSection
-from ..hybrid.system import DOWN, Domain, Guard, MultiDomainSystem
+from ..hybrid.system import DOWN, UP, Crossing, Domain, Guard, MultiDomainSystem
 from ..mechanics import Walker, point_masses
 from ..mechanics.chain import JointLock
 from ._catalogue import KNEED as info
@@ -82,6 +85,7 @@ from .base import Model
 NAMES = info.state_names  # domain 0, knee free
 LOCKED_NAMES = ("q1", "q2", "q1_dot", "q2_dot")  # domain 1, knee locked
 
+KNEE_ARMING = 0.01  # rad: the knee-strike guard is armed once the knee has bent this far
 KNEE_HYPEREXTENSION = 1e-3  # rad: a free knee more than this past straight has started the wrong way
 SCUFF_DEPTH = 1e-4  # m: the swing foot this far below the slope has scuffed
 
@@ -187,7 +191,11 @@ def fall_locked(x, p):
     return jnp.maximum(_hip_down(x, p), -foot_clearance(x, p, 1) - SCUFF_DEPTH)
 
 
-knee_strike_guard = Guard.rearming(knee_angle, DOWN)
+def knee_bent(x, p):
+    return knee_angle(x, p) - KNEE_ARMING  # the arming surface: the knee bent past KNEE_ARMING
+
+
+knee_strike_guard = Guard(knee_angle, DOWN, armed_after=(Crossing(knee_bent, UP),))
 heel_strike_guard = Guard(heel_strike, DOWN)
 
 knee_free = Domain(walker_free.flow(), knee_strike_guard, knee_lock, fall_free, NAMES, "knee free", "knee strike")
