@@ -163,9 +163,12 @@ def oracle_stride(z, v, rtol=1e-12, atol=1e-12):
     x = np.array([z[0], q2, q2, z[1], z[2], z[2]])
     rhs0, _, _, _, _ = chain(v, False); rhs1, _, _, _, _ = chain(v, True)
     arm = lambda t, x: x[1] - x[2] - K.KNEE_ARMING; arm.terminal = True; arm.direction = 1
+    cross_ = lambda t, x: x[1] - x[0]; cross_.terminal = True; cross_.direction = 1
     ks = lambda t, x: x[1] - x[2]; ks.terminal = True; ks.direction = -1
     hs = lambda t, x: x[0] + x[1] + 2 * g; hs.terminal = True; hs.direction = -1
     a = solve_ivp(rhs0, (0, 5), x, method="DOP853", rtol=rtol, atol=atol, events=arm)
+    t1 = a.t_events[0][0]
+    a = solve_ivp(rhs0, (t1, 5), a.y_events[0][0], method="DOP853", rtol=rtol, atol=atol, events=cross_)
     t1 = a.t_events[0][0]
     b = solve_ivp(rhs0, (t1, 5), a.y_events[0][0], method="DOP853", rtol=rtol, atol=atol, events=ks)
     tk = b.t_events[0][0]; x1 = oracle_knee_lock(b.y_events[0][0], v)
@@ -353,8 +356,9 @@ def test_guard_sign_cases(p):
     _, j = points(np.array([0.1, 0.2, -0.1]))
     assert float(j[2][0]) < float(j[1][0] + 0.5 * np.sin(0.2))  # the foot behind the straight-leg foot
     g0 = K.knee_strike_guard
-    assert g0.direction == gc.DOWN and [c.direction for c in g0.armed_after] == [gc.UP]
-    assert g0.surface is K.knee_angle and g0.armed_after[0].surface is K.knee_bent
+    assert g0.direction == gc.DOWN and [c.direction for c in g0.armed_after] == [gc.UP, gc.UP]
+    assert g0.surface is K.knee_angle and [c.surface for c in g0.armed_after] == [K.knee_bent, K.legs_cross]
+    assert float(K.legs_cross(bent, p)) == pytest.approx(0.1, abs=1e-15)  # φ = q2 − q1: the thigh in front
     assert float(K.knee_bent(bent, p)) == pytest.approx(0.3 - K.KNEE_ARMING, abs=1e-15)
     # heel strike: s = q1 + q2 + 2γ crossing DOWN, no arming; the foot height is 2 L sin(s/2) sin(φ/2)
     g1 = K.heel_strike_guard
@@ -373,9 +377,12 @@ def test_guard_sign_cases(p):
     # swing leg in front and above the slope: s > 0, φ > 0, the fall predicate negative
     front = jnp.array([-0.1, 0.25, 0.0, 0.0])
     assert float(K.heel_strike(front, p)) > 0 and float(K.fall_locked(front, p)) < 0
-    # a locked swing leg behind the stance leg, below the slope: a scuff, a fall
+    # a locked swing leg behind the stance leg: a fall (it swung back)
     behind = jnp.array([0.05, -0.02, 0.0, 0.0])
-    assert float(K.foot_clearance(behind, p, 1)) < -K.SCUFF_DEPTH and float(K.fall_locked(behind, p)) > 0
+    assert float(K.fall_locked(behind, p)) == pytest.approx(0.07, abs=1e-15)
+    # the hip on the slope: a fall in both domains
+    down = jnp.array([0.5 * math.pi - slope + 0.01, 0.0, 0.0, 0.0])
+    assert float(K.fall_locked(down, p)) > 0 and float(K.fall_free(jnp.concatenate([down[:2], jnp.zeros(4)]), p)) > 0
 
 
 def test_knee_strike_is_armed_by_the_knee_bending(domain_walks, p):
@@ -416,16 +423,17 @@ def test_knee_strike_jacobian_is_finite(p):
     np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-5 * np.max(np.abs(fd)))
 
 
-def test_scuff_is_a_fall(p):
-    """The rule: the swing foot more than SCUFF_DEPTH below the slope is a fall. A start whose swing
-    foot moves into the slope (the new swing leg flung forward) falls there."""
+def test_scuffing_is_ignored(p):
+    """The rule: the swing foot's clearance is neither a guard nor a fall. A start whose new swing
+    foot moves into the slope (the swing leg flung forward, q̇2 = 3 rad/s) walks through it: its
+    knee-free phase ends at the knee strike, with the foot below the slope on the way."""
     d0 = K.system.domains[0]
     x = K.lift(jnp.asarray([Z_GUESS[0], Z_GUESS[1], 3.0]), p)
     foot_speed = jax.jvp(lambda y: K.foot_clearance(y, p, 0), (x,), (d0.flow(x, p),))[1]
     assert float(foot_speed) < 0  # into the slope
-    st = gc.stride(one_domain(d0), x, p)
-    assert int(st.status) == int(gc.StrideStatus.FELL)
-    assert float(K.foot_clearance(st.x_minus, p, 0)) == pytest.approx(-K.SCUFF_DEPTH, abs=1e-9)
+    w = gc.simulate(one_domain(d0, keep=True), x, p, 1, samples_per_phase=40)
+    clearance = np.array([float(K.foot_clearance(jnp.asarray(y), p, 0)) for y in w.x])
+    assert not w.fell and clearance.min() < -0.01
     # Hsu Chen's start lifts the foot off the slope
     x = K.lift(jnp.asarray(Z_GUESS), p)
     assert float(jax.jvp(lambda y: K.foot_clearance(y, p, 0), (x,), (d0.flow(x, p),))[1]) > 0.2
@@ -490,3 +498,81 @@ def test_composed_stride_matches_the_oracle_gait(oracle_gait, p):
     mu, mu_fd = np.sort_complex(np.linalg.eigvals(J)), np.sort_complex(np.linalg.eigvals(J_fd))
     np.testing.assert_allclose(mu, mu_fd, atol=2e-6)
     assert np.max(np.abs(mu)) < 0.7  # stable: |μ| ≈ 0.655, 0.655, 0.144
+
+
+# ------------------------------------------------------------------------------- the gait, by the engine
+
+@pytest.fixture(scope="module")
+def gait(model):
+    return gc.find_gait(model)
+
+
+def test_find_gait_is_the_oracle_gait(gait, oracle_gait):
+    """``find_gait(get_model("kneed"))``: Hsu Chen's period-1 gait, stable, against the scipy oracle."""
+    z, times, J_fd = oracle_gait
+    assert gait.converged and gait.k == 1 and gait.domain_names == ("knee free", "knee locked")
+    # Newton stops at |R| <= 1e-10 (scaled); (DP − I)⁻¹ is of order 1 here
+    np.testing.assert_allclose(gait.section_state, z, atol=1e-9)
+    np.testing.assert_allclose(gait.domain_times[0], times, rtol=1e-9)
+    assert gait.step_times[0] == pytest.approx(gait.domain_times[0].sum(), rel=1e-12)
+    assert gait.step_times[0] == pytest.approx(times.sum(), rel=1e-9)
+    np.testing.assert_allclose(np.sort_complex(gait.multipliers), np.sort_complex(np.linalg.eigvals(J_fd)), atol=2e-6)
+    assert np.max(np.abs(gait.multipliers)) < 0.7  # stable
+    # the 6-D state on the section: three trivial multipliers, zero
+    assert gait.trivial_multipliers.shape == (3,) and np.max(np.abs(gait.trivial_multipliers)) < 1e-10
+    x = gait.state
+    assert x[1] == x[2] and x[4] == x[5] and x[1] == pytest.approx(-x[0] - 2 * DEFAULTS["slope"], abs=1e-15)
+    # the printed start is near: within 0.001 in q1 and 0.01 in q1_dot, 0.02 in q2_dot
+    assert np.all(np.abs(gait.section_state - Z_GUESS) < [1e-3, 1e-2, 2e-2])
+
+
+def test_gait_jacobian_against_central_differences(model, gait, p):
+    def P(z):
+        return np.asarray(gc.return_map(model.system, model.section, jnp.asarray(z), p)[0])
+
+    h = 1e-6
+    z = gait.section_state
+    fd = np.column_stack([(P(z + h * e) - P(z - h * e)) / (2 * h) for e in np.eye(3)])
+    np.testing.assert_allclose(gait.jacobian, fd, atol=1e-6 * np.max(np.abs(fd)))
+
+
+def test_one_stride_crosses_both_events(model, gait, p):
+    w = gc.simulate(model.system, gait.state, p, 2, samples_per_phase=30)
+    assert not w.fell and w.domain_names == ("knee free", "knee locked") and w.domain_dims == (6, 4)
+    assert [e[3] for e in w.events] == ["knee strike", "heel strike"] * 2
+    t_knee, t_heel = w.events[0][0], w.events[1][0]
+    assert t_knee == pytest.approx(gait.domain_times[0][0], rel=1e-9)
+    assert t_heel == pytest.approx(gait.step_times[0], rel=1e-9)
+    assert set(np.unique(w.domain)) == {0, 1}
+    locked = w.x[w.domain == 1]
+    assert np.all(np.isnan(locked[:, 4:])) and np.all(np.isfinite(locked[:, :4]))
+    # the walk repeats: the state after each stride is the gait's
+    np.testing.assert_allclose(w.post_impact[-1], gait.state, atol=1e-9)
+
+
+def test_one_gait_from_several_starts(model, p):
+    """From Hsu Chen's start and three starts around it Newton finds one and the same gait."""
+    found = []
+    for dz in ([0, 0, 0], [0.01, 0.05, 0.05], [-0.01, -0.05, 0.1], [0.005, 0.1, -0.1]):
+        g = gc.find_gait(model, K.lift(jnp.asarray(Z_GUESS + np.asarray(dz)), p))
+        assert g.converged
+        if not any(np.max(np.abs(g.section_state - f)) < 1e-8 for f in found):
+            found.append(g.section_state)
+    assert len(found) == 1
+
+
+def test_cli_cycle_kneed_json(gait):
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "gaitcycle", "cycle", "kneed", "--json"], capture_output=True,
+                         text=True, timeout=900)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert {"model", "params", "state", "period", "k", "step_times", "multipliers", "trivial_multipliers", "stable",
+            "residual", "iterations", "domain_times"} <= set(d)
+    assert d["stable"] is True
+    np.testing.assert_allclose(d["state"], gait.state, atol=1e-12)
+    assert d["domain_times"][0]["knee free"] == pytest.approx(gait.domain_times[0][0], rel=1e-12)
+    assert d["domain_times"][0]["knee locked"] == pytest.approx(gait.domain_times[0][1], rel=1e-12)

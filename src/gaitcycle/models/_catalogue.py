@@ -168,7 +168,8 @@ KNEED = ModelInfo(
         "period1": GaitInfo(1, "Hsu Chen's period-1 gait: knee bends after heel strike, locks mid-swing",
                             {"slope": KNEED_SLOPE}),
     },
-    fall_text="the hip reached the ground (|q1 + slope| = pi/2), or the free knee hyperextended",
+    fall_text="the hip reached the ground (|q1 + slope| = pi/2), the free knee hyperextended, or the locked swing "
+              "leg swung back behind the stance leg",
 )
 
 #: name -> (description, the private module that builds the model from it)

@@ -25,45 +25,47 @@ lock (``mechanics.chain.JointLock``) and the heel strike (``mechanics.impact``).
 
 0. *knee free* (x = (q1, q2, q3, q̇1, q̇2, q̇3), three links pinned at the stance foot),
    until the **knee strike**: the knee angle κ = q2 − q3 (positive while the shank trails
-   the thigh, bent) comes back to zero. **Guard rule:** a stride starts with the knee
-   straight (κ = 0, κ̇ = 0, the legs just relabelled), so the strike is κ crossing DOWN,
-   *armed after κ has crossed KNEE_ARMING = 0.01 rad UP* (the knee has bent). The arming
-   surface is not κ itself: κ leaves zero tangentially at t = 0 (κ ≈ ½ κ̈ t²), and the
-   arming crossing's time would then have an infinite derivative (its implicit-function
-   tangent divides by κ̇ = 0), which made the stride Jacobian NaN; κ − 0.01 is crossed
-   transversally, about 0.02 s into the stride. A knee that bends by less than that and
-   straightens again does not strike: it hyperextends, which is a fall (below). Reset: the **knee lock**, a plastic impact that adds the constraint
-   q2 − q3 = 0 (``JointLock``), into domain 1's x = (q1, q2, q̇1, q̇2).
+   the thigh, bent) comes back to zero. **Guard rule:** κ crossing DOWN, *armed after κ
+   has crossed KNEE_ARMING = 0.01 rad UP (the knee has bent) and then φ = q2 − q1 has
+   crossed zero UP (the thigh has passed the stance leg)*. A stride starts with the knee
+   straight (κ = 0, κ̇ = 0, the legs just relabelled), so κ = 0 at t = 0 is not the
+   strike. The first arming surface is κ − 0.01, not κ itself: κ leaves zero
+   tangentially (κ ≈ ½ κ̈ t²), and the arming crossing's time would then have an
+   infinite derivative (its implicit-function tangent divides by κ̇ = 0), which made the
+   stride Jacobian NaN; κ − 0.01 is crossed transversally, about 0.02 s into the stride.
+   The second makes the knee strike happen with the swing leg in front (for the
+   catalogued gait the thigh passes the stance leg at t ≈ 0.20 s, the knee strikes at
+   t ≈ 0.35 s with φ ≈ 0.32 rad), which domain 1's guard relies on. Reset: the **knee
+   lock**, a plastic impact that adds the constraint q2 − q3 = 0 (``JointLock``), into
+   domain 1's x = (q1, q2, q̇1, q̇2).
 1. *knee locked* (two links, the swing leg straight), until the **heel strike**: the swing
    foot's height above the slope is L (cos(q1 + γ) − cos(q2 + γ)) = 2 L sin(s/2) sin(φ/2),
-   s = q1 + q2 + 2γ, φ = q2 − q1, as for the compass gait. **Guard rule:** s crossing DOWN
-   with the swing leg in front, *with no arming crossing*. The compass's arming (φ
-   crossed UP) is not available here: the knee locks *after* the legs have passed each
-   other (φ > 0 already at the start of domain 1; for the catalogued gait φ ≈ 0.32 rad
-   at the knee strike), so s > 0 there and its first DOWN crossing is the heel strike. A
-   locked leg still behind the stance leg could only get in front by passing through the
-   ground, which is a scuff, and a scuff is a fall (below), before any s crossing.
-   Reset: the plastic heel strike of the
-   straight-legged walker (``mechanics.impact``, the old stance foot leaves the ground),
-   then the relabelling (q1, q2) ↦ (q2, q1, q1) into domain 0 with the new swing knee
-   unlocked and straight (q3 = q2, q̇3 = q̇2).
+   s = q1 + q2 + 2γ, φ = q2 − q1, as for the compass gait. **Guard rule:** s crossing DOWN,
+   *with no arming crossing*. The compass's arming (φ crossed UP) has happened already, in
+   domain 0: domain 1 starts with φ > 0 and s > 0 (the locked leg in front, its foot above
+   the slope), so the first DOWN crossing of s is the foot reaching the slope in front. A
+   locked leg that swings back behind the stance leg (φ crossing DOWN) is a fall. Reset:
+   the plastic heel strike of the straight-legged walker (``mechanics.impact``, the old
+   stance foot leaves the ground), then the relabelling (q1, q2) ↦ (q2, q1, q1) into
+   domain 0 with the new swing knee unlocked and straight (q3 = q2, q̇3 = q̇2).
 
-**Fall.** Negative while upright, in both domains the largest of:
-the hip reaching the slope, |q1 + γ| − π/2; a scuff, −(foot clearance) − SCUFF_DEPTH;
-and in domain 0 a knee hyperextension, −κ − KNEE_HYPEREXTENSION (the stop would hold a
-knee that starts to hyperextend; such a start is refused, not walked). The engine counts
-a fall when this crosses zero upward.
+**Fall** (negative while upright; the engine counts a fall when it crosses zero upward).
+In both domains the hip reaching the slope, |q1 + γ| − π/2; in domain 0 also a knee
+hyperextension, −κ − KNEE_HYPEREXTENSION (the stop would hold a knee that starts to
+hyperextend; such a start is refused, not walked); in domain 1 also the locked swing leg
+swinging back behind the stance leg, −φ.
 
-**Scuffing: clearance checked, a scuff counted as a fall.** The swing foot leaves the
-slope at the heel strike and comes back to it at the next one; between the two its
-height above the slope (``foot_clearance``) must stay positive. With a straight stance
-leg the foot dips back towards the slope while the knee straightens before the knee
-strike (for the catalogued gait to about 1.7 cm); the rule here is that the foot going
-more than SCUFF_DEPTH = 0.1 mm below the slope, in either domain, is a fall. (A straight
-swing leg scuffs near mid-stance; the knee is what clears the foot. The literature
-ignores a scuff of a straight-legged walker; this walker's gait does not need that.)
-The depth keeps the start (the foot on the slope, to rounding) and the heel strike (the
-foot reaching it) from counting as scuffs.
+**Scuffing: ignored, as in the literature (McGeer 1990; Hsu Chen 2007).** The swing
+foot's height above the slope (``foot_clearance``) is not a guard and not a fall: only
+the heel strike of domain 1 ends a stride, and a foot that passes below the slope on the
+way is not stopped. This walker's catalogued gait does not need the rule: after lift-off
+its foot stays above the slope, by about 1.7 cm at the dip before the knee strike
+(tests/test_kneed.py checks both the rule and the clearance; docs/kneed.md gives where
+along the slope the gait's foot first goes below the slope). A scuff cannot be made a fall
+with the engine as it is: the fall surface is watched at the integrator's step ends only,
+so a foot that dips below the slope and back within one step is missed (the first
+version of this model did that, and missed a 1.2 mm scuff), and whether a stride counted
+as a fall would depend on the step sizes.
 
 **Section.** The post-heel-strike set in domain-0 coordinates: q2 = −q1 − 2γ (the new
 swing foot on the slope), q3 = q2, q̇3 = q̇2 (the knee straight and unlocked), with section
@@ -87,7 +89,6 @@ LOCKED_NAMES = ("q1", "q2", "q1_dot", "q2_dot")  # domain 1, knee locked
 
 KNEE_ARMING = 0.01  # rad: the knee-strike guard is armed once the knee has bent this far
 KNEE_HYPEREXTENSION = 1e-3  # rad: a free knee more than this past straight has started the wrong way
-SCUFF_DEPTH = 1e-4  # m: the swing foot this far below the slope has scuffed
 
 
 def _e(theta):
@@ -180,22 +181,25 @@ def foot_clearance(x, p, domain: int):
     return jnp.sin(p["slope"]) * foot[0] + jnp.cos(p["slope"]) * foot[1]  # along the slope's normal (downhill +x)
 
 
+def legs_cross(x, p):
+    return x[1] - x[0]  # φ = q2 − q1: positive with the swing thigh (or locked leg) in front of the stance leg
+
+
 def fall_free(x, p):
-    """Negative while upright (knee free): hip above the slope, no scuff, the knee not hyperextended."""
-    return jnp.maximum(jnp.maximum(_hip_down(x, p), -foot_clearance(x, p, 0) - SCUFF_DEPTH),
-                       -knee_angle(x, p) - KNEE_HYPEREXTENSION)
+    """Negative while upright (knee free): the hip above the slope, the knee not hyperextended."""
+    return jnp.maximum(_hip_down(x, p), -knee_angle(x, p) - KNEE_HYPEREXTENSION)
 
 
 def fall_locked(x, p):
-    """Negative while upright (knee locked): hip above the slope, no scuff."""
-    return jnp.maximum(_hip_down(x, p), -foot_clearance(x, p, 1) - SCUFF_DEPTH)
+    """Negative while upright (knee locked): the hip above the slope, the swing leg in front."""
+    return jnp.maximum(_hip_down(x, p), -legs_cross(x, p))
 
 
 def knee_bent(x, p):
     return knee_angle(x, p) - KNEE_ARMING  # the arming surface: the knee bent past KNEE_ARMING
 
 
-knee_strike_guard = Guard(knee_angle, DOWN, armed_after=(Crossing(knee_bent, UP),))
+knee_strike_guard = Guard(knee_angle, DOWN, armed_after=(Crossing(knee_bent, UP), Crossing(legs_cross, UP)))
 heel_strike_guard = Guard(heel_strike, DOWN)
 
 knee_free = Domain(walker_free.flow(), knee_strike_guard, knee_lock, fall_free, NAMES, "knee free", "knee strike")
