@@ -576,3 +576,22 @@ def test_cli_cycle_kneed_json(gait):
     np.testing.assert_allclose(d["state"], gait.state, atol=1e-12)
     assert d["domain_times"][0]["knee free"] == pytest.approx(gait.domain_times[0][0], rel=1e-12)
     assert d["domain_times"][0]["knee locked"] == pytest.approx(gait.domain_times[0][1], rel=1e-12)
+
+
+def test_stride_jacobian_is_the_product_of_the_saltation_jacobians(model, gait, p):
+    """DP by forward mode through both events and resets equals the product of the per-domain
+    saltation Jacobians (6×4 heel strike ∘ 4×6 knee lock); its nonzero eigenvalues are the gait's
+    multipliers, the other three zero (the section has dimension 3)."""
+    x_end, J_ad = gc.stride_jacobian(model.system, gait.state, p)
+    J_salt = np.asarray(gc.saltation_jacobian(model.system, gait.state, p))
+    np.testing.assert_allclose(x_end, gait.state, atol=1e-9)
+    np.testing.assert_allclose(J_ad, J_salt, atol=1e-6 * np.max(np.abs(J_salt)))
+    mu = np.linalg.eigvals(np.asarray(J_ad))
+    mu = mu[np.argsort(-np.abs(mu))]
+    np.testing.assert_allclose(np.sort_complex(mu[:3]), np.sort_complex(gait.multipliers), atol=1e-7)
+    assert np.max(np.abs(mu[3:])) < 1e-7
+
+
+def test_section_is_the_reset_image(model):
+    report = model.check_section()
+    assert report.ok and report.guard_samples > 0
