@@ -75,24 +75,24 @@ def stride_figure(model, walk, p, path):
     plt.close(fig)
 
 
-def lowest_foot(model, branch, every=1):
-    """Lowest swing-foot clearance between lift-off and the heel strike of the gait at each branch point
-    (one stride simulated; the first and last 2 % of the stride, where the foot leaves and meets the
-    slope, left out)."""
+def lowest_foot(model, branch):
+    """The swing foot's lowest point above the slope between lift-off and the heel strike, for the
+    gait at each branch point (one stride simulated): below zero at lift-off if the foot starts into
+    the slope, otherwise the deepest of the dips between its first and last local maximum."""
     lam, low = [], []
-    for i in range(0, len(branch.param), every):
+    for i in range(len(branch.param)):
         p = model.make_params(branch.params, slope=float(branch.param[i]))
         w = gc.simulate(model.system, np.asarray(branch.state[i]), p, 1, samples_per_phase=60)
         if w.fell:
             continue
-        T = w.events[-1][0]
-        c = []
-        for d in (0, 1):
-            t, x, _ = w.in_domain(d)
-            keep = (t > 0.02 * T) & (t < 0.98 * T)
-            c += [float(K.foot_clearance(jnp.asarray(y), p, d)) for y in x[keep]]
+        c = np.array([float(K.foot_clearance(jnp.asarray(x[: model.system.domains[d].dim]), p, int(d)))
+                      for x, d in zip(w.x, w.domain)])
+        c = c[w.t > 1e-9]
+        peaks = [j for j in range(1, len(c) - 1) if c[j - 1] < c[j] >= c[j + 1]]
+        start = c[: peaks[0]].min() if peaks else c.min()
+        dips = c[peaks[0]: peaks[-1] + 1].min() if len(peaks) > 1 else np.inf
         lam.append(float(branch.param[i]))
-        low.append(min(c))
+        low.append(start if start < 0 else dips)
     return np.asarray(lam), np.asarray(low)
 
 
@@ -152,6 +152,7 @@ def main():
     report["clearance"] = []
     for name, br in zip(("down", "up"), halves):
         lam, low = lowest_foot(model, br)
+        low = np.where(np.isfinite(low), low, np.nan)
         stable = np.interp(lam, br.param, br.stable.astype(float)) > 0.5 if len(lam) else lam
         ax.plot(lam, 100 * low, ".", ms=3, label=f"continued {name}")
         below = lam[low < 0]
@@ -171,7 +172,7 @@ def main():
     # a basin slice in (q1, q1_dot) at the gait's q2_dot
     t0 = time.perf_counter()
     z = g.section_state
-    grid = BasinGrid(("q1", "q1_dot"), (z[0] - 0.06, z[1] - 0.4), (z[0] + 0.06, z[1] + 0.4), (args.basin, args.basin))
+    grid = BasinGrid(("q1", "q1_dot"), (z[0] - 0.07, z[1] - 0.8), (z[0] + 0.13, z[1] + 0.3), (args.basin, args.basin))
     b = compute_basin(model, grid, steps=args.steps, workers=0)
     timings["basin_s"] = time.perf_counter() - t0
     labels = np.asarray(b.labels)

@@ -170,6 +170,8 @@ KNEED = ModelInfo(
     },
     fall_text="the hip reached the ground (|q1 + slope| = pi/2), the free knee hyperextended, or the locked swing "
               "leg swung back behind the stance leg",
+    domains=(("knee free", ("q1", "q2", "q3", "q1_dot", "q2_dot", "q3_dot"), "knee strike"),
+             ("knee locked", ("q1", "q2", "q1_dot", "q2_dot"), "heel strike")),
 )
 
 #: name -> (description, the private module that builds the model from it)

@@ -84,8 +84,7 @@ from ..mechanics.chain import JointLock
 from ._catalogue import KNEED as info
 from .base import Model
 
-NAMES = info.state_names  # domain 0, knee free
-LOCKED_NAMES = ("q1", "q2", "q1_dot", "q2_dot")  # domain 1, knee locked
+(FREE, NAMES, KNEE_STRIKE), (LOCKED, LOCKED_NAMES, HEEL_STRIKE) = info.domains  # names, states, events
 
 KNEE_ARMING = 0.01  # rad: the knee-strike guard is armed once the knee has bent this far
 KNEE_HYPEREXTENSION = 1e-3  # rad: a free knee more than this past straight has started the wrong way
@@ -202,9 +201,9 @@ def knee_bent(x, p):
 knee_strike_guard = Guard(knee_angle, DOWN, armed_after=(Crossing(knee_bent, UP), Crossing(legs_cross, UP)))
 heel_strike_guard = Guard(heel_strike, DOWN)
 
-knee_free = Domain(walker_free.flow(), knee_strike_guard, knee_lock, fall_free, NAMES, "knee free", "knee strike")
-knee_locked = Domain(walker_locked.flow(), heel_strike_guard, heel_strike_reset, fall_locked, LOCKED_NAMES,
-                     "knee locked", "heel strike")
+knee_free = Domain(walker_free.flow(), knee_strike_guard, knee_lock, fall_free, NAMES, FREE, KNEE_STRIKE)
+knee_locked = Domain(walker_locked.flow(), heel_strike_guard, heel_strike_reset, fall_locked, LOCKED_NAMES, LOCKED,
+                     HEEL_STRIKE)
 system = MultiDomainSystem((knee_free, knee_locked))
 
 
@@ -227,12 +226,12 @@ def geometry(x, p, domain: int):
     qe = jnp.concatenate([q, jnp.zeros(2, dtype=q.dtype)])
     stance_shank, stance_thigh, hip, thigh_mass, shank_mass = positions(qe, p)
     _, knee, foot = joints(q, p)
-    _, _, L = _lengths(p)
     stance_knee = -(p["a1"] + p["b1"]) * _e(q[0])
     zero = jnp.zeros(2, dtype=q.dtype)
     return {"stance_leg": jnp.stack([zero, stance_knee, hip]), "swing_leg": jnp.stack([hip, knee, foot]),
-            "hip": hip[None], "knee": knee[None], "stance_masses": jnp.stack([stance_shank, stance_thigh]),
-            "swing_masses": jnp.stack([thigh_mass, shank_mass]), "swing_foot": foot[None]}
+            "hip": hip[None], "knee": knee[None], "stance_shank_mass": stance_shank[None],
+            "stance_thigh_mass": stance_thigh[None], "swing_thigh_mass": thigh_mass[None],
+            "swing_shank_mass": shank_mass[None], "swing_foot": foot[None]}
 
 
 _LITERATURE = (0.1877, -1.1014, -0.0399)  # Hsu Chen's post-heel-strike (q1, q1_dot, q2_dot), her stable gait
