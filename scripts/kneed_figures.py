@@ -87,8 +87,10 @@ def lowest_foot(model, branch):
             continue
         c = np.array([float(K.foot_clearance(jnp.asarray(x[: model.system.domains[d].dim]), p, int(d)))
                       for x, d in zip(w.x, w.domain)])
-        c = c[w.t > 1e-9]
-        peaks = [j for j in range(1, len(c) - 1) if c[j - 1] < c[j] >= c[j + 1]]
+        t = w.t
+        keep = np.concatenate([[False], np.diff(t) > 1e-9])  # each time once (phases share their ends), t > 0
+        c = c[keep]
+        peaks = [j for j in range(1, len(c) - 1) if c[j - 1] < c[j] > c[j + 1]]
         start = c[: peaks[0]].min() if peaks else c.min()
         dips = c[peaks[0]: peaks[-1] + 1].min() if len(peaks) > 1 else np.inf
         lam.append(float(branch.param[i]))
@@ -144,6 +146,10 @@ def main():
         plot_multipliers(br, ax=axs[0, 1])
     axs[0, 1].set_title("multipliers along the branch", fontsize=9)
     save_branch_figure(fig, out / "kneed_branch.png")
+    from gaitcycle.io.branch import save_branch
+
+    for name, br in zip(("down", "up"), halves):
+        save_branch(br, out / f"kneed_branch_{name}.csv")
 
     # where the foot first goes below the slope along the branch
     import matplotlib.pyplot as plt
