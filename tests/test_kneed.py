@@ -282,6 +282,19 @@ def test_knee_strike_conserves_angular_momentum(domain_walks, p):
     assert shank1 - shank0 == pytest.approx(-float(lam[0]), rel=1e-10)
 
 
+def test_joint_lock_docstring_example_and_bad_arguments():
+    import doctest
+
+    import gaitcycle.mechanics.chain as mod
+    from gaitcycle.mechanics.chain import JointLock
+
+    assert doctest.testmod(mod).failed == 0
+    with pytest.raises(ValueError, match="lagrangian must be a Lagrangian"):
+        JointLock(lambda q, p: q, K.lock_constraint, K.reduce_locked)
+    with pytest.raises(ValueError, match="constraint must be a function"):
+        JointLock(K.walker_free.stance, None, K.reduce_locked)
+
+
 def test_knee_lock_is_the_constrained_plastic_impact(p):
     """An independent solve: with q = G u on the lock (G = ∂(q1, q2, q2)/∂(q1, q2)) and A G = 0, the
     impact M (q̇⁺ − q̇⁻) = Aᵀ λ projected by Gᵀ gives (Gᵀ M G) u̇⁺ = Gᵀ M q̇⁻: the locked chain's mass
