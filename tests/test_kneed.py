@@ -608,3 +608,16 @@ def test_stride_jacobian_is_the_product_of_the_saltation_jacobians(model, gait, 
 def test_section_is_the_reset_image(model):
     report = model.check_section()
     assert report.ok and report.guard_samples > 0
+
+
+def test_locked_leg_behind_the_stance_leg_falls(p):
+    """Domain 1 entered with the locked leg behind the stance leg (φ < 0) falls at once, and a locked
+    leg that swings back through φ = 0 falls there; neither is taken for a heel strike."""
+    d1 = K.system.domains[1]
+    st = gc.stride(one_domain(d1), jnp.array([0.1, -0.05, -1.0, 0.0]), p)
+    assert int(st.status) == int(gc.StrideStatus.FELL) and float(st.time) < 1e-9
+    # in front (φ = 0.1), swinging back fast: falls where φ = 0, before any s crossing
+    x = jnp.array([0.05, 0.15, 0.0, -6.0])
+    st = gc.stride(one_domain(d1), x, p)
+    assert int(st.status) == int(gc.StrideStatus.FELL)
+    assert float(K.legs_cross(st.x_minus, p)) == pytest.approx(0.0, abs=1e-9)

@@ -44,7 +44,9 @@ lock (``mechanics.chain.JointLock``) and the heel strike (``mechanics.impact``).
    *with no arming crossing*. The compass's arming (φ crossed UP) has happened already, in
    domain 0: domain 1 starts with φ > 0 and s > 0 (the locked leg in front, its foot above
    the slope), so the first DOWN crossing of s is the foot reaching the slope in front. A
-   locked leg that swings back behind the stance leg (φ crossing DOWN) is a fall. Reset:
+   locked leg that swings back behind the stance leg (φ crossing DOWN) is a fall, and so is
+   a knee strike with the thigh already back behind it (the engine ends a domain entered
+   with its fall predicate positive with FELL). Reset:
    the plastic heel strike of the straight-legged walker (``mechanics.impact``, the old
    stance foot leaves the ground), then the relabelling (q1, q2) ↦ (q2, q1, q1) into
    domain 0 with the new swing knee unlocked and straight (q3 = q2, q̇3 = q̇2).
