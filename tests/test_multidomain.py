@@ -278,3 +278,14 @@ def test_a_domain_entered_already_fallen_ends_with_fell():
     s_ok, s_fell = (gc.stride(second, jnp.array([0.0, v]), BALL_P) for v in (0.5, 1.5))  # w = v enters the second hop
     assert int(s_ok.status) == gc.StrideStatus.STRIKE
     assert int(s_fell.status) == gc.StrideStatus.FELL and float(s_fell.domain_times[1]) == 0.0
+
+
+def test_an_arming_crossing_that_starts_on_its_surface_at_rest_keeps_the_jacobian_finite():
+    # a knee that starts straight and still: the arming surface is 0 with zero slope at t = 0.
+    # y'' = 1 from (y0, v0) = (0, 0); the strike y = 1 comes at speed sqrt(2 (1 - y0) + v0^2); x+ = x- / 2
+    rest = gc.HybridSystem(flow=lambda x, p: jnp.stack([x[1], 1.0 + 0 * x[1]]),
+                           guard=Guard(lambda x, p: x[0] - 1.0, gc.UP, armed_after=(gc.Crossing(lambda x, p: x[0], gc.UP),)),
+                           reset=lambda x, p: 0.5 * x, state_names=("y", "v"))
+    for integ in (gc.Integrator(), gc.LeanDOP853()):
+        J = jax.jacfwd(lambda x: gc.stride(rest, x, {}, integrator=integ).x_plus)(jnp.zeros(2))
+        np.testing.assert_allclose(np.asarray(J), [[0.0, 0.0], [-0.5 / np.sqrt(2.0), 0.0]], atol=1e-9)

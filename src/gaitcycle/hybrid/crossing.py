@@ -199,4 +199,10 @@ def _implicit_root_jvp(fn, primals, tangents):
     th = _implicit_root(fn, theta, q)  # differentiable again: higher derivatives go through this rule
     _, v_th = jax.jvp(lambda a: fn(a, q), (th,), (jnp.ones_like(th),))
     _, v_q = jax.jvp(lambda r: fn(th, r), (q,), (dq,))
-    return th, -v_q / v_th
+    # A root where the surface's slope is exactly zero (an arming crossing that starts on its
+    # surface at rest, as a knee that starts straight and still) has no derivative; its tangent
+    # is taken as zero rather than inf or NaN, which would poison the whole Jacobian. For an
+    # arming crossing the stride does not depend on its time (the flow goes on from the same
+    # trajectory); a strike at an exact tangency is not differentiable in any case.
+    flat = v_th == 0
+    return th, jnp.where(flat, 0.0, -v_q / jnp.where(flat, 1.0, v_th))
