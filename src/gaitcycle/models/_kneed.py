@@ -30,9 +30,9 @@ lock (``mechanics.chain.JointLock``) and the heel strike (``mechanics.impact``).
    crossed zero UP (the thigh has passed the stance leg)*. A stride starts with the knee
    straight (κ = 0, κ̇ = 0, the legs just relabelled), so κ = 0 at t = 0 is not the
    strike. The first arming surface is κ − 0.01, not κ itself: κ leaves zero
-   tangentially (κ ≈ ½ κ̈ t²), and the arming crossing's time would then have an
-   infinite derivative (its implicit-function tangent divides by κ̇ = 0), which made the
-   stride Jacobian NaN; κ − 0.01 is crossed transversally, about 0.02 s into the stride.
+   tangentially (κ ≈ ½ κ̈ t²), so a crossing of κ itself at t = 0 has no derivative (its
+   implicit-function tangent would divide by κ̇ = 0; the engine takes it as zero), while
+   κ − 0.01 is crossed transversally, about 0.02 s into the stride.
    The second makes the knee strike happen with the swing leg in front (for the
    catalogued gait the thigh passes the stance leg at t ≈ 0.20 s, the knee strikes at
    t ≈ 0.35 s with φ ≈ 0.32 rad), which domain 1's guard relies on. Reset: the **knee
