@@ -278,6 +278,8 @@ def test_a_domain_entered_already_fallen_ends_with_fell():
     s_ok, s_fell = (gc.stride(second, jnp.array([0.0, v]), BALL_P) for v in (0.5, 1.5))  # w = v enters the second hop
     assert int(s_ok.status) == gc.StrideStatus.STRIKE
     assert int(s_fell.status) == gc.StrideStatus.FELL and float(s_fell.domain_times[1]) == 0.0
+    w = gc.simulate(second, jnp.array([0.0, 1.5]), BALL_P, 2)  # simulate follows the same rule
+    assert w.fell_at == 0 and w.fall_status == gc.StrideStatus.FELL and not np.any(w.domain == 1)
 
 
 def test_an_arming_crossing_that_starts_on_its_surface_at_rest_keeps_the_jacobian_finite():

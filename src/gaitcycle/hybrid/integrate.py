@@ -26,7 +26,7 @@ from .system import UP, HybridSystem
 if TYPE_CHECKING:  # for the annotation only: diffrax is imported where a solve is traced
     import diffrax
 
-__all__ = ["AbstractIntegrator", "Integrator", "StrideStatus", "around", "flow_to_guard"]
+__all__ = ["AbstractIntegrator", "Integrator", "StrideStatus", "around", "fell_on_entry", "flow_to_guard"]
 
 
 class StrideStatus(Status):
@@ -334,43 +334,40 @@ def _entered_fallen(d, x, p):
     return (f0 > 0) & ((df0 >= 0) | (f0 > 1e-9 * (1.0 + jnp.max(jnp.abs(x)))))
 
 
+def fell_on_entry(d, x, p, t, x_minus, status, *, batch: bool = False):
+    """A domain's flow ``(t, x_minus, status)`` from x, with the rule for a domain entered already
+    fallen applied (its fall surface is never crossed upward, so the integrator does not see it):
+    such a domain ends at once, at x, with status FELL and time 0. Returns those three and the
+    ``fallen`` flag. Used by every loop over domains (``around``, ``maps.simulate``)."""
+    if d.fall is None:
+        return t, x_minus, status, jnp.zeros(jnp.shape(status), bool)
+    fallen = jax.vmap(lambda y: _entered_fallen(d, y, p))(x) if batch else _entered_fallen(d, x, p)
+    col = fallen[:, None] if batch else fallen
+    return (jnp.where(fallen, jnp.zeros_like(t), t), jnp.where(col, x, x_minus),
+            jnp.where(fallen, StrideStatus.FELL, status).astype(status.dtype), fallen)
+
+
 def around(system, x, p, flow, reset, *, batch: bool = False):
     """One pass around the domain cycle: ``flow(d, x) -> (t, x_minus, status)`` to each
     domain's armed guard, then ``reset(d, x_minus)`` into the next domain. A domain entered with
-    its fall predicate already positive (``_entered_fallen``) ends at once with status FELL (time 0). A stride that fails
-    in domain j enters the later domains with a NaN state, which the integrators end at once
-    (status SOLVER_FAILED), and keeps domain j's status and time. With ``batch`` the
-    arrays have a leading batch axis. Returns (x_plus, x_minus, time, status, domain_times),
-    the fields of ``maps.stride.Stride``."""
+    its fall predicate already positive ends at once with status FELL, time 0 (``fell_on_entry``).
+    A stride that fails in domain j enters the later domains with a NaN state, which the
+    integrators end at once (status SOLVER_FAILED), and keeps domain j's status and time. With
+    ``batch`` the arrays have a leading batch axis. Returns (x_plus, x_minus, time, status,
+    domain_times), the fields of ``maps.stride.Stride``; for one domain this is the plain
+    stride, x_plus = Δ(x_minus) where it struck, NaN where not."""
     col = (lambda a: a[:, None]) if batch else (lambda a: a)  # noqa: E731
-    strike = StrideStatus.STRIKE
-    doms = system.domains
-
-    def run(d, x):
-        t, x_minus, st = flow(d, x)
-        if d.fall is None:
-            return t, x_minus, st
-        # a domain entered already fallen (its fall surface is never crossed upward, so the
-        # integrator would not see it) ends there, with status FELL
-        fallen = jax.vmap(lambda y: _entered_fallen(d, y, p))(x) if batch else _entered_fallen(d, x, p)
-        return (jnp.where(fallen, jnp.zeros_like(t), t), jnp.where(col(fallen), x, x_minus),
-                jnp.where(fallen, StrideStatus.FELL, st).astype(st.dtype))
-
-    if len(doms) == 1:  # the one-domain stride
-        d = doms[0]
-        t, x_minus, status = run(d, x)
-        x_plus = jnp.where(col(status == strike), reset(d, x_minus), jnp.nan)
-        return x_plus, x_minus, t, status, t[..., None]
     times = []
-    for j, d in enumerate(doms):
-        t, x_minus, st = run(d, x)
+    for j, d in enumerate(system.domains):
+        t, x_minus, st, _ = fell_on_entry(d, x, p, *flow(d, x), batch=batch)
         if j == 0:
-            status, entered, total = st, None, t
-        else:
+            status, total = st, t
+            times.append(t)
+        else:  # only where every earlier domain struck (``entered``) does this domain count
             status = jnp.where(entered, st, status)
             total = total + jnp.where(entered, t, 0.0)
-        times.append(t if j == 0 else jnp.where(entered, t, jnp.nan))
-        entered = (status == strike) if j == 0 else (entered & (st == strike))
+            times.append(jnp.where(entered, t, jnp.nan))
+        entered = status == StrideStatus.STRIKE  # the first failure is kept in status
         x = jnp.where(col(entered), reset(d, x_minus), jnp.nan)
     return x, x_minus, total, status, jnp.stack(times, axis=-1)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import equinox as eqx
@@ -9,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import ComputationError, UsageError
-from ..hybrid.integrate import AbstractIntegrator, StrideStatus, check_integrator
+from ..hybrid.integrate import AbstractIntegrator, StrideStatus, check_integrator, fell_on_entry
 from ..hybrid.system import HybridSystem, MultiDomainSystem
 
 __all__ = ["Walk", "simulate"]
@@ -48,6 +49,16 @@ class Walk:
     domain_names: tuple[str, ...] = ()
     domain_dims: tuple[int, ...] = ()
 
+    def truncated(self, strides: int, *, reason: str, fell_at: int | None = None) -> "Walk":
+        """The walk's first ``strides`` strides (their samples, impacts and events), ending with
+        ``reason``; ``fell_at`` is the stride it ended in (None: it did not end early)."""
+        keep = self.stride_index < strides
+        return dataclasses.replace(
+            self, strike_times=self.strike_times[:strides], post_impact=self.post_impact[: strides + 1],
+            pre_impact=self.pre_impact[:strides], t=self.t[keep], x=self.x[keep], stride_index=self.stride_index[keep],
+            domain=None if self.domain is None else self.domain[keep],
+            events=tuple(e for e in self.events if e[1] < strides), fell_at=fell_at, reason=reason)
+
     def in_domain(self, j: int):
         """``(t, x, stride_index)`` of the samples in domain j, x in that domain's own coordinates."""
         sel = (self.domain if self.domain is not None else np.zeros(self.t.shape, int)) == j
@@ -69,9 +80,10 @@ def _dense_stride(system, x0, p, integ, n):
     each domain in turn (a domain after a failed one starts from NaN and means nothing)."""
     out, x = [], x0
     for d in system.domains:
-        t, x_minus, status, samples = integ.flow_to_guard(d, x, p, n)
+        t, x_minus, status, (ts, xs, valid) = integ.flow_to_guard(d, x, p, n)
+        t, x_minus, status, fallen = fell_on_entry(d, x, p, t, x_minus, status)  # the rule of ``around``
         x_next = d.jump(x_minus, p)
-        out.append((t, x_minus, x_next, status, samples))
+        out.append((t, x_minus, x_next, status, (ts, xs, valid & ~fallen)))
         x = jnp.where(status == StrideStatus.STRIKE, x_next, jnp.nan)
     return out
 
@@ -103,8 +115,8 @@ def simulate(
         raise UsageError(f"simulate: the start state must be finite, got {np.asarray(x).tolist()}", "pass a finite post-impact state")
     integ = check_integrator(integrator, "simulate")
     doms = system.domains
-    dims = tuple(d.dim or (x.shape[0] if j == 0 else 0) for j, d in enumerate(doms))
-    width = max(dims + (x.shape[0],))
+    dims = tuple(d.dim or x.shape[0] for d in doms)  # a domain without state names: domain 0's size
+    width = max(dims)
     t0 = 0.0
     strikes, posts, pres, ts, xs, idx, dom, events = [], [np.asarray(x)], [], [], [], [], [], []
     fell_at, reason, fall_status = None, f"completed {steps} strides", None
@@ -142,12 +154,10 @@ def simulate(
         pres.append(np.asarray(x_minus))
         posts.append(np.asarray(x_plus))
         x = x_plus
-    n = x.shape[0]
-    n_pre = doms[-1].dim or n
     return Walk(
         strike_times=np.asarray(strikes),
         post_impact=np.asarray(posts),
-        pre_impact=np.asarray(pres).reshape(-1, n_pre),
+        pre_impact=np.asarray(pres).reshape(-1, dims[-1]),
         t=np.concatenate(ts) if ts else np.zeros(0),
         x=np.concatenate(xs) if xs else np.zeros((0, width)),
         stride_index=np.concatenate(idx) if idx else np.zeros(0, int),
@@ -157,5 +167,5 @@ def simulate(
         domain=np.concatenate(dom) if dom else np.zeros(0, int),
         events=tuple(events),
         domain_names=tuple(d.name for d in doms),
-        domain_dims=tuple(d.dim or n for d in doms),
+        domain_dims=dims,
     )

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import UsageError
 from ..hybrid.integrate import AbstractIntegrator, Integrator, StrideStatus, around, check_integrator  # noqa: F401  (Integrator: re-exported)
-from ..hybrid.system import SYSTEM_TYPES, HybridSystem
+from ..hybrid.system import SYSTEM_TYPES, HybridSystem, MultiDomainSystem
 from .section import Section
 
 __all__ = ["Iterates", "Stride", "flow_map", "iterate", "return_map", "saltation_jacobian", "stride", "stride_batch", "stride_jacobian"]
@@ -294,8 +294,6 @@ def flow_map(system: HybridSystem, x, p, t, *, integrator=None):
     ``HybridSystem`` or one ``Domain`` (a ``MultiDomainSystem`` has a flow per domain: pass one
     of its ``domains``)."""
     import diffrax
-
-    from ..hybrid.system import MultiDomainSystem
 
     if isinstance(system, MultiDomainSystem):
         raise UsageError("flow_map: a MultiDomainSystem has one flow per domain", "pass one of system.domains")

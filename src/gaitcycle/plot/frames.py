@@ -61,23 +61,20 @@ def walk_frames(model, walk, params, fps: float = 25.0, speed: float = 1.0) -> F
     idx = np.clip(np.searchsorted(walk.t, times), 0, walk.t.size - 1)
     xs = np.asarray(walk.x)[idx]
     stride = np.asarray(walk.stride_index)[idx]
-    if multi:
-        dom = np.asarray(walk.domain)[idx]
-        raw = None
-        for j in range(len(doms)):
-            sel = np.flatnonzero(dom == j)
-            if sel.size == 0:
-                continue
-            part = {k: np.asarray(v) for k, v in geom(j)(xs[sel]).items()}
-            if raw is None:
-                raw = {k: np.full((len(idx),) + v.shape[1:], np.nan) for k, v in part.items()}
-            if set(part) != set(raw):
-                raise ValueError(f"model {model.name!r}: its geometry gives other lines in domain {j} "
-                                 f"({sorted(part)}) than in another ({sorted(raw)})")
-            for k, v in part.items():
-                raw[k][sel] = v
-    else:
-        raw = geom(0)(xs)
+    dom = np.zeros(len(idx), int) if walk.domain is None else np.asarray(walk.domain)[idx]
+    raw = None
+    for j in range(len(doms)):  # each sample drawn by its own domain's geometry
+        sel = np.flatnonzero(dom == j)
+        if sel.size == 0:
+            continue
+        part = {k: np.asarray(v) for k, v in geom(j)(xs[sel]).items()}
+        if raw is None:
+            raw = {k: np.full((len(idx),) + v.shape[1:], np.nan) for k, v in part.items()}
+        if set(part) != set(raw):
+            raise ValueError(f"model {model.name!r}: its geometry gives other lines in domain {j} "
+                             f"({sorted(part)}) than in another ({sorted(raw)})")
+        for k, v in part.items():
+            raw[k][sel] = v
     raw = {k: v for k, v in raw.items() if k != "next_origin"}
     lines = {k: np.asarray(v) + offsets[stride][:, None, :] for k, v in raw.items()}
     pts = np.concatenate([v.reshape(-1, 2) for v in lines.values()])

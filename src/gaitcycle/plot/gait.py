@@ -45,7 +45,7 @@ def phase_portrait(model, walk, gait=None, title=None):
     cols = max(len(pr) for _, pr in rows)
     fig, axes = plt.subplots(len(rows), cols, figsize=(4.2 * cols, 3.8 * len(rows)), squeeze=False)
     for r, (name, pairs) in enumerate(rows):
-        t_d, x_d, s_d = walk.in_domain(r) if len(doms) > 1 else (walk.t, walk.x, walk.stride_index)
+        _, x_d, s_d = walk.in_domain(r)
         for c, ax in enumerate(axes[r]):
             if c >= len(pairs):
                 ax.set_visible(False)

@@ -514,24 +514,16 @@ def closed_loop(qdot1_0: float, p: Mapping | None = None, *, steps: int = 12, pe
     if contact == "unilateral" and float(_contact(jnp.asarray(x0), p)[0]) > 0:
         walk = simulate(system, x0, p, 1, integrator=integrator or Integrator(), fall_text=model.fall_text)
         ended, failure = "lost contact", {"step": 0, "time": 0.0, **_classify_end(x0, p)[1]}
-        walk = dataclasses.replace(walk, strike_times=walk.strike_times[:0], post_impact=walk.post_impact[:1],
-                                   pre_impact=walk.pre_impact[:0], t=walk.t[:0], x=walk.x[:0],
-                                   stride_index=walk.stride_index[:0], fell_at=0,
-                                   reason="stride 0: lost contact at the start")
+        walk = walk.truncated(0, fell_at=0, reason="stride 0: lost contact at the start")
     else:
         walk = simulate(system, x0, p, steps, integrator=integrator or Integrator(), fall_text=model.fall_text)
         if contact == "unilateral":
             # a strike can land the walker in a state that already violates the contact
             for i, xp in enumerate(walk.post_impact[1:], start=1):
                 if float(_contact(jnp.asarray(xp), p)[0]) > 0:
-                    keep = walk.stride_index < i
                     ended = "lost contact"
                     failure = {"step": i, "time": float(walk.strike_times[i - 1]), **_classify_end(xp, p)[1]}
-                    walk = dataclasses.replace(
-                        walk, strike_times=walk.strike_times[:i], post_impact=walk.post_impact[: i + 1],
-                        pre_impact=walk.pre_impact[:i], t=walk.t[keep], x=walk.x[keep],
-                        stride_index=walk.stride_index[keep], fell_at=i,
-                        reason=f"stride {i}: lost contact at the start (after the strike)")
+                    walk = walk.truncated(i, fell_at=i, reason=f"stride {i}: lost contact at the start (after the strike)")
                     break
         if failure is None and walk.fell:
             i = walk.fell_at
