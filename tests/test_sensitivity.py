@@ -328,6 +328,25 @@ def test_identify_recovers_two_compass_parameters():
     assert fit.params["leg_mass"] == 5.0  # the others kept
 
 
+def test_identify_reduced_quantities_with_a_tie():
+    """``reduced=``: quantities of the parameters alone (no gait), here closed forms whose roots are
+    known: m_H/m = 3 and a·b = 0.21 with b = l − a give m_H = 15 and a = 0.7 (from a = 0.6)."""
+    m = gc.models.compass
+    seen = []
+    fit = gc.identify(m, {"ratio": 3.0, "ab": 0.21}, ["hip_mass", "a"], params={"a": 0.6, "b": 0.4},
+                      tied={"b": "leg_length - a"}, tol=1e-14,
+                      reduced=lambda p: {"ratio": p["hip_mass"] / p["leg_mass"], "ab": p["a"] * p["b"]},
+                      progress=lambda at, values: seen.append(values))
+    assert fit.success and fit.gait is None and fit.to_dict()["gait"] is None
+    assert fit.fitted["hip_mass"] == pytest.approx(15.0, rel=1e-12)
+    assert fit.fitted["a"] == pytest.approx(0.7, rel=1e-12) and fit.params["b"] == pytest.approx(0.3, rel=1e-12)
+    assert fit.path[0] == {"hip_mass": 10.0, "a": 0.6} and len(seen) == len(fit.path) >= 2
+    with pytest.raises(gc.UsageError, match="reduced gives no 'speed'"):
+        gc.identify(m, {"speed": 1.0}, ["slope"], reduced=lambda p: {"ratio": p["slope"]})
+    with pytest.raises(gc.UsageError, match="without functions, guess, gait or k"):
+        gc.identify(m, {"ratio": 1.0}, ["slope"], gait="stable", reduced=lambda p: {"ratio": p["slope"]})
+
+
 def test_identify_bad_arguments():
     m = gc.models.compass
     with pytest.raises(gc.UsageError, match="unknown target 'speed'"):

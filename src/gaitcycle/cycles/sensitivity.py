@@ -61,6 +61,7 @@ difference of the two columns, d/da − d/db.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Callable, Mapping, Sequence
@@ -542,7 +543,7 @@ class Identification:
     model: str
     params: dict
     fitted: dict
-    gait: Gait
+    gait: Gait | None
     targets: dict
     values: dict
     residuals: dict
@@ -561,7 +562,7 @@ class Identification:
         return {"model": self.model, "params": dict(self.params), "fitted": dict(self.fitted), "targets": dict(self.targets),
                 "values": dict(self.values), "residuals": dict(self.residuals), "cost": self.cost, "status": self.status,
                 "message": self.message, "nfev": self.nfev, "njev": self.njev, "path": [dict(p) for p in self.path],
-                "gait": self.gait.to_dict()}
+                "gait": None if self.gait is None else self.gait.to_dict()}
 
 
 def _quantities(model: Model, names, fns) -> None:
@@ -606,6 +607,7 @@ def identify(
     tol: float = 1e-10,
     max_nfev: int = 100,
     progress: Callable[[dict, dict], None] | None = None,
+    reduced: Callable[[Mapping], Mapping[str, Any]] | None = None,
 ) -> Identification:
     """Parameters ``vary`` that make a gait's quantities meet ``targets``, by least squares
     with exact Jacobians (scipy.optimize.least_squares, trust-region reflective, within the
@@ -617,6 +619,12 @@ def identify(
     ``functions`` (g(state, period, params) -> number, in JAX); its Jacobian row is the
     gait's exact sensitivity (``sensitivity``). The gait is first found as by ``find_gait``
     (``params``, ``guess``, ``gait``, ``k``), then re-solved at each iterate from the last one.
+
+    ``reduced(params) -> {name: number}`` (in JAX) fits quantities of a reduced model
+    instead, quantities of the parameters alone: no gait of the full model is solved, the
+    targets are keys of ``reduced``'s result, and the Jacobian is ``jax.jacfwd`` of it
+    (e.g. the step time and fixed point of torso3's 1-D map (37), ``theory.torso3``).
+    ``gait`` in the result is then None.
 
     Raises ``UsageError`` for an unknown target or parameter; ``ComputationError`` when
     the gait is lost at an iterate (it names the parameters there), ``NotDifferentiable``
@@ -641,7 +649,11 @@ def identify(
         raise UsageError(f"identify: targets must be a non-empty mapping name -> value, got {targets!r}",
                          'e.g. targets={"period": 1.2}')
     fns = _functions(functions)
-    _quantities(model, list(targets), fns)
+    if reduced is None:
+        _quantities(model, list(targets), fns)
+    elif not callable(reduced) or functions is not None or guess is not None or gait is not None or k is not None:
+        raise UsageError("identify: reduced must be a callable params -> {name: value}, without functions, guess, gait or k",
+                         "reduced quantities need no gait: pass only targets, vary, params, tied")
     goal = {}
     for n, v in targets.items():
         try:
@@ -652,12 +664,16 @@ def identify(
             raise UsageError(f"identify: target {n} must be finite, got {v!r}", f"e.g. {n}=1.0")
     names = _names(model, list(vary) if not isinstance(vary, str) else vary)
     p0 = model.make_params(params)
-    g = find_gait(model, guess, params=p0, gait=gait, k=k, integrator=integrator)
     scale = np.array([abs(v) if v != 0 else 1.0 for v in goal.values()])
     y_goal = np.array(list(goal.values()))
     low = np.array([model.param(n).low for n in names], dtype=float)
     high = np.array([model.param(n).high for n in names], dtype=float)
     x0 = np.array([float(p0[n]) for n in names])
+    fit = functools.partial(least_squares, x0=x0, bounds=(low, high), method="trf", x_scale="jac", xtol=tol, ftol=tol,
+                            gtol=tol, max_nfev=max_nfev)
+    if reduced is not None:
+        return _identify_reduced(model, reduced, goal, names, p0, tied, fit, progress, y_goal, scale)
+    g = find_gait(model, guess, params=p0, gait=gait, k=k, integrator=integrator)
 
     def measure(h, s, C):
         rows = [_quantity(n, model, h, s) for n in goal]
@@ -675,14 +691,17 @@ def identify(
         except GaitNotFound as e:
             raise ComputationError(e.reason, "start closer to the targets, or narrow the parameters varied") from None
 
-    res = least_squares(lambda x: solve(x)[0], x0, jac=lambda x: solve(x)[1], bounds=(low, high), method="trf",
-                        x_scale="jac", xtol=tol, ftol=tol, gtol=tol, max_nfev=max_nfev)
+    res = fit(lambda x: solve(x)[0], jac=lambda x: solve(x)[1])
     h, _, (r, _, y) = resolver(res.x)  # solved (and cached) when least_squares evaluated it
+    return _identification(model, dict(h.params), names, h, goal, res, r, y, resolver.path)
+
+
+def _identification(model, params, names, gait, goal, res, r, y, path) -> Identification:
     return Identification(
         model=model.name,
-        params=dict(h.params),
+        params=params,
         fitted={n: float(v) for n, v in zip(names, res.x)},
-        gait=h,
+        gait=gait,
         targets=dict(goal),
         values={n: float(v) for n, v in zip(goal, y)},
         residuals={n: float(v) for n, v in zip(goal, r)},
@@ -691,5 +710,49 @@ def identify(
         message=str(res.message),
         nfev=int(res.nfev),
         njev=int(res.njev or 0),
-        path=tuple(resolver.path),
+        path=tuple(path),
     )
+
+
+def _identify_reduced(model, reduced, goal, names, p0, tied, fit, progress, y_goal, scale) -> Identification:
+    """``identify`` on quantities of the parameters alone: least squares on ``reduced(params)``
+    with its Jacobian by jacfwd in the varied parameters (the tied ones follow their rules)."""
+    from ..errors import ComputationError
+
+    ties = _ties(model, tied, names, "identify")
+    base = {k: jnp.asarray(v, dtype=float) for k, v in p0.items()}
+
+    def at(x):
+        values = {**base, **{n: x[i] for i, n in enumerate(names)}}
+        for t in ties:
+            values[t.name] = t.constant + sum(a * values[n] for n, a in t.coefficients)
+        return values
+
+    def measured(x):
+        q = reduced(at(x))
+        missing = [n for n in goal if n not in q]
+        if missing:
+            raise UsageError(f"identify: reduced gives no {', '.join(map(repr, missing))}",
+                             f"it gives: {', '.join(q)}")
+        return jnp.stack([jnp.asarray(q[n], dtype=float).reshape(()) for n in goal])
+
+    kernel = jax.jit(lambda x: (measured(x), jax.jacfwd(measured)(x)))
+    cache, path = {}, []
+
+    def solve(x):
+        key = np.asarray(x, dtype=float).tobytes()
+        if key not in cache:
+            y, J = (np.asarray(a, dtype=float) for a in kernel(jnp.asarray(x, dtype=float)))
+            if not (np.all(np.isfinite(y)) and np.all(np.isfinite(J))):
+                raise ComputationError(f"identify: the reduced quantities are not finite at "
+                                       f"{dict(zip(names, map(float, x)))}", "start closer to the targets")
+            path.append({n: float(v) for n, v in zip(names, x)})
+            if progress is not None:
+                progress(path[-1], {n: float(v) for n, v in zip(goal, y)})
+            cache[key] = ((y - y_goal) / scale, J / scale[:, None], y)
+        return cache[key]
+
+    res = fit(lambda x: solve(x)[0], jac=lambda x: solve(x)[1])
+    r, _, y = solve(res.x)
+    params = {k: float(v) for k, v in at(jnp.asarray(res.x, dtype=float)).items()}
+    return _identification(model, params, names, None, goal, res, r, y, path)

@@ -2,8 +2,8 @@
 
 * ``identify``: the unprinted torso inertia I3 and offset r3 (for a given leg inertia I)
   in one of two readings: ``"tq"`` fits the printed step time T = 0.2310 s and fixed
-  point Q* = 2.4408 of the 1-D map (near-singular; Newton, Jacobian by forward-mode
-  autodiff), ``"impact"`` fits the impact group J = q̇1(0)/q̇1(T) and q̇3(0)/q̇1(0) of the
+  point Q* = 2.4408 of the 1-D map (near-singular; ``gc.identify`` on the reduced map's
+  quantities, Jacobian by forward-mode autodiff), ``"impact"`` fits the impact group J = q̇1(0)/q̇1(T) and q̇3(0)/q̇1(0) of the
   gait (``gc.identify``: least squares on gait quantities with exact Jacobians). ``reading_params`` gives
   the identified parameter sets; the default is ``("impact", 0.0406)``.
 * ``delta_bound``: the lower bound on δ (39) over every physical model (docs/torso3.md):
@@ -165,8 +165,8 @@ def identify(I: float, *, reading: str = "tq", targets=None, guess=None, base: M
     0.2310 s, 2.4408). These are quantities of the reduced map, computed by quadrature along the
     reference (``zero_dynamics().analyse``), not of a gait of the full closed loop: with I = 0.0406
     the fitted torso makes f_σ change sign along the step, so (31) is singular and the closed loop
-    has no gait there for ``gc.identify`` to solve (docs/torso3.md). Damped Newton
-    (``cycles.solve``) on the two equations in (I3, r3), Jacobian by jacfwd.
+    has no gait there for ``gc.identify`` to solve (docs/torso3.md). So this is ``gc.identify``
+    on the reduced map's quantities (its ``reduced=``), the Jacobian by jacfwd through the quadrature.
 
     Raises ``ComputationError`` when the fit does not converge or lands outside I3 ≥ 0, r3 ≥ 0.
     """
@@ -174,34 +174,19 @@ def identify(I: float, *, reading: str = "tq", targets=None, guess=None, base: M
     targets = default_targets if targets is None else targets
     guess = default_guess if guess is None else guess
     p0 = params(base, I=I)
-    if reading == "impact":
-        return _identify_impact(I, p0, targets, guess, tol, max_iter)
+    from ..cycles.sensitivity import identify as fit_parameters
 
-    def residual(v):
-        a = parts.zero_dynamics().analyse({**p0, "I3": v[0], "r3": v[1]})
-        return jnp.stack([a["step_time"] - targets[0], a["Q_star"] - targets[1]])
-
-    sol = _newton(residual, guess, tol, max_iter)
-    status, v, it = NewtonStatus(int(sol.status)), sol.u, int(sol.iterations)
-    if status == NewtonStatus.FELL_AT_GUESS:
-        raise ComputationError(f"identify: the reference gait fails at I3, r3 = {np.asarray(v)} (no step)",
-                               "try another guess")
-    if status != NewtonStatus.CONVERGED:
-        raise ComputationError(f"identify: Newton did not converge for I = {I} (last I3, r3 = {np.asarray(v)}; "
-                               f"{status.name.lower().replace('_', ' ')})", "try another guess")
-    return _identified(reading, I, p0, float(v[0]), float(v[1]), it, float(sol.residual))
-
-
-def _identify_impact(I, p0, targets, guess, tol, max_iter):
-    from ..cycles.sensitivity import identify as fit_gait
-
-    goal = {"J": float(targets[0]), "qdot3_ratio": float(targets[1])}
     start = {**p0.as_floats(), "I3": float(guess[0]), "r3": float(guess[1])}
+    if reading == "impact":
+        goal = {"J": float(targets[0]), "qdot3_ratio": float(targets[1])}
+        how = {"functions": IMPACT_QUANTITIES}
+    else:
+        goal = {"step_time": float(targets[0]), "Q_star": float(targets[1])}
+        how = {"reduced": lambda p: parts.zero_dynamics().analyse(p)}
     try:
-        fit = fit_gait(model, goal, ["I3", "r3"], params=start, functions=IMPACT_QUANTITIES, tol=tol,
-                       max_nfev=max_iter)
-    except ComputationError as e:  # no gait at the start or at an iterate (or a fold)
-        raise ComputationError(f"identify: no gait of the closed loop to fit for I = {I}: {e.reason}",
+        fit = fit_parameters(model, goal, ["I3", "r3"], params=start, tol=tol, max_nfev=max_iter, **how)
+    except ComputationError as e:  # no gait (impact) or no step of the reference (tq) at the start or an iterate
+        raise ComputationError(f"identify: nothing to fit for I = {I} in the {reading} reading: {e.reason}",
                                "try another guess, or parameters where the nominal gait exists") from None
     I3, r3 = fit.fitted["I3"], fit.fitted["r3"]
     residual = max(abs(fit.values[n] - goal[n]) for n in goal)
@@ -209,7 +194,7 @@ def _identify_impact(I, p0, targets, guess, tol, max_iter):
         raise ComputationError(f"identify: the fit did not converge for I = {I} (I3, r3 = {I3:g}, {r3:g}; "
                                f"largest residual {residual:.2e}; {fit.message})",
                                "the printed numbers admit no torso with I3 >= 0, r3 >= 0 here, or try another guess")
-    return _identified("impact", I, p0, I3, r3, fit.nfev, residual)
+    return _identified(reading, I, p0, I3, r3, fit.nfev, residual)
 
 
 def _identified(reading, I, p0, I3, r3, iterations, residual) -> dict:
