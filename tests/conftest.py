@@ -1,3 +1,12 @@
+"""Shared set-up of the test suite: one kernel cache for every process, and no compiled program
+carried from one test module to the next.
+
+The slow tier (``@pytest.mark.slow``, left out with ``-m 'not slow'``) is kept, and each slow test
+earns its mark in its docstring: it says what it checks and what it checks that no fast case can
+(another model, a larger count, a real subprocess, signal or kill, a second process, a paper's full
+table). A slow test whose docstring cannot say that is covered by a fast one.
+"""
+
 import gc as _gc
 import os
 

@@ -378,6 +378,9 @@ def test_the_count_of_classes():
 @pytest.mark.slow
 @pytest.mark.parametrize("workers", ["0", "1"])
 def test_ctrl_c_during_basin_prints_one_line_and_the_store_resumes(tmp_path, workers):
+    """A real SIGINT to the process group of the installed ``gaitcycle basin`` script mid-run (in process and
+    with one Dask worker): exit 130, one stderr line naming the resume, and a rerun completes the store.
+    The fast Ctrl-C cases raise KeyboardInterrupt in process; only this one signals a live process tree."""
     import signal
     import time
 

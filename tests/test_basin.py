@@ -130,6 +130,9 @@ def test_two_dask_workers_give_the_single_process_result():
 
 @pytest.mark.slow
 def test_new_period_two_attractor_is_found_confirmed_and_labelled():
+    """Past the walker's period doubling (slope 0.0165) the basin discovers a stable period-2 gait that is not
+    in the catalogue, confirms it and labels points with it. The only test that asserts a discovered gait:
+    no fast basin is run past a doubling (the walker at 0.009, the rimless wheel, the compass at 2.87 deg)."""
     # past the period doubling (slope ~0.0151) the long gait is unstable; its basin belongs to a period-2 gait
     grid = BasinGrid(("theta", "theta_dot"), (0.22, -0.26), (0.27, -0.21), (12, 12))
     b = compute_basin(gc.models.simplest, grid, params={"slope": 0.0165}, steps=150, workers=0, chunk=144)

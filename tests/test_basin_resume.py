@@ -147,4 +147,7 @@ def test_three_kills_resume_to_the_uninterrupted_store(tmp_path):
 
 @pytest.mark.slow
 def test_twenty_kills_resume_to_the_uninterrupted_store(tmp_path):
+    """Twenty seeded SIGKILLs on a 24 x 24 grid in 48 chunks of 12 (two per row), then the uninterrupted store
+    byte for byte. The fast case kills 3 times on 6 chunks of one whole row each: this one lands kills in
+    many more places, and only here do chunks split a row."""
     _kill_and_resume(tmp_path, kills=20, shape=(24, 24), chunk=12, seed=20)

@@ -195,6 +195,9 @@ def test_a_plus_b_error_names_values_and_remedy(model):
 
 @pytest.mark.slow
 def test_asymmetric_period_two_gait(model):
+    """The asymmetric (period-2) gait at 4.5 deg against the scipy oracle's k = 2 fixed point (state, both step
+    times, multipliers), and the symmetric gait there unstable through a multiplier below -1. test_sensitivity
+    finds this gait fast (at 0.085 rad) but checks no k = 2 compass gait against an independent oracle."""
     slope = math.radians(4.5)
     g = gc.find_gait(model, gait="asymmetric", params={"slope": slope})
     assert g.converged and g.k == 2 and abs(g.step_times[0] - g.step_times[1]) > 0.01
@@ -211,6 +214,9 @@ def test_asymmetric_period_two_gait(model):
 
 @pytest.mark.slow
 def test_stride_jacobian_and_saltation_agree_with_central_differences(model, gaits, p):
+    """The full 4-state stride Jacobian (jacfwd through the events) at a state off the cycle against central
+    differences of the scipy oracle's stride, and the saltation formula against it. The fast case checks only
+    find_gait's section Jacobian at the two gaits; no fast case runs the compass's saltation_jacobian."""
     x = jnp.asarray(gaits["stable"].state) + jnp.array([0.003, -0.003, 0.01, -0.02])
     _, J_ad = gc.stride_jacobian(model.system, x, p)
     J_salt = gc.saltation_jacobian(model.system, x, p)
@@ -227,6 +233,9 @@ def test_stride_jacobian_and_saltation_agree_with_central_differences(model, gai
 @pytest.mark.slow
 @pytest.mark.parametrize("deg", [1.0, 4.0])
 def test_both_gaits_at_other_slopes(model, deg):
+    """Both symmetric gaits at 1 deg and 4 deg against the scipy oracle, each on its own root of the energy
+    relation (22). The fast cases check both gaits against scipy only at 2.87 deg (and the unstable one at
+    0.25 deg)."""
     slope = math.radians(deg)
     c = oracle.coefficients(**oracle.DEFAULTS)
     for name, i in (("stable", 0), ("unstable", 1)):

@@ -124,6 +124,9 @@ def test_stride_batch_same_bits_any_batch_lanes_devices_and_process(tmp_path):
 
 @pytest.mark.slow
 def test_stride_batch_same_bits_at_ten_thousand_and_across_runs(tmp_path):
+    """The same bits for 10^4 starts (one batch, batches of 1024, 5 and 1, refilled lanes, 1 and 2 devices), and
+    a third process with the settings of the first. The fast case stops at 1024 starts and runs each device
+    count once, so it sees neither a batch beyond 1024 nor two runs of one configuration."""
     runs = [_run(tmp_path, 1, 10_000, "one"), _run(tmp_path, 2, 10_000, "two"), _run(tmp_path, 1, 10_000, "again")]
     got = _collect(runs)
     _check(got, 10_000)
@@ -133,6 +136,9 @@ def test_stride_batch_same_bits_at_ten_thousand_and_across_runs(tmp_path):
 
 @pytest.mark.slow
 def test_stride_batch_same_bits_compass_gait(tmp_path):
+    """The same-bits contract (any batch, lanes, devices, process) on the compass gait: derived mechanics, with
+    reductions inside the vector field and a linear solve in the reset. The fast case runs it on the simplest
+    walker only, whose closed-form vector field and reset have neither."""
     runs = [_run(tmp_path, 1, 1024, "one", "compass"), _run(tmp_path, 2, 1024, "two", "compass")]
     _check(_collect(runs), 1024)
 

@@ -221,6 +221,9 @@ def test_jacobian_matches_saltation_and_central_differences(name):
 
 @pytest.mark.slow
 def test_compass_jacobian_matches_saltation_and_central_differences():
+    """The lean stepper's jacfwd stride Jacobian of the compass gait (from the paper's (29)) against the
+    saltation formula and central differences of the lean stride. The fast case checks this on the simplest
+    walker only (on the compass, test_stride checks just the mixed d/dx dP/dslope through LeanDOP853)."""
     p = COMPASS.model.make_params()
     x0 = COMPASS.lift(jnp.asarray(Z_COMPASS), p)
     J = np.asarray(jjac(COMPASS.system)(x0, p))
@@ -329,6 +332,9 @@ def test_find_gait_same_as_diffrax_simplest(gait):
 
 @pytest.mark.slow
 def test_find_gait_same_as_diffrax_compass():
+    """find_gait on the compass gait with LeanDOP853 against diffrax: the stable gait's state to 1e-8 and its
+    multipliers to 1e-6. The fast cases run find_gait with LeanDOP853 only on the simplest walker (against
+    diffrax) and the rimless wheel (against its closed form)."""
     a = gc.find_gait(COMPASS.model, gait="stable", integrator=LEAN)
     b = gc.find_gait(COMPASS.model, gait="stable")
     np.testing.assert_allclose(a.state, b.state, atol=1e-8)

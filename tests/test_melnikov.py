@@ -201,6 +201,9 @@ def walker():
 
 @pytest.mark.slow
 def test_walker_table(walker):
+    """Theorem 5.1's checker on the integrated scaled walker map (second-order autodiff through events): the
+    paper's table (theta0, rho, z, y, lambda*, Theta1, c1, tau1), (5.4)-(5.9), and which three rows differ.
+    The fast cases run the checker on analytic maps and fit the exact walker's branch, never this analysis."""
     from gaitcycle.theory.simplest_melnikov import PAPER, table_rows
 
     r = walker
@@ -227,6 +230,9 @@ def test_walker_table(walker):
 
 @pytest.mark.slow
 def test_walker_P_delta_against_differences(walker):
+    """The checker's P_eps and P_eps_z of the integrated scaled walker map (first and mixed second derivatives
+    by autodiff through the events) against central differences of that map. No fast case evaluates or
+    differentiates the scaled walker map (walker_map)."""
     import jax
 
     from gaitcycle.theory.simplest_melnikov import walker_map
@@ -244,6 +250,9 @@ def test_walker_P_delta_against_differences(walker):
 
 @pytest.mark.slow
 def test_scaled_map_is_conjugate_to_exact():
+    """The integrated scaled walker map at delta = 0.04, scaled back by sqrt(delta), equals the exact simplest
+    walker's return map at slope delta^(3/2) to 5e-11. The fast scaled-walker cases are delta = 0 closed forms
+    without integration; only this one ties the scaled map to the exact one."""
     import jax
 
     import gaitcycle as gc
@@ -261,6 +270,9 @@ def test_scaled_map_is_conjugate_to_exact():
 
 @pytest.mark.slow
 def test_short_gait_unstable_by_theorem():
+    """The short gait through the checker (rho = 2, (5.8) fails: unstable by the theorem) and continued to
+    slope -> 0, its fitted rho, lambda*, Theta1 and tau1 agreeing with the checker's. The fast cases follow
+    the long gait only."""
     from gaitcycle.theory.asymptotics import continue_to_zero, fit_asymptotics
     from gaitcycle.theory.simplest_melnikov import analyse
 
@@ -294,6 +306,9 @@ def test_cli_bad_gait():
 
 @pytest.mark.slow
 def test_cli_json_keys(walker):
+    """``gaitcycle melnikov --json`` run to the end: its keys, theta0, the paper's -2.95323 and the verdict. The
+    only complete run of the command (the fast CLI case is the refusal of a bad --gait); the numbers behind it
+    are test_walker_table's."""
     from typer.testing import CliRunner
 
     from gaitcycle.cli.main import app
@@ -310,6 +325,9 @@ def test_cli_json_keys(walker):
 
 @pytest.mark.slow
 def test_paper_recipe_explains_printed_P_delta_z(walker):
+    """The paper's recipe for P_delta_z, term by term, equals the walker map's autodiff P_eps_z, and its two
+    shortcuts (T_delta at fixed T2, f'' for h'') give the printed matrix to 5e-6. It needs the checker's run
+    on the integrated scaled walker (the walker fixture), which no fast case has."""
     from gaitcycle.theory.simplest_melnikov import PAPER, paper_recipe_P_delta_z
 
     th = walker.theta0

@@ -110,6 +110,9 @@ def test_report_renders_and_animates_in_chromium(report, tmp_path):
      ("torso3", "0.2269,-0.2269,-0.1396,-1.1519,-1.0388,-0.5910")],
 )
 def test_animation_and_report_for_the_other_walkers(model, x0, tmp_path):
+    """``animate`` and ``report`` for the compass gait and the heavy-torso biped from their gait states: two
+    steps drawn and a page with the walker's SVG. The fast cases draw the simplest walker, the rimless wheel
+    and a model file's walker without geometry; only here are these two walkers' own drawings built."""
     gif, page = tmp_path / "w.gif", tmp_path / "r.html"
     r = runner.invoke(app, ["animate", model, "--x0", x0, "--steps", "2", "--fps", "10", "--out", str(gif), "--json"])
     assert r.exit_code == 0, r.output

@@ -39,6 +39,9 @@ def test_unknown_paper_is_a_clean_error():
 
 @pytest.mark.slow
 def test_reproduce_fridman_end_to_end(tmp_path):
+    """``reproduce fridman --out`` through the CLI: no unexplained row, at least 8 rows, a match, and the
+    time-series figure as PNG and SVG. The table itself is built fast in process (test_torso3_readings) and
+    checked row by row in the snapshot test; only the figure files (a closed-loop walk drawn) are new here."""
     r = CliRunner().invoke(app, ["reproduce", "fridman", "--out", str(tmp_path), "--json"])
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)["fridman"]

@@ -135,6 +135,9 @@ def test_compass_gait_along_the_leg_constraint(compass):
 
 @pytest.mark.slow  # about 80 s on a loaded 2-core machine, mostly compiling the 6-state torso biped's kernels
 def test_torso_biped_against_central_differences():
+    """gc.sensitivity on the heavy-torso biped (6 states) in m3 against central differences of find_gait, with
+    the tracking law's clustered ~1e-9 multipliers refused as not simple. The fast cases are 2-DOF walkers and
+    maps: only here are a walker's multipliers refused, and the sensitivity of a 6-state gait taken."""
     m = gc.models.torso3
     g = gc.find_gait(m)
     s = gc.sensitivity(g, wrt=("m3",))

@@ -112,6 +112,9 @@ def test_simulation_walks_the_gait():
 
 @pytest.mark.slow
 def test_tolerance_study_state_and_multipliers_converge():
+    """The long gait at rtol 1e-7, 1e-9 and 1e-11 against rtol 1e-13: state errors within 100 rtol and smallest
+    at the tightest, multipliers converging. Every fast case finds gaits at one tolerance; only this one shows
+    the gait and its multipliers converging as the integrator tightens."""
     errs_z, errs_mu = [], []
     ref = gc.find_gait(M, gait="long", params={"slope": 0.009}, integrator=gc.Integrator(rtol=1e-13, atol=1e-15))
     for rtol in (1e-7, 1e-9, 1e-11):

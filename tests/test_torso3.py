@@ -221,6 +221,9 @@ def test_cli_json(a):
 
 @pytest.mark.slow
 def test_find_gait_multiplier_is_the_1d_slope(a):
+    """Newton shooting on the full 6-state closed loop (gc.find_gait) gives the reduced model's qdot1(0) and
+    step time to 1e-7, a leading multiplier equal to the 1-D map's slope (37)-(38), small transverse ones. The
+    fast case gets the slope from three simulated steps; no fast case checks find_gait's torso3 gait."""
     import gaitcycle as gc
 
     g = gc.find_gait(m.model, params={})
@@ -232,6 +235,9 @@ def test_find_gait_multiplier_is_the_1d_slope(a):
 
 @pytest.mark.slow
 def test_identification_for_both_readings_of_I():
+    """The tq identification of (I3, r3), rerun from scratch for I = 0.406 and 0.0406, lands on the stored
+    values to 1e-8, regular only for I = 0.406. The fast cases use the stored result (reading_params) or
+    rerun the impact reading's identification; none reruns the tq least squares."""
     for I in (0.406, 0.0406):
         r = th.identify(I, reading="tq")
         I3, r3 = m.IDENTIFIED[("tq", I)]

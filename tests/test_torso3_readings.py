@@ -84,6 +84,9 @@ def test_delta_bound_is_attained_and_covers_a_hip_mass():
 
 @pytest.mark.slow
 def test_delta_bound_over_twenty_thousand_models():
+    """The delta bound over 20 000 random physical models (ten vmapped chunks of 2000, seed 2021): none below
+    it, the closest within 0.01 of it. The fast case draws 2000 models (one chunk) and asks only for a minimum
+    below 0.91; this one shows the random search closing in on the bound."""
     dmin, b = _check_random(20000, 2021)
     assert b["delta_min"] <= dmin < b["delta_min"] + 0.01
 

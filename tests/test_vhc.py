@@ -229,6 +229,9 @@ def test_cross_validation_reduced_grid(model):
 
 @pytest.mark.slow
 def test_cross_validation_full_grid(model):
+    """The reduced search against full shooting at 20 slopes from 0.25 deg to 5 deg (both gaits: 40 rows), the
+    worst state and period difference below 1e-8. The fast case covers six slopes between 2 deg and 3.75 deg;
+    the low slopes, and those from 4 deg past the stable gait's doubling near 4.4 deg, are only here."""
     out = V.cross_validate(model, np.radians(np.linspace(0.25, 5.0, 20)))
     assert len(out["rows"]) == 40 and all(r["ok"] for r in out["rows"])
     worst = max(max(r["state_diff"], r["period_diff"]) for r in out["rows"])
