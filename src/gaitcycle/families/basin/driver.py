@@ -22,7 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ...errors import UsageError
-from ...hybrid.integrate import AbstractIntegrator, Integrator, check_integrator
+from ...hybrid.integrate import AbstractIntegrator, check_integrator
+from ...hybrid.lean import LeanDOP853
 from ...models.base import Model
 from .discovery import _final_discovery, _scout, catalogue_gaits
 from .kernel import _Job, _targets, run_chunk
@@ -31,9 +32,12 @@ from .result import MISSING, NO_FALL, Basin, BasinGait, BasinGrid, _metadata
 __all__ = ["BasinSink", "BasinStorage", "MemorySink", "compute_basin", "default_integrator"]
 
 
-def default_integrator() -> Integrator:
-    """Looser than the gait finder's default: labels need accuracy far below ``tol``, not 1e-11."""
-    return Integrator(rtol=1e-8, atol=1e-10)
+def default_integrator() -> LeanDOP853:
+    """``LeanDOP853`` with lanes refilled as strides end, looser than the gait finder's
+    default: labels need accuracy far below ``tol``, not 1e-11. In the stride table
+    (benchmarks/RESULTS.md) its refilled batch is 4–30× faster than diffrax's ``vmap`` at a
+    smaller error, and its results are the same bits in any batch, lane count or device count."""
+    return LeanDOP853(rtol=1e-8, atol=1e-10)
 
 
 # --------------------------------------------------------------------------- sinks
