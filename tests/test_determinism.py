@@ -156,7 +156,8 @@ def test_basin_store_same_bytes_on_one_and_two_dask_workers_and_in_process(tmp_p
     """``gaitcycle basin`` on 1 and 2 Dask workers and in the calling process (three
     separate runs): every chunk is computed by the same compiled kernel at the same lane
     positions, so the stores are the same file for file (the completion log aside: its
-    order and pids are the workers')."""
+    order and pids are the workers'). Slow because only here are the three CLI runs separate
+    processes compared byte for byte; the fast test_basin case compares arrays in one process."""
     from gaitcycle.io.basin_store import LOG_NAME
 
     env = {**os.environ, "GAITCYCLE_CPU_DEVICES": "1"}
@@ -189,7 +190,9 @@ print(len(jax.devices("cpu")), same, int(np.sum(np.asarray(one.status) == 0)))
 @pytest.mark.slow
 def test_two_devices_return_on_the_batch_that_deadlocked_a_shard_map():
     """2000 compass starts on 2 CPU devices: a shard_map over the devices never returned here
-    (XLA's CPU runtime, idle); one program per device returns, with the bits of one device."""
+    (XLA's CPU runtime, idle); one program per device returns, with the bits of one device.
+    Slow because the hang needed this batch: the compass (not the simplest walker of the fast
+    2-device case) and 2000 starts, in a child process with its own device count."""
     env = {**os.environ, "GAITCYCLE_CPU_DEVICES": "2"}
     r = subprocess.run([sys.executable, "-c", HANG_DRIVER], env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]

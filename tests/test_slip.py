@@ -363,7 +363,8 @@ def test_a_runner_that_reverses_falls_and_is_not_run_backwards():
 @pytest.mark.slow
 def test_stable_band_ends_located_by_continuation_against_the_oracle():
     """Continuation in alpha0 locates the fold (multiplier 1) and the period doubling (multiplier -1) that end
-    the self-stable band; the oracle finds the same ends by root-finding on its own apex map."""
+    the self-stable band; the oracle finds the same ends by root-finding on its own apex map. Slow
+    because it is the only continuation (and bifurcation detection) run on the SLIP model."""
     from scipy.optimize import minimize_scalar
 
     from gaitcycle.families import ContinuationOptions, GaitProblem, PseudoArclength, continuation

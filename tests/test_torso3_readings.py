@@ -264,7 +264,8 @@ def test_reproduce_fridman_two_readings_no_unexplained_row():
 @pytest.mark.slow
 def test_closed_loop_basin_on_the_surface_equals_the_1d_map():
     """On the constraint surface and without a friction limit the full closed loop walks exactly
-    where the 1-D map says: its edges lie within one grid step of [-sqrt(Q_max), -sqrt(Q_min)]."""
+    where the 1-D map says: its edges lie within one grid step of [-sqrt(Q_max), -sqrt(Q_min)].
+    Slow because it sweeps 57 closed-loop starts; the fast cases run single starts and the 1-D map's basin."""
     p = th.params(friction=1e6)
     b = th.closed_loop_basin(p, start="surface")
     lo, hi = th.assess(p, table=False)["basin"]
@@ -277,7 +278,8 @@ def test_closed_loop_basin_on_the_surface_equals_the_1d_map():
 @pytest.mark.slow
 def test_closed_loop_basin_printed_protocol():
     """Off the surface (the printed q̇2(0) = q̇1(0)), unilateral contact with μ_f = 0.8: the basin is
-    [-1.25, -0.70] on the 0.05 grid; faster starts slip, slower ones fall back."""
+    [-1.25, -0.70] on the 0.05 grid; faster starts slip, slower ones fall back. Slow because it is
+    the only sweep with unilateral contact and friction, the paper's protocol; no fast case has it."""
     b = th.closed_loop_basin(th.params(), start="printed")
     assert b["basin"] == pytest.approx([-1.25, -0.70], abs=1e-9) and b["contiguous"]
     assert b["basin"][0] < b["qdot1_star"] < b["basin"][1]
