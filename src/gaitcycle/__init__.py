@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from .maps import (FullState, PostImpactSection, Section, Walk, iterate, return_map, saltation_jacobian, simulate,
                        stride, stride_batch, stride_jacobian)
     from .models import Model, Param, Params, get_model, list_models, register
+    from .verify import Proof, prove
 
 # Nothing that computes is imported with the package: each public name is loaded from the
 # subpackage below on first use (PEP 562), and JAX with it.
@@ -39,6 +40,7 @@ _LAZY = {
     **dict.fromkeys(("FullState", "PostImpactSection", "Section", "Walk", "iterate", "return_map",
                      "saltation_jacobian", "simulate", "stride", "stride_batch", "stride_jacobian"), "maps"),
     **dict.fromkeys(("Model", "Param", "Params", "get_model", "list_models", "register"), "models"),
+    **dict.fromkeys(("Proof", "prove"), "verify"),
 }
 
 

@@ -46,7 +46,7 @@ from typer.core import TyperGroup  # noqa: E402
 
 from . import common  # noqa: E402
 
-COMMAND_MODULES = ("gaitcycle.cli.basic", "gaitcycle.cli.continuation", "gaitcycle.cli.report", "gaitcycle.cli.melnikov", "gaitcycle.cli.reproduce", "gaitcycle.cli.torso3", "gaitcycle.cli.basin", "gaitcycle.cli.vhc", "gaitcycle.cli.design")
+COMMAND_MODULES = ("gaitcycle.cli.basic", "gaitcycle.cli.continuation", "gaitcycle.cli.report", "gaitcycle.cli.melnikov", "gaitcycle.cli.reproduce", "gaitcycle.cli.torso3", "gaitcycle.cli.basin", "gaitcycle.cli.vhc", "gaitcycle.cli.design", "gaitcycle.cli.prove")
 
 
 class _Group(TyperGroup):

@@ -1,0 +1,302 @@
+"""A model's own vector field, guard, arming surfaces, reset, chart and lift, evaluated on balls.
+
+The model's JAX functions are traced to jaxprs and read into SymPy expressions by the
+reader of ``mechanics.symbolic`` (``to_sympy``): the equations are the model's, written
+once, not a second copy. Their derivatives (Df, ∇h, DΔ, Dchart, Dlift) are taken
+symbolically. Each list of expressions is compiled into a ``Program``: a straight-line
+list of operations over its distinct subexpressions (common subexpressions shared), run
+on any number type that has the arithmetic and the elementary functions: Arb balls
+(``flint.arb``), where every operation returns a ball containing the exact result, and
+truncated Taylor series with ball coefficients (``flint.arb_series``), the automatic
+differentiation of ``taylor``.
+
+Parameters enter as exact rationals: the proof is about the float64 parameter values the
+model receives (``slope=0.009`` is the binary number nearest 0.009).
+
+What the reader cannot read exactly (a branch such as ``jnp.where`` on the state, a linear
+solve, a primitive without a rule) or what has no ball rule raises ``NotEvaluable`` with
+the reason; ``prove`` reports it as ``not-proved``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["NotEvaluable", "Program", "BallModel", "ball_model"]
+
+
+class NotEvaluable(Exception):
+    """The model's functions cannot be read into SymPy or evaluated on balls; ``args[0]`` says why."""
+
+
+def _flint():
+    import flint
+
+    return flint
+
+
+def _exact(value):
+    """An exact ball for a SymPy number (rationals exactly; π and friends as balls)."""
+    import sympy as sp
+
+    fl = _flint()
+    if value.is_Integer:
+        return fl.arb(int(value))
+    if value.is_Rational:
+        return fl.arb(int(value.p)) / fl.arb(int(value.q))
+    if value == sp.pi:
+        return fl.arb.pi()
+    if value == sp.E:
+        return fl.arb.const_e()
+    raise NotEvaluable(f"the constant {value} has no ball value")
+
+
+_FUNCS = {"sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "log", "asin": "asin",
+          "acos": "acos", "atan": "atan"}
+_HYPERBOLIC = {"sinh", "cosh", "tanh"}
+
+
+class Program:
+    """Expressions ``exprs`` in the symbols ``inputs``, as a list of operations run on any ring.
+
+    ``run(values)`` takes one value per input (arb balls or arb_series) and returns one value
+    per expression; numbers are exact balls (rationals exactly, π as a ball).
+    """
+
+    def __init__(self, exprs, inputs):
+        import sympy as sp
+
+        self.inputs = tuple(inputs)
+        self.ops: list[tuple] = []
+        self._index: dict = {}
+        for i, s in enumerate(self.inputs):
+            self._index[s] = len(self.ops)
+            self.ops.append(("in", i))
+        self.outputs = [self._node(sp.sympify(e)) for e in exprs]
+
+    def _node(self, e):
+        import sympy as sp
+
+        if e in self._index:
+            return self._index[e]
+        if e.free_symbols - set(self.inputs):
+            raise NotEvaluable(f"the expression {e} has unknown symbols {sorted(map(str, e.free_symbols))}")
+        if e.is_Number or e in (sp.pi, sp.E):
+            op = ("const", _exact(e))
+        elif e.is_Add:
+            op = ("add", [self._node(a) for a in e.args])
+        elif e.is_Mul:
+            op = ("mul", [self._node(a) for a in e.args])
+        elif e.is_Pow:
+            base, ex = self._node(e.base), e.exp
+            if ex.is_Integer:
+                op = ("pow", base, int(ex))
+            elif ex == sp.Rational(1, 2):
+                op = ("fn", "sqrt", base)
+            elif ex == sp.Rational(-1, 2):
+                op = ("fn", "rsqrt", base)
+            else:
+                op = ("fn", "exp", self._node(ex * sp.log(e.base)))
+        elif isinstance(e, sp.Function) and len(e.args) == 1:
+            name = type(e).__name__
+            if name in _FUNCS:
+                op = ("fn", _FUNCS[name], self._node(e.args[0]))
+            elif name in _HYPERBOLIC:
+                return self._node(e.rewrite(sp.exp))
+            else:
+                raise NotEvaluable(f"the function {name} has no ball rule")
+        else:
+            raise NotEvaluable(f"the expression {type(e).__name__} ({e}) has no ball rule "
+                               "(a branch, an absolute value or a special function of the state)")
+        self._index[e] = len(self.ops)
+        self.ops.append(op)
+        return self._index[e]
+
+    def _run_ops(self, values):
+        vals = []
+        for op in self.ops:
+            kind = op[0]
+            if kind == "in":
+                v = values[op[1]]
+            elif kind == "const":
+                v = op[1]
+            elif kind == "add":
+                v = vals[op[1][0]]
+                for a in op[1][1:]:
+                    v = v + vals[a]
+            elif kind == "mul":
+                v = vals[op[1][0]]
+                for a in op[1][1:]:
+                    v = v * vals[a]
+            elif kind == "pow":
+                b, k = vals[op[1]], op[2]
+                v = b ** k if k >= 0 else 1 / (b ** (-k))
+            else:  # fn
+                v = getattr(vals[op[2]], op[1])()
+            vals.append(v)
+        return vals
+
+    def run(self, values):
+        vals = self._run_ops(list(values))
+        return [vals[i] for i in self.outputs]
+
+    def __len__(self):
+        return len(self.ops)
+
+
+@dataclass(frozen=True)
+class BallModel:
+    """One model at one parameter value, as ball programs in the full state x (n) and section z (m).
+
+    ``flow``: f(x) (n) then Df(x) (n·n, row by row); ``surfaces``: for each watched crossing in
+    order (the arming crossings, then the guard) the value s(x), ṡ = ∇s·f and ∇s (n);
+    ``reset``: Δ(x) (n) then DΔ(x) (n·n); ``chart``: c(x) (m) then Dc (m·n); ``lift``: ℓ(z) (n)
+    then Dℓ (n·m); ``fall``: the fall surface, or None where it cannot be evaluated on balls
+    (then no fall is excluded, and ``prove`` says so). ``directions``: +1 (UP) or −1 (DOWN) per
+    surface.
+    """
+
+    n: int
+    m: int
+    flow: Program
+    flow_only: Program
+    surfaces: tuple
+    directions: tuple
+    reset: Program
+    chart: Program
+    lift: Program
+    fall: Program | None
+    state_names: tuple
+    section_names: tuple
+    operations: int
+
+
+def _trace(fn, n_in, p, extra_rules=False):
+    """fn(v, p) as a list of SymPy expressions in symbols v0.. (n_in), the parameters as exact numbers."""
+    import jax
+    import jax.numpy as jnp
+    import sympy as sp
+
+    from ..mechanics import symbolic
+
+    vs = np.array([sp.Symbol(f"v{i}", real=True) for i in range(n_in)], dtype=object)
+    leaves = jax.tree.leaves(p)
+    psyms = [np.empty(np.shape(leaf), dtype=object) for leaf in leaves]
+    subs = {}
+    for k, (leaf, arr) in enumerate(zip(leaves, psyms)):
+        vals = np.asarray(leaf, dtype=np.float64)
+        for idx in np.ndindex(vals.shape):
+            s = sp.Symbol(f"p{k}_{'_'.join(map(str, idx))}", real=True)
+            arr[idx] = s
+            v = float(vals[idx])
+            if not np.isfinite(v):
+                raise NotEvaluable(f"a non-finite parameter value {v}")
+            subs[s] = sp.Rational(v)
+    try:
+        closed = symbolic._trace(fn, (jnp.zeros((n_in,)), p))
+        if extra_rules:
+            out = _read_with_abs(symbolic, closed, (vs, *psyms))
+        else:
+            out = symbolic._read(closed, (vs, *psyms))
+    except symbolic.Declined as e:
+        raise NotEvaluable(f"{getattr(fn, '__name__', 'a function')}: {e.args[0] if e.args else 'declined'}") from None
+    except Exception as e:  # a trace that fails (shapes, Python control flow on values)
+        raise NotEvaluable(f"{getattr(fn, '__name__', 'a function')} could not be traced: {e}") from None
+    if len(out) != 1:
+        raise NotEvaluable(f"{getattr(fn, '__name__', 'a function')} returns {len(out)} arrays, expected one")
+    return [sp.sympify(e).subs(subs) for e in np.asarray(out[0], dtype=object).reshape(-1)], list(vs)
+
+
+def _read_with_abs(symbolic, closed, symbols):
+    """The reader with ``abs`` read as SymPy's Abs (for the fall surface only, which is evaluated
+    on balls, never differentiated or emitted as code)."""
+    import sympy as sp
+
+    with symbolic._LOCK:
+        if not symbolic._RULE_TABLE:
+            symbolic._RULE_TABLE.update(symbolic._rules())
+        had = "abs" in symbolic._RULE_TABLE
+        if not had:
+            symbolic._RULE_TABLE["abs"] = symbolic._elementwise(sp.Abs)
+        try:
+            return symbolic._read(closed, symbols)
+        finally:
+            if not had:
+                del symbolic._RULE_TABLE["abs"]
+
+
+class _AbsProgram(Program):
+    """A Program that also knows |·| on balls (the fall surface)."""
+
+    def _node(self, e):
+        import sympy as sp
+
+        if isinstance(e, sp.Abs):
+            if e in self._index:
+                return self._index[e]
+            op = ("fn", "__abs__", self._node(e.args[0]))
+            self._index[e] = len(self.ops)
+            self.ops.append(op)
+            return self._index[e]
+        return super()._node(e)
+
+
+_CACHE: dict = {}
+
+
+def ball_model(model, params) -> BallModel:
+    """The ``BallModel`` of ``model`` at validated ``params`` (cached per model and parameter values).
+
+    Raises ``NotEvaluable`` with the reason where the model is not a one-domain system, or a
+    function cannot be read into SymPy or evaluated on balls.
+    """
+    import sympy as sp
+
+    from ..hybrid.system import HybridSystem
+
+    system = model.system
+    if not isinstance(system, HybridSystem):
+        raise NotEvaluable(f"{model.name} is a {type(system).__name__}: the proof handles one-domain systems")
+    key = (id(model), tuple((k, float(np.asarray(v))) for k, v in params.items()))
+    if key in _CACHE and _CACHE[key][0] is model:
+        return _CACHE[key][1]
+    n, m = system.dim, model.section.dim
+    guard = system.guard
+    f, xs = _trace(system.flow, n, params)
+    Df = [sp.diff(fi, xj) for fi in f for xj in xs]
+    crossings = [(c.surface, c.direction) for c in guard.armed_after] + [(guard.surface, guard.direction)]
+    surfaces = []
+    for surface, _ in crossings:
+        (s,), _ = _trace(surface, n, params)
+        grad = [sp.diff(s, xj) for xj in xs]
+        sdot = sum((g * fi for g, fi in zip(grad, f)), sp.Integer(0))
+        surfaces.append(Program([s, sdot, *grad], xs))
+    r, _ = _trace(system.reset, n, params)
+    Dr = [sp.diff(ri, xj) for ri in r for xj in xs]
+    c, _ = _trace(model.section.chart, n, params)
+    Dc = [sp.diff(ci, xj) for ci in c for xj in xs]
+    lz, zs = _trace(model.section.lift, m, params)
+    zs = zs[:m]
+    Dl = [sp.diff(li, zj) for li in lz for zj in zs]
+    fall = None
+    if system.fall is not None:
+        try:
+            (fx,), _ = _trace(system.fall, n, params, extra_rules=True)
+            fall = _AbsProgram([fx], xs)
+        except NotEvaluable:
+            fall = None
+    # the lift must land on the guard exactly (h∘ℓ ≡ 0): the first step's arming argument uses it
+    (s_guard,), _ = _trace(guard.surface, n, params)
+    on_guard = sp.simplify(s_guard.subs(dict(zip(xs, lz))))
+    if on_guard != 0:
+        raise NotEvaluable(f"the section's lift is not on the guard identically (h(lift(z)) = {on_guard})")
+    bm = BallModel(n=n, m=m, flow=Program([*f, *Df], xs), flow_only=Program(f, xs), surfaces=tuple(surfaces),
+                   directions=tuple(int(d) for _, d in crossings), reset=Program([*r, *Dr], xs),
+                   chart=Program([*c, *Dc], xs), lift=Program([*lz, *Dl], zs), fall=fall,
+                   state_names=tuple(system.state_names), section_names=tuple(model.section.names),
+                   operations=0)
+    object.__setattr__(bm, "operations", len(bm.flow) + sum(len(s) for s in bm.surfaces) + len(bm.reset))
+    _CACHE[key] = (model, bm)
+    return bm
