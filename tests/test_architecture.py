@@ -49,8 +49,8 @@ def test_every_subpackage_is_in_a_layer():
 
 def test_the_order_is_inner_to_outer_as_documented():
     layers = [layer.replace(" ", "") for layer in _contract()["layers"]][::-1]  # inner first
-    assert layers[:7] == ["hybrid", "mechanics", "models", "maps", "cycles", "families", "theory"]
-    assert {n for layer in layers[7:] for n in layer.split(":")} == {"io", "plot", "report", "cli"}
+    assert layers[:8] == ["hybrid", "mechanics", "models", "maps", "cycles", "verify", "families", "theory"]
+    assert {n for layer in layers[8:] for n in layer.split(":")} == {"io", "plot", "report", "cli"}
 
 
 def test_the_contract_catches_an_upward_import(tmp_path):
