@@ -172,3 +172,40 @@ def test_high_precision_solution_in_box(proofs, tight_gaits):
     for i in range(2):
         assert abs(z[i] - r.section_midpoint[i]) <= r.section_radius[i]
     assert r.step_time[0] <= T <= r.step_time[1]
+
+
+def test_compass_balls_match_jax():
+    """The compass's ball programs (flow from the symbolic derivation of its energies; the plastic
+    impact solved by Arb, with its derivative) contain the JAX model's values and Jacobian."""
+    import jax
+
+    m = gc.models.compass
+    p = m.make_params({"slope": np.deg2rad(2.87)})
+    bm = ball_model(m, p)
+    from flint import arb
+
+    x = np.array([0.2, -0.3, -1.0, -0.4])
+    xb = [arb(float(v)) for v in x]
+    want = [np.asarray(m.system.flow(jnp.asarray(x), p)), np.asarray(m.system.reset(jnp.asarray(x), p)),
+            np.asarray(jax.jacfwd(m.system.reset)(jnp.asarray(x), p)).ravel()]
+    got = [bm.flow_only.run(xb), bm.reset.run(xb)[:4], bm.reset.run(xb)[4:]]
+    for w, g in zip(want, got):
+        for wi, gi in zip(w, g):
+            assert abs(float(gi.mid()) - wi) <= 1e-12 * (1 + abs(wi)) + float(gi.rad())
+
+
+@pytest.mark.slow
+def test_compass_gaits_proved():
+    """Slow (~60 s): two compass proofs and two float gaits at tight tolerance, each compiled.
+    The compass at 2.87°, through its walker: each verdict, and the tight float gait in its box.
+    The fast cases check every refusal on the simplest walker and the compass's ball programs."""
+    m = gc.models.compass
+    integ = gc.Integrator(rtol=1e-13, atol=1e-15)
+    for name, verdict in (("stable", "proved-stable"), ("unstable", "proved-unstable")):
+        r = gc.prove(m, params={"slope": np.deg2rad(2.87)}, gait=name)
+        assert r.verdict == verdict, r.reason
+        g = gc.find_gait(m, params={"slope": np.deg2rad(2.87)}, gait=name, integrator=integ)
+        assert inside(g.state, r.box_midpoint, r.box_radius)
+        assert r.step_time[0] <= float(g.step_times[0]) <= r.step_time[1]
+        assert 0 < r.step_time[1] - r.step_time[0] < STEP_TIME_WIDTH
+        assert len(r.multipliers) == 3 and all(0 < d.radius < DISC_RADIUS for d in r.multipliers)

@@ -164,7 +164,7 @@ class BallModel:
     flow_only: Program
     surfaces: tuple
     directions: tuple
-    reset: Program
+    reset: object  # Program or WalkerReset: run(x) -> [*Δ(x), *DΔ(x)]
     chart: Program
     lift: Program
     fall: Program | None
@@ -204,9 +204,8 @@ def _trace(fn, n_in, p, extra_rules=False):
         raise NotEvaluable(f"{getattr(fn, '__name__', 'a function')}: {e.args[0] if e.args else 'declined'}") from None
     except Exception as e:  # a trace that fails (shapes, Python control flow on values)
         raise NotEvaluable(f"{getattr(fn, '__name__', 'a function')} could not be traced: {e}") from None
-    if len(out) != 1:
-        raise NotEvaluable(f"{getattr(fn, '__name__', 'a function')} returns {len(out)} arrays, expected one")
-    return [sp.sympify(e).subs(subs) for e in np.asarray(out[0], dtype=object).reshape(-1)], list(vs)
+    flat = [e for o in out for e in np.asarray(o, dtype=object).reshape(-1)]
+    return [sp.sympify(e).subs(subs) for e in flat], list(vs)
 
 
 def _read_with_abs(symbolic, closed, symbols):
@@ -243,6 +242,125 @@ class _AbsProgram(Program):
         return super()._node(e)
 
 
+def _passive_walker(model):
+    """For a model built from a ``mechanics.Walker`` without feedback or impulses: the same walker
+    with its equations derived symbolically (q̈ = −M⁻¹(c + G) solved in closed form, D_e and J_c
+    as expressions), whose functions the reader can read; else None (the model's own functions
+    are read as they are)."""
+    import dataclasses
+
+    from ..mechanics.lagrangian import Flow
+    from ..mechanics.walker import Reset
+
+    flow, reset = model.system.flow, model.system.reset
+    if not (isinstance(reset, Reset) and isinstance(flow, Flow)):
+        return None
+    if reset.impulse is not None or flow.control is not None:
+        raise NotEvaluable("a walker with feedback control or impulses: the proof handles passive walkers")
+    return dataclasses.replace(reset.walker, derivation="symbolic")
+
+
+class WalkerReset:
+    """Δ(x⁻) of a walker's plastic impact (``mechanics.impact``) on balls, with DΔ.
+
+    With q_e = (q, 0, 0), D = D_e(q_e), J = J_c(q_e): the linear system
+    [[D, −Jᵀ], [J, 0]] (q̇_e⁺, I) = (D q̇_e⁻, 0) is solved by Arb (an enclosure of the exact
+    solution, or a refusal where the matrix is not provably invertible), and relabelled:
+    q⁺ = r(q⁻), q̇⁺ = R(q⁻) q̇_e⁺[:n] with R = ∂r/∂q. Its derivative: with K and s the matrix and
+    the solution, ∂s/∂q̇⁻ = K⁻¹ (D E; 0) (E the first n columns of I_N) and
+    ∂s/∂q_k = K⁻¹ ((∂D/∂q_k) q̇_e⁻ − (∂K/∂q_k) s; 0); then ∂q̇⁺/∂q_k = (∂R/∂q_k) q̇_e⁺ + R ∂q̇_e⁺/∂q_k.
+    ``run(x)`` returns ``[*x⁺, *DΔ]`` as the reset ``Program`` does.
+    """
+
+    def __init__(self, walker, params):
+        import jax.numpy as jnp
+        import sympy as sp
+
+        n = walker.n
+        self.n, self.N = n, n + 2
+
+        def matrices(q, p):
+            D, J = walker.impact_matrices(walker.extend(q), p)
+            return jnp.concatenate([jnp.reshape(D, (-1,)), jnp.reshape(J, (-1,))])
+
+        matrices.__name__ = "impact_matrices"
+        mats, qs = _trace(matrices, n, params)
+        self.c = (len(mats) - self.N**2) // self.N
+        relabel = lambda q, p: walker.relabel(q, p)  # noqa: E731
+        relabel.__name__ = "relabel"
+        r, _ = _trace(relabel, n, params)
+        R = [sp.diff(ri, qj) for ri in r for qj in qs]
+        exprs = [*mats, *(sp.diff(e, qk) for qk in qs for e in mats), *r, *R,
+                 *(sp.diff(e, qk) for qk in qs for e in R)]
+        self.program = Program(exprs, qs)
+        self.ops = len(self.program)
+
+    def __len__(self):
+        return self.ops
+
+    def run(self, x):
+        fl = _flint()
+        n, N, c = self.n, self.N, self.c
+        out = self.program.run(list(x[:n]))
+        k = 0
+
+        def take(rows, cols):
+            nonlocal k
+            M = fl.arb_mat(rows, cols, [fl.arb(v) for v in out[k:k + rows * cols]])
+            k += rows * cols
+            return M
+
+        D, J = take(N, N), take(c, N)
+        dD, dJ = [], []
+        for _ in range(n):
+            dD.append(take(N, N))
+            dJ.append(take(c, N))
+        r = [out[k + i] for i in range(n)]
+        k += n
+        R = take(n, n)
+        dR = [take(n, n) for _ in range(n)]
+
+        def kkt(D_, J_):
+            return fl.arb_mat([[D_[i, j] for j in range(N)] + [-J_[j, i] for j in range(c)] for i in range(N)]
+                              + [[J_[i, j] for j in range(N)] + [fl.arb(0)] * c for i in range(c)])
+
+        K = kkt(D, J)
+        qd = fl.arb_mat([[x[n + i]] for i in range(n)] + [[fl.arb(0)], [fl.arb(0)]])
+        rhs = fl.arb_mat([[v] for v in (D * qd).entries()] + [[fl.arb(0)]] * c)
+        def solve(b):  # Arb's preconditioned solve: far tighter than K⁻¹·b on a box
+            try:
+                return K.solve(b)
+            except ZeroDivisionError:
+                raise NotEvaluable("the impact matrix is not provably invertible on this box") from None
+
+        s = solve(rhs)
+        qde = fl.arb_mat([[s[i, 0]] for i in range(n)])
+        x_plus = r + list((R * qde).entries())
+        # derivatives of s: columns for q_k (k < n) and for q̇_j
+        ds_dq = []
+        for kq in range(n):
+            dK = kkt(dD[kq], dJ[kq])
+            top = dD[kq] * qd
+            b = fl.arb_mat([[top[i, 0]] for i in range(N)] + [[fl.arb(0)]] * c) - dK * s
+            ds_dq.append(solve(b))
+        DE = fl.arb_mat([[D[i, j] for j in range(n)] for i in range(N)] + [[fl.arb(0)] * n] * c)
+        ds_dqd = solve(DE)
+        Dx = [[fl.arb(0)] * (2 * n) for _ in range(2 * n)]
+        for i in range(n):
+            for j in range(n):
+                Dx[i][j] = R[i, j]
+        for kq in range(n):
+            dqde = fl.arb_mat([[ds_dq[kq][i, 0]] for i in range(n)])
+            col = dR[kq] * qde + R * dqde
+            for i in range(n):
+                Dx[n + i][kq] = col[i, 0]
+        Rd = R * fl.arb_mat([[ds_dqd[i, j] for j in range(n)] for i in range(n)])
+        for i in range(n):
+            for j in range(n):
+                Dx[n + i][n + j] = Rd[i, j]
+        return x_plus + [v for row in Dx for v in row]
+
+
 _CACHE: dict = {}
 
 
@@ -264,7 +382,8 @@ def ball_model(model, params) -> BallModel:
         return _CACHE[key][1]
     n, m = system.dim, model.section.dim
     guard = system.guard
-    f, xs = _trace(system.flow, n, params)
+    walker = _passive_walker(model)
+    f, xs = _trace(system.flow if walker is None else walker.flow(), n, params)
     Df = [sp.diff(fi, xj) for fi in f for xj in xs]
     crossings = [(c.surface, c.direction) for c in guard.armed_after] + [(guard.surface, guard.direction)]
     surfaces = []
@@ -273,8 +392,11 @@ def ball_model(model, params) -> BallModel:
         grad = [sp.diff(s, xj) for xj in xs]
         sdot = sum((g * fi for g, fi in zip(grad, f)), sp.Integer(0))
         surfaces.append(Program([s, sdot, *grad], xs))
-    r, _ = _trace(system.reset, n, params)
-    Dr = [sp.diff(ri, xj) for ri in r for xj in xs]
+    if walker is None:
+        r, _ = _trace(system.reset, n, params)
+        reset = Program([*r, *(sp.diff(ri, xj) for ri in r for xj in xs)], xs)
+    else:
+        reset = WalkerReset(walker, params)
     c, _ = _trace(model.section.chart, n, params)
     Dc = [sp.diff(ci, xj) for ci in c for xj in xs]
     lz, zs = _trace(model.section.lift, m, params)
@@ -293,7 +415,7 @@ def ball_model(model, params) -> BallModel:
     if on_guard != 0:
         raise NotEvaluable(f"the section's lift is not on the guard identically (h(lift(z)) = {on_guard})")
     bm = BallModel(n=n, m=m, flow=Program([*f, *Df], xs), flow_only=Program(f, xs), surfaces=tuple(surfaces),
-                   directions=tuple(int(d) for _, d in crossings), reset=Program([*r, *Dr], xs),
+                   directions=tuple(int(d) for _, d in crossings), reset=reset,
                    chart=Program([*c, *Dc], xs), lift=Program([*lz, *Dl], zs), fall=fall,
                    state_names=tuple(system.state_names), section_names=tuple(model.section.names),
                    operations=0)

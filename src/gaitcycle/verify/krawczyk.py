@@ -63,6 +63,17 @@ def _set_from(bm: BallModel, zhat, Z):
     return LohnerSet(center, fl.arb_mat(np.eye(n).tolist()), r), Dl
 
 
+def _mean_value(program, xs, n_out):
+    """g(X) ⊂ g(x̂) + Dg(X)(X − x̂), x̂ = mid X, for a program returning ``[*g, *Dg]``: an
+    enclosure of the image free of the dependency blow-up of evaluating g on X directly."""
+    fl = _fl()
+    centre = [fl.arb(v.mid()) for v in xs]
+    g = program.run(centre)[:n_out]
+    J = program.run(xs)[n_out:]
+    n = len(xs)
+    return [g[i] + sum((J[i * n + j] * (xs[j] - centre[j]) for j in range(n)), fl.arb(0)) for i in range(n_out)]
+
+
 def stride_enclosure(bm: BallModel, zhat, radius, *, order: int = 20, point_only: bool = False) -> StrideEnclosure:
     """P(ẑ), DP(Z) and T over Z = ẑ ± radius (raises ``NotProved``); with ``point_only``, P(ẑ)
     and T(ẑ) alone (DP None)."""
@@ -78,8 +89,8 @@ def _stride_enclosure(bm, zhat, radius, order, point_only):
     Z = [fl.arb(v, float(r)) for v, r in zip(zhat, radius)]
     S_point, _ = _set_from(bm, zhat, [fl.arb(v) for v in zhat])
     point = flow_to_strike(bm, S_point, order=order)
-    xp = bm.reset.run(point.x_minus)[:n]
-    P_center = bm.chart.run(xp)[:m]
+    xp = _mean_value(bm.reset, point.x_minus, n)
+    P_center = _mean_value(bm.chart, xp, m)
     if point_only:
         return StrideEnclosure(P_center=P_center, DP=None, T_center=point.T, T_box=point.T,
                                x_box=S_point.hull(), steps=point.steps)

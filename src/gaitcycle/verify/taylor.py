@@ -190,7 +190,7 @@ def step_size(bm, x_coeffs, order, tol=1e-18, hmax=0.5):
     return h
 
 
-def step(bm: BallModel, S: LohnerSet, h: float, order: int, x_coeffs=None):
+def step(bm: BallModel, S: LohnerSet, h: float, order: int, x_coeffs=None, rem_tol: float = 1e-16):
     """The validated step of length h (or shorter where the a-priori test needs it): returns
     ``(Step, h)``, or ``(None, reason)``."""
     fl = _fl()
@@ -198,16 +198,20 @@ def step(bm: BallModel, S: LohnerSet, h: float, order: int, x_coeffs=None):
     X = S.hull()
     if x_coeffs is None:
         x_coeffs = taylor_coefficients(bm, [fl.arb(c) for c in S.center], order)
-    for _ in range(12):
+    for _ in range(16):
         E = _a_priori(bm, X, h)
-        if E is not None:
+        if E is None:
+            h *= 0.5
+            continue
+        # remainder of x over E; the step shrinks until it is below rem_tol (per unit of state)
+        cE = taylor_coefficients(bm, E, order + 1)
+        Rx = cE[order + 1]
+        rem = max(float(abs(r).upper()) for r in Rx) * h ** (order + 1)
+        if rem <= rem_tol:
             break
-        h *= 0.5
+        h *= min(0.5, 0.9 * (rem_tol / rem) ** (1.0 / (order + 1)))
     else:
-        return None, "the a-priori (Picard–Lindelöf) enclosure failed at every step size tried"
-    # remainder of x over E
-    cE = taylor_coefficients(bm, E, order + 1)
-    Rx = cE[order + 1]
+        return None, "the a-priori (Picard–Lindelöf) enclosure or its remainder failed at every step size tried"
     # the variational coefficients over the hull X, and their remainder over (E, W)
     cX = taylor_coefficients(bm, X, order)
     A_X = _jacobian_series(bm, cX, order)
