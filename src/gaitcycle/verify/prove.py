@@ -120,32 +120,30 @@ class Proof:
         return "\n".join(lines)
 
 
-def _refine(bm, zhat, order, iterations=3):
-    """ẑ improved by Newton steps ẑ ← ẑ − C (P(ẑ) − ẑ) on the validated point stride (P(ẑ) to
-    about 1e-15, where the float gait's integrator leaves ~1e-9): a centre, not a claim, so a
-    failure here keeps the float gait's."""
+def _refine(bm, zhat, jacobian, order, iterations=4):
+    """ẑ improved by chord-Newton steps ẑ ← ẑ − C (P(ẑ) − ẑ), C = (DP_float − I)⁻¹ from the float
+    gait, on the validated point stride (P(ẑ) to ~1e-13, where the float gait's integrator leaves
+    ~1e-9): a better centre for the box, not a claim, so a failure keeps the last centre."""
     from .event import NotProved
     from .krawczyk import stride_enclosure
 
-    try:
-        st = stride_enclosure(bm, zhat, 1e-10, order=order)
-    except NotProved:
-        return zhat
     m = len(zhat)
-    DF = np.array([[float(st.DP[i, j].mid()) for j in range(m)] for i in range(m)]) - np.eye(m)
     try:
-        C = np.linalg.inv(DF)
+        C = np.linalg.inv(np.asarray(jacobian, dtype=float) - np.eye(m))
     except np.linalg.LinAlgError:
         return zhat
-    z = np.array(zhat)
+    if not np.all(np.isfinite(C)):
+        return zhat
+    z = np.array(zhat, dtype=float)
     for _ in range(iterations):
-        F = np.array([float(v.mid()) for v in st.P_center]) - z
-        z_new = z - C @ F
         try:
-            st = stride_enclosure(bm, z_new, 0.0, order=order, point_only=True)
+            st = stride_enclosure(bm, z, 0.0, order=order, point_only=True)
         except NotProved:
             break
-        z = z_new
+        step = C @ (np.array([float(v.mid()) for v in st.P_center]) - z)
+        z = z - step
+        if np.max(np.abs(step)) <= 1e-15 * (1.0 + np.max(np.abs(z))):
+            break
     return [float(v) for v in z]
 
 
@@ -194,7 +192,7 @@ def prove(model, *, params: Mapping[str, float] | None = None, guess=None, gait:
     zhat = [float(v) for v in np.asarray(g.section_state, dtype=float)]
     attempts = []
     with arb_context(order):
-        zhat = _refine(bm, zhat, order)
+        zhat = _refine(bm, zhat, g.jacobian, order)
         for rho in radii:
             ex = existence(bm, zhat, rho, order=order)
             if ex.proved:
