@@ -66,6 +66,16 @@ def test_widths_reported_and_bounded(proofs):
         assert r.order == 20 and r.steps > 0 and r.seconds > 0
 
 
+def test_published_multiplier_outside_the_discs(proofs):
+    """Garcia et al.'s code comments give −0.19121 ± 0.55633i for the long gait at γ = 0.009; careful
+    computation gives −0.19010 ± 0.55760i (DESIGN.md, known traps). The proof separates them."""
+    discs = proofs["long"].multipliers
+    for lam in (complex(-0.19121, 0.55633), complex(-0.19121, -0.55633)):
+        assert all(abs(lam - complex(*d.center)) > d.radius for d in discs)
+    for lam in (complex(-0.19010, 0.55760), complex(-0.19010, -0.55760)):
+        assert any(abs(lam - complex(*d.center)) <= d.radius + 1e-5 for d in discs)  # 5 digits printed
+
+
 def test_stability_refusals(proofs):
     assert not proves_stable(list(proofs["short"].multipliers))
     assert not proves_unstable(list(proofs["long"].multipliers))
