@@ -179,5 +179,7 @@ def _strike(bm, st, t0, Phi, steps, tau_star, piece):
             raise NotProved("interval Newton on the strike time left the step")
         T = N.intersection(T)
         tau_star = float(T.mid())
+    if not fl.arb(st.h / 2, st.h / 2).contains(T):  # the remainder holds on [0, h] only
+        raise NotProved("the strike time's enclosure is not inside its step")
     x_minus, V = st.at(T)
     return StrikeEnclosure(T=t0 + T, x_minus=x_minus, Phi=V * Phi, steps=steps)

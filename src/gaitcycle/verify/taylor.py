@@ -27,6 +27,7 @@ The C¹ part, Φ = ∂φ/∂x₀ from the stride's start, is carried as the inte
 from __future__ import annotations
 
 import contextlib
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -190,6 +191,14 @@ def step_size(bm, x_coeffs, order, tol=1e-18, hmax=0.5):
     return h
 
 
+def short_float(h: float) -> float:
+    """h rounded down to a 24-bit mantissa: then h/2, h·j/8 and h/16 are exact, and so are the
+    balls [0, h] and [h·j/8, h·(j+1)/8] (Arb's radii carry 30 bits), which the remainder's
+    validity on [0, h] needs."""
+    m, e = math.frexp(h)
+    return math.ldexp(math.floor(m * 2**24), e - 24)
+
+
 def step(bm: BallModel, S: LohnerSet, h: float, order: int, x_coeffs=None, rem_tol: float = 1e-16):
     """The validated step of length h (or shorter where the a-priori test needs it): returns
     ``(Step, h)``, or ``(None, reason)``."""
@@ -199,6 +208,7 @@ def step(bm: BallModel, S: LohnerSet, h: float, order: int, x_coeffs=None, rem_t
     if x_coeffs is None:
         x_coeffs = taylor_coefficients(bm, [fl.arb(c) for c in S.center], order)
     for _ in range(16):
+        h = short_float(h)
         E = _a_priori(bm, X, h)
         if E is None:
             h *= 0.5
