@@ -219,3 +219,17 @@ def test_compass_gaits_proved():
         assert r.step_time[0] <= float(g.step_times[0]) <= r.step_time[1]
         assert 0 < r.step_time[1] - r.step_time[0] < STEP_TIME_WIDTH
         assert len(r.multipliers) == 3 and all(0 < d.radius < DISC_RADIUS for d in r.multipliers)
+
+
+def test_rimless_closed_form_in_the_proof():
+    """The rimless wheel's closed forms (Coleman et al.; the model's docstring): ω* = cot 2α ·
+    √(4 (g/l) sin α sin γ) lies in the proved box and cos² 2α in the proved multiplier disc."""
+    m = gc.models.rimless
+    r = gc.prove(m)
+    assert r.verdict == "proved-stable", r.reason
+    p = {k: float(v) for k, v in r.params.items()}
+    a, g_, gl = p["alpha"], p["slope"], p["gravity"] / p["leg_length"]
+    omega = np.sqrt(4 * gl * np.sin(a) * np.sin(g_)) / np.tan(2 * a)
+    assert abs(omega - r.box_midpoint[1]) <= r.box_radius[1] + 1e-15
+    (d,) = r.multipliers
+    assert abs(np.cos(2 * a) ** 2 - complex(*d.center)) <= d.radius + 1e-15 and d.radius < 1e-6

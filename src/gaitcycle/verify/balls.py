@@ -153,8 +153,8 @@ class BallModel:
     ``flow``: f(x) (n) then Df(x) (n·n, row by row); ``surfaces``: for each watched crossing in
     order (the arming crossings, then the guard) the value s(x), ṡ = ∇s·f and ∇s (n);
     ``reset``: Δ(x) (n) then DΔ(x) (n·n); ``chart``: c(x) (m) then Dc (m·n); ``lift``: ℓ(z) (n)
-    then Dℓ (n·m); ``fall``: the fall surface, or None where it cannot be evaluated on balls
-    (then no fall is excluded, and ``prove`` says so). ``directions``: +1 (UP) or −1 (DOWN) per
+    then Dℓ (n·m); ``fall``: the fall surface (and its rate along f where it is smooth), or None
+    where it cannot be evaluated on balls. ``directions``: +1 (UP) or −1 (DOWN) per
     surface.
     """
 
@@ -171,6 +171,7 @@ class BallModel:
     state_names: tuple
     section_names: tuple
     operations: int
+    start_not_fallen: bool = False  # fall(ℓ(z)) is a number ≤ 0, identically in z (exact, SymPy)
 
 
 def _trace(fn, n_in, p, extra_rules=False):
@@ -402,23 +403,24 @@ def ball_model(model, params) -> BallModel:
     lz, zs = _trace(model.section.lift, m, params)
     zs = zs[:m]
     Dl = [sp.diff(li, zj) for li in lz for zj in zs]
-    fall = None
+    fall, fall_on_lift = None, False
     if system.fall is not None:
         try:
             (fx,), _ = _trace(system.fall, n, params, extra_rules=True)
-            fall = _AbsProgram([fx], xs)
+            if fx.has(sp.Abs):  # no rate: the fall is excluded where its enclosure is negative
+                fall = _AbsProgram([fx], xs)
+            else:  # with its rate ḟ = ∇f·f: also excluded where it starts ≤ 0 and decreases
+                rate = sum((sp.diff(fx, xj) * fj for xj, fj in zip(xs, f)), sp.Integer(0))
+                fall = Program([fx, rate], xs)
+                on_lift = sp.simplify(fx.subs(dict(zip(xs, lz))))
+                fall_on_lift = bool(on_lift.is_number and on_lift <= 0)
         except NotEvaluable:
             fall = None
-    # the lift must land on the guard exactly (h∘ℓ ≡ 0): the first step's arming argument uses it
-    (s_guard,), _ = _trace(guard.surface, n, params)
-    on_guard = sp.simplify(s_guard.subs(dict(zip(xs, lz))))
-    if on_guard != 0:
-        raise NotEvaluable(f"the section's lift is not on the guard identically (h(lift(z)) = {on_guard})")
     bm = BallModel(n=n, m=m, flow=Program([*f, *Df], xs), flow_only=Program(f, xs), surfaces=tuple(surfaces),
                    directions=tuple(int(d) for _, d in crossings), reset=reset,
                    chart=Program([*c, *Dc], xs), lift=Program([*lz, *Dl], zs), fall=fall,
                    state_names=tuple(system.state_names), section_names=tuple(model.section.names),
-                   operations=0)
+                   operations=0, start_not_fallen=fall_on_lift)
     object.__setattr__(bm, "operations", len(bm.flow) + sum(len(s) for s in bm.surfaces) + len(bm.reset))
     _CACHE[key] = (model, bm)
     return bm

@@ -14,16 +14,17 @@ the guard. On every validated step, with s the watched surface, d its direction 
 When an arming crossing happens in a step, the next watched surface must have no crossing
 in that step. So the strike found is the first crossing of the guard in its direction after
 the arming crossings, in order, each proved to have happened: the stride the engine takes.
-The first step of a stride starts on the guard (h∘lift ≡ 0, checked symbolically) and is
-covered by the same rule through the sign of ṡ.
+A stride that starts on the guard (the simplest walker: h = 0 at t = 0) needs no special
+case: its first piece has ṡ against the watched arming direction, so "no crossing" holds.
 
 The strike time T is then enclosed by interval Newton on g(τ) = s(φ_τ(X)) in the strike step:
 with τ̂ a float estimate, N = τ̂ − g(τ̂)/ġ([τ]) contains every zero (mean value theorem), and
 T = N ∩ [τ] is narrowed twice. The pre-impact state is enclosed as φ_T(X), and
 Φ(T) = V(T) Φ over the same T.
 
-The fall surface (the hip on the ground), where it can be evaluated on balls, is proved
-negative over every step.
+The fall surface (the hip on the ground) is proved negative on every piece, or, where it is
+smooth, ≤ 0 at the piece's start and decreasing on it (the rimless wheel starts on its fall
+surface).
 """
 
 from __future__ import annotations
@@ -101,7 +102,8 @@ def _predict(bm, st, surface, d, h):
 
 def flow_to_strike(bm: BallModel, S0: LohnerSet, *, order: int = 20, max_steps: int = 400,
                    max_time: float = 50.0, margin: float = 1e-4, pieces: int = 8) -> StrikeEnclosure:
-    """The validated stride from the set ``S0`` to the strike (raises ``NotProved``)."""
+    """The validated stride from the set ``S0`` (a subset of the lifted section, ℓ(Z)) to the
+    strike (raises ``NotProved``)."""
     fl = _fl()
     n = bm.n
     S = S0
@@ -129,9 +131,11 @@ def flow_to_strike(bm: BallModel, S0: LohnerSet, *, order: int = 20, max_steps: 
             piece = cuts[j].union(cuts[j + 1])
             hull, _ = st.at(piece)
             if bm.fall is not None:
-                fall = bm.fall.run(hull)[0]
-                if not fall < 0:
-                    raise NotProved(f"step {k + 1}: the fall surface is not excluded (its enclosure {fall} is not < 0)")
+                fall = bm.fall.run(hull)
+                # excluded where negative on the piece, or (with its rate) ≤ 0 at the piece's start and decreasing
+                starts = (k == 0 and j == 0 and bm.start_not_fallen) or bm.fall.run(at_cut[j])[0] <= 0
+                if not (fall[0] < 0 or (len(fall) > 1 and fall[1] < 0 and starts)):
+                    raise NotProved(f"step {k + 1}: the fall surface is not excluded (its enclosure {fall[0]} is not < 0)")
             crossed_here = False
             for i in range(watch, last + 1):
                 surf, d = bm.surfaces[i], bm.directions[i]
