@@ -94,6 +94,8 @@ __all__ = [
     "optimize",
     "Sensitivity",
     "sensitivity",
+    "Proof",
+    "prove",
     "get_model",
     "iterate",
     "list_models",
