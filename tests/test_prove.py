@@ -15,6 +15,7 @@ import pytest
 
 import gaitcycle as gc
 from gaitcycle.hybrid.system import HybridSystem
+from gaitcycle.verify import WIDTH_BOUND
 from gaitcycle.verify.balls import ball_model
 from gaitcycle.verify.krawczyk import existence
 from gaitcycle.verify.stability import proves_stable, proves_unstable
@@ -59,7 +60,7 @@ def test_float_gait_in_box_and_step_time(proofs, tight_gaits):
 
 def test_widths_reported_and_bounded(proofs):
     for r in proofs.values():
-        assert len(r.box_radius) == 4 and max(r.section_radius) <= gc.verify.WIDTH_BOUND
+        assert len(r.box_radius) == 4 and max(r.section_radius) <= WIDTH_BOUND
         assert max(r.box_radius) < 1e-8
         assert 0 < r.step_time[1] - r.step_time[0] < STEP_TIME_WIDTH
         assert all(0 < d.radius < DISC_RADIUS for d in r.multipliers)
@@ -146,6 +147,10 @@ def test_cli_json_keys_and_exit_code():
     assert all(set(d) == {"center", "radius"} and len(d["center"]) == 2 for d in out["multipliers"])
     bad = CliRunner().invoke(app, ["prove", "simplest", "--gait", "nosuch", "--json"])
     assert bad.exit_code == 2
+    refused = CliRunner().invoke(app, ["prove", "kneed", "--json"])  # multi-domain: refused at once
+    assert refused.exit_code == 1
+    out = json.loads(refused.stdout)
+    assert out["verdict"] == "not-proved" and "one-domain" in out["reason"] and out["step_time"] is None
 
 
 @pytest.mark.slow
