@@ -238,3 +238,20 @@ def test_rimless_closed_form_in_the_proof():
     assert abs(omega - r.box_midpoint[1]) <= r.box_radius[1] + 1e-15
     (d,) = r.multipliers
     assert abs(np.cos(2 * a) ** 2 - complex(*d.center)) <= d.radius + 1e-15 and d.radius < 1e-6
+
+
+@pytest.mark.slow
+def test_report_shows_the_verdict(tmp_path):
+    """Slow (~17 s, most of it drawing the report's figures): `gaitcycle report --prove` adds the
+    proof's table to the page and its verdict to the JSON. The verdicts themselves are tested fast."""
+    from typer.testing import CliRunner
+
+    from gaitcycle.cli.main import app
+
+    out = tmp_path / "r.html"
+    res = CliRunner().invoke(app, ["report", "simplest", "--set", "slope=0.009", "--gait", "short", "--steps", "2",
+                                   "--out", str(out), "--prove", "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["proof"]["verdict"] == "proved-unstable"
+    page = out.read_text()
+    assert "Computer-assisted proof" in page and "proved-unstable" in page

@@ -93,6 +93,7 @@ def report_cmd(
     x0: X0Opt = None,
     gait: Annotated[Optional[str], typer.Option(help="Catalogued gait (default: the model's first).")] = None,
     model_file: ModelFileOpt = None,
+    prove: Annotated[bool, typer.Option("--prove", help="Add the verdict of `gaitcycle prove` on the gait (seconds more).")] = False,
     json: JsonOpt = False,
 ):
     """Write one self-contained HTML page: parameters, gait, multipliers, figures, animated walker."""
@@ -108,10 +109,24 @@ def report_cmd(
             ("Joint angles against time", figure_to_data_uri(gplot.time_series(m, walk, unit="model time")))]
     if g is not None:
         figs.append(("Floquet multipliers and the unit circle", figure_to_data_uri(gplot.multipliers_plot(g))))
+    tables, proof = [], None
+    if prove and g is not None:
+        from ..verify import prove as prove_gait
+
+        proof = prove_gait(m, params=params, guess=g.state)
+        rows = [("verdict", proof.verdict), ("reason", proof.reason)]
+        if proof.step_time:
+            rows += [("box radius (max)", f"{max(proof.box_radius):.1e}"),
+                     ("step time", f"[{proof.step_time[0]:.12f}, {proof.step_time[1]:.12f}]")]
+            rows += [("multiplier disc", f"{d.center[0]:+.8f}{d.center[1]:+.8f}i, radius {d.radius:.1e}")
+                     for d in proof.multipliers]
+        tables.append(("Computer-assisted proof (docs/proofs.md)", ("quantity", "value"), rows))
     page = render_report(title=f"{m.title}", model=m, params=params, gait=g,
-                         frames=walk_frames(m, walk, p), figures=figs, notes=note or walk.reason)
+                         frames=walk_frames(m, walk, p), figures=figs, tables=tables, notes=note or walk.reason)
     write_output(out, lambda tmp: tmp.write_text(page, encoding="utf-8"))
     res = {"model": m.name, "out": out, "bytes": len(page.encode()), "gait_found": g is not None, "fell": walk.fell}
+    if proof is not None:
+        res["proof"] = {"verdict": proof.verdict, "reason": proof.reason}
     if json:
         emit_json(res)
     else:

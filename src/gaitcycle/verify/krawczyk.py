@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .balls import BallModel
+from .balls import BallModel, NotEvaluable
 from .event import NotProved, flow_to_strike
 from .taylor import LohnerSet, arb_context
 
@@ -130,8 +130,10 @@ def existence(bm: BallModel, zhat, radius, *, order: int = 20) -> Existence:
     radius = np.broadcast_to(np.asarray(radius, dtype=float), (m,))
     try:
         st = stride_enclosure(bm, zhat, radius, order=order)
-    except NotProved as e:
+    except (NotProved, NotEvaluable) as e:
         return Existence(False, f"the stride over the box could not be enclosed: {e.args[0]}", [], None)
+    except (ZeroDivisionError, ValueError) as e:  # a ball division by a ball holding zero, in flint
+        return Existence(False, f"the stride over the box could not be enclosed: {type(e).__name__}: {e}", [], None)
     with arb_context(order):
         return _krawczyk(st, zhat, radius, m)
 

@@ -124,6 +124,7 @@ def _refine(bm, zhat, jacobian, order, iterations=4):
     """ẑ improved by chord-Newton steps ẑ ← ẑ − C (P(ẑ) − ẑ), C = (DP_float − I)⁻¹ from the float
     gait, on the validated point stride (P(ẑ) to ~1e-13, where the float gait's integrator leaves
     ~1e-9): a better centre for the box, not a claim, so a failure keeps the last centre."""
+    from .balls import NotEvaluable
     from .event import NotProved
     from .krawczyk import stride_enclosure
 
@@ -138,7 +139,7 @@ def _refine(bm, zhat, jacobian, order, iterations=4):
     for _ in range(iterations):
         try:
             st = stride_enclosure(bm, z, 0.0, order=order, point_only=True)
-        except NotProved:
+        except (NotProved, NotEvaluable, ZeroDivisionError, ValueError):
             break
         step = C @ (np.array([float(v.mid()) for v in st.P_center]) - z)
         z = z - step
