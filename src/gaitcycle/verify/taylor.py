@@ -34,19 +34,13 @@ import numpy as np
 
 from .balls import BallModel
 
-__all__ = ["Step", "LohnerSet", "arb_context", "taylor_coefficients", "step", "interval"]
+__all__ = ["Step", "LohnerSet", "advance", "arb_context", "short_float", "step", "step_size", "taylor_coefficients"]
 
 
 def _fl():
     import flint
 
     return flint
-
-
-def interval(lo: float, hi: float):
-    """A ball containing [lo, hi] (lo ≤ hi floats)."""
-    fl = _fl()
-    return fl.arb(lo) .union(fl.arb(hi))
 
 
 @contextlib.contextmanager
@@ -99,7 +93,7 @@ def _variational(A, V0, order: int):
         acc = A[0] * V[k]
         for l in range(1, k + 1):
             acc = acc + A[l] * V[k - l]
-        V.append(acc * _fl().arb(1) / (k + 1))
+        V.append(acc / (k + 1))
     return V
 
 
@@ -123,13 +117,10 @@ class LohnerSet:
         Br = self.B * self.r
         return [fl.arb(c) + Br[i, 0] for i, c in enumerate(self.center)]
 
-    def widths(self):
-        return [float(v.rad()) for v in self.hull()]
-
 
 @dataclass
 class Step:
-    """One validated step: x(τ) for τ ∈ [0, h] is ``at(τ)``; ``hull`` encloses the whole step."""
+    """One validated step: ``at(τ)`` encloses x(τ) for every start in the set, τ ∈ [0, h] (a ball)."""
 
     h: float
     order: int
@@ -154,10 +145,6 @@ class Step:
         y = self.x_point(tau)
         d = (V * self.start.B) * self.start.r
         return [y[i] + d[i, 0] for i in range(len(y))], V
-
-    def hull(self):
-        fl = _fl()
-        return self.at(fl.arb(self.h / 2, self.h / 2))
 
 
 def _inflate(v, factor=1.5, floor=1e-14):
