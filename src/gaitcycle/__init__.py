@@ -11,7 +11,7 @@ hybrid system → stride map → gait (fixed point, multipliers) → branch, bas
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from . import _config  # noqa: F401  (float64, devices, compilation cache: set before JAX is imported)
 from .errors import ComputationError, GaitcycleError, RefusedResult, UsageError
@@ -42,7 +42,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     if name == "models":
         return importlib.import_module(".models", __name__)
     if name in _LAZY:
@@ -52,7 +52,7 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
 

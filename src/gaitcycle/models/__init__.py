@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import importlib
 import warnings
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ._catalogue import BUILTIN
 from .info import GaitEntry, GaitInfo, ModelInfo, Param, Parts
 
 if TYPE_CHECKING:
+    from importlib.metadata import EntryPoints
+
     from .base import Model, Params, SectionCheck
 
     compass: Model
@@ -64,7 +66,7 @@ def _builtin(name: str) -> "Model":
     return _BUILT[name]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     if name in BUILTIN:
         return _builtin(name)
     if name in _FROM_BASE:
@@ -72,7 +74,7 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
 
@@ -89,12 +91,14 @@ def register(model: "Model") -> "Model":
 def is_registered(model: "Model") -> bool:
     """True when ``model`` is the registered model of its name (so its name alone finds it)."""
     name = getattr(model, "name", None)
+    if not isinstance(name, str):
+        return False
     if name in BUILTIN and name not in _REGISTRY:
         _builtin(name)
     return _REGISTRY.get(name) is model
 
 
-def _entry_points():
+def _entry_points() -> EntryPoints:
     from importlib.metadata import entry_points
 
     return entry_points(group=ENTRY_POINT_GROUP)
