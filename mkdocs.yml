@@ -88,6 +88,7 @@ nav:
       - Basins at scale: basins.md
       - Sensitivities: sensitivity.md
       - Design by gradients: design.md
+      - Proofs of gaits: proofs.md
   - Models:
       - Simplest walker: simplest.md
       - Compass gait: compass.md
