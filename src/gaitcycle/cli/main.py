@@ -81,7 +81,7 @@ app = typer.Typer(
     cls=_Group,
     help="Walking limit cycles of hybrid mechanical systems: gaits, stability, continuation, basins.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
