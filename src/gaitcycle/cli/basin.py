@@ -16,6 +16,7 @@ SECONDS_PER_POINT_STRIDE = 4e-5  # one stride of one lane in a batched chunk, on
 
 from .basic import JsonOpt, SetOpt
 from .common import resolve_model as _model
+from .figures import FormatOpt, StyleOpt, check_style, drawing, figure_path, write_figure
 
 
 def _list(text: str, what: str, example: str) -> list[str]:
@@ -146,6 +147,8 @@ def basin_cmd(
     discover: Annotated[bool, typer.Option("--discover/--no-discover", help="Find new attractors (period-2, ...) by Newton.")] = True,
     yes: Annotated[bool, typer.Option("--yes", help="Run a basin estimated to take over 10 minutes or 2 GB anyway.")] = False,
     plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the basin figure (.png, .pdf, .svg).")] = None,
+    fmt: FormatOpt = None,
+    style: StyleOpt = None,
     json: JsonOpt = False,
 ):
     """Basin of attraction: label each grid point by the gait it walks to, or fell / undecided.
@@ -184,7 +187,8 @@ def basin_cmd(
         check_int(workers, what="--workers", low=0, high=1024, example="2")
     check_output(store, what="--store", directory=True)
     if plot is not None:
-        check_output(plot, what="--plot", suffixes=(".png", ".pdf", ".svg"))
+        plot, fmt = figure_path(plot, fmt)
+    check_style(style)
     points = math.prod(shp)
     per_point = 16 + 8 * len(names)  # label, steps, fall step and status, cycle, end state
     lanes = workers if workers else (max(1, min(os.cpu_count() or 1, 8)) if workers is None else 1)
@@ -219,10 +223,12 @@ def basin_cmd(
             raise CliError(f"cannot reach the Dask scheduler at {scheduler}: {e}", "check the address, or drop --scheduler") from None
         raise CliError(f"cannot use the store {store}: {e}", "check the path is writable") from None
     if plot is not None:
-        from ..plot.basin import plot_basin, save
+        from ..plot.basin import plot_basin
 
-        fig = plot_basin(b)
-        write_output(plot, lambda tmp: save(fig, tmp), what="--plot")
+        with drawing(style):
+            fig = plot_basin(b, model=m)
+            write_figure(fig, plot, fmt, model=m, params=b.params, caption=f"Basin of attraction on {' x '.join(ax)}.",
+                         grid=b.grid.to_dict(), steps=steps, tol=tol)
     if json:
         emit_json({**b.summary(), "store": str(store), "plot": str(plot) if plot else None})
         return

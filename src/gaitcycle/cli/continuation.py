@@ -12,11 +12,11 @@ from .common import (CliError, check_int, check_job, check_output, console, emit
                      parse_vector, write_output)
 
 BRANCH_SUFFIXES = (".csv", ".parquet", ".pq")
-FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 SECONDS_PER_POINT = 0.05  # one continuation point (predictor, Newton corrector, multipliers), period 1 (an upper estimate)
 
 from .basic import JsonOpt, KOpt, PeriodOpt, SetOpt, stride_count
 from .common import resolve_model as _model
+from .figures import FIGURE_SUFFIXES, FormatOpt, StyleOpt, check_style, drawing, figure_path, write_figure  # noqa: F401
 
 
 def _param(model, name: str):
@@ -88,7 +88,9 @@ def continue_cmd(
     natural: Annotated[bool, typer.Option("--natural", help="Natural-parameter continuation (stops at folds).")] = False,
     cascade: Annotated[int, typer.Option(help="Follow this many period doublings by branch switching.")] = 0,
     out: Annotated[Optional[Path], typer.Option(help="Write the branch to .csv or .parquet (cascade: NAME.k2.csv, ...).")] = None,
-    plot: Annotated[Optional[Path], typer.Option(help="Write a figure (state against parameter, multipliers).")] = None,
+    plot: Annotated[Optional[Path], typer.Option(help="Write a figure (state against parameter, multipliers): .png, .svg or .pdf.")] = None,
+    fmt: FormatOpt = None,
+    style: StyleOpt = None,
     yes: Annotated[bool, typer.Option("--yes", help="Run a job estimated to take over 10 minutes or 2 GB anyway.")] = False,
     json: JsonOpt = False,
 ):
@@ -104,7 +106,8 @@ def continue_cmd(
     if out is not None:
         check_output(out, suffixes=BRANCH_SUFFIXES)
     if plot is not None:
-        check_output(plot, what="--plot", suffixes=FIGURE_SUFFIXES)
+        plot, fmt = figure_path(plot, fmt)
+    check_style(style)
     if guess is not None and gait is not None:
         raise CliError("give either --guess or --gait, not both", "--guess starts at a state; --gait picks a catalogued gait")
     period = stride_count(k, period)
@@ -152,7 +155,7 @@ def continue_cmd(
         for level, br in enumerate(branches):
             write_output(_out_path(out, br.k, level), lambda tmp: save_branch(br, tmp))
     if plot is not None:
-        _plot_branches(branches, plot, m)
+        _plot_branches(branches, plot, m, fmt=fmt, style=style, params=sets, integrator=prob.integrator)
     if json:
         first = branches[0].to_dict()
         if len(branches) > 1:
@@ -163,18 +166,22 @@ def continue_cmd(
         print(_branch_text(br))
 
 
-def _plot_branches(branches, path: Path, model, od=None) -> None:
-    from ..plot.branch import figure, plot_branch, plot_multipliers, plot_orbit_diagram, save
+def _plot_branches(branches, path: Path, model, od=None, *, fmt=None, style=None, params=None, integrator=None) -> None:
+    from ..plot.branch import figure, plot_branch, plot_multipliers, plot_orbit_diagram
+    from ..plot.style import legend_outside, short_title
 
-    fig, axs = figure(ncols=2)
-    if od is not None:
-        plot_orbit_diagram(od, coord=0, ax=axs[0, 0])
-    plot_branch(list(branches), coord=0, ax=axs[0, 0])
-    axs[0, 0].legend(fontsize=8)
-    axs[0, 0].set_title(f"{model.title}: solid stable, dashed unstable", fontsize=9)
-    plot_multipliers(branches[0], ax=axs[0, 1])
-    axs[0, 1].set_title(f"multipliers along the period-{branches[0].k} branch", fontsize=9)
-    write_output(path, lambda tmp: save(fig, tmp), what="--plot")
+    with drawing(style):
+        fig, axs = figure(ncols=2, size=(4.0, 3.4))
+        if od is not None:
+            plot_orbit_diagram(od, coord=0, ax=axs[0, 0], model=model)
+        plot_branch(list(branches), coord=0, ax=axs[0, 0], model=model)
+        axs[0, 0].set_title(f"{short_title(model)}\nsolid: stable, dashed: unstable")
+        plot_multipliers(branches[0], ax=axs[0, 1])
+        axs[0, 1].set_title(f"multipliers along the period-{branches[0].k} branch")
+        legend_outside(axs[0, 1])
+        fig.legend(*axs[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=4)  # off the data
+        write_figure(fig, path, fmt or path.suffix.lstrip("."), model=model, params=params, integrator=integrator,
+                     caption=f"Continuation of the period-{branches[0].k} gait in {branches[0].param_name}.")
 
 
 def orbit_cmd(
@@ -189,7 +196,9 @@ def orbit_cmd(
     follow: Annotated[bool, typer.Option("--follow/--no-follow", help="Start each value from the previous value's final state.")] = True,
     yes: Annotated[bool, typer.Option("--yes", help="Run a job estimated to take over 10 minutes or 2 GB anyway.")] = False,
     out: Annotated[Optional[Path], typer.Option(help="Write the diagram (.csv long table or .npz).")] = None,
-    plot: Annotated[Optional[Path], typer.Option(help="Write a figure.")] = None,
+    plot: Annotated[Optional[Path], typer.Option(help="Write a figure: .png, .svg or .pdf.")] = None,
+    fmt: FormatOpt = None,
+    style: StyleOpt = None,
     json: JsonOpt = False,
 ):
     """Brute-force orbit diagram: iterate the stride map over a parameter grid, keep the last states."""
@@ -203,7 +212,8 @@ def orbit_cmd(
     if out is not None:
         check_output(out, suffixes=(".csv", ".npz"))
     if plot is not None:
-        check_output(plot, what="--plot", suffixes=FIGURE_SUFFIXES)
+        plot, fmt = figure_path(plot, fmt)
+    check_style(style)
     lo = parse_number(range_[0], what="--range LO", angle_ok=p_info.angle)
     hi = parse_number(range_[1], what="--range HI", angle_ok=p_info.angle)
     if not lo < hi:
@@ -228,12 +238,16 @@ def orbit_cmd(
     if out is not None:
         write_output(out, lambda tmp: od.save(str(tmp)))
     if plot is not None:
-        from ..plot.branch import figure, plot_orbit_diagram, save
+        from ..plot.branch import figure, plot_orbit_diagram
+        from ..plot.style import short_title
 
-        fig, axs = figure()
-        plot_orbit_diagram(od, ax=axs[0, 0])
-        axs[0, 0].set_title(f"{m.title}: orbit diagram ({transient} strides dropped, {keep} kept)", fontsize=9)
-        write_output(plot, lambda tmp: save(fig, tmp), what="--plot")
+        with drawing(style):
+            fig, axs = figure(size=(4.6, 3.4))
+            plot_orbit_diagram(od, ax=axs[0, 0], model=m)
+            axs[0, 0].set_title(f"{short_title(m)}: orbit diagram\n({transient} strides dropped, {keep} kept)")
+            write_figure(fig, plot, fmt, model=m, params={**sets, param: lo},
+                         caption=f"Orbit diagram over {param} in [{lo:g}, {hi:g}], {n} values.",
+                         grid={"param": param, "lo": lo, "hi": hi, "n": n, "transient": transient, "keep": keep})
     periods = od.periods()
     loss = od.loss_of_gait()
     if json:

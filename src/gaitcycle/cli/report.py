@@ -105,7 +105,7 @@ def report_cmd(
     g, walk, p, note = gait_and_walk(m, parse_sets(m, set_), guess, x0, steps, gait)
     params = {k: float(v) for k, v in p.items()}
     figs = [("Phase portrait over the walk", figure_to_data_uri(gplot.phase_portrait(m, walk))),
-            ("Joint angles against time", figure_to_data_uri(gplot.time_series(m, walk, unit="model time")))]
+            ("Joint angles against time", figure_to_data_uri(gplot.time_series(m, walk)))]
     if g is not None:
         figs.append(("Floquet multipliers and the unit circle", figure_to_data_uri(gplot.multipliers_plot(g))))
     page = render_report(title=f"{m.title}", model=m, params=params, gait=g,

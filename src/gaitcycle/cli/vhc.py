@@ -10,7 +10,8 @@ import typer
 
 from .basic import JsonOpt, SetOpt
 from .common import resolve_model as _model
-from .common import CliError, check_output, emit_json, parse_sets, write_output
+from .common import CliError, check_output, emit_json, parse_sets, write_output  # noqa: F401
+from .figures import FormatOpt, StyleOpt, check_style, drawing, figure_path, write_figure
 
 
 def _fmt_mu(v) -> str:
@@ -71,7 +72,9 @@ def vhc_cmd(
 def hzd_invariance_cmd(
     model: Annotated[str, typer.Argument(help="Model name (compass).")],
     set_: SetOpt = None,
-    plot: Annotated[Optional[str], typer.Option("--plot", help="Write a Fig.-5-like figure to this PNG file.")] = None,
+    plot: Annotated[Optional[str], typer.Option("--plot", help="Write a Fig.-5-like figure: .png, .svg or .pdf.")] = None,
+    fmt: FormatOpt = None,
+    style: StyleOpt = None,
     json: JsonOpt = False,
 ):
     """Section V: is the hybrid zero dynamics Z of the stable cycle invariant? Lemma 2 and the Fig. 5 distance curve."""
@@ -80,9 +83,9 @@ def hzd_invariance_cmd(
 
     m, p = _prepare(model, set_)
     if plot is not None:
-        if not plot.lower().endswith(".png"):
-            raise CliError(f"--plot {plot!r}: the figure is written as PNG", "give a file name ending in .png")
-        check_output(plot, what="--plot", suffixes=(".png",))
+        path, fmt = figure_path(plot, fmt)
+        plot = str(path)
+    check_style(style)
     cycles = [c for c in search(m, p) if c.d_root == 0]
     if not cycles:
         raise CliError("the reduced search found no cycle on the first root of (22) here", "try e.g. --set slope=2.87deg")
@@ -90,8 +93,10 @@ def hzd_invariance_cmd(
     inv = distance_curve(m, c)
     if plot is not None:
         from ..plot.hzd import plot_invariance
-
-        write_output(plot, lambda tmp: plot_invariance(m, c, inv, path=str(tmp)), what="--plot")
+        with drawing(style):
+            fig = plot_invariance(m, c, inv)
+            write_figure(fig, path, fmt, model=m, params=dict(p), what="--plot",
+                         caption="Non-invariance of the hybrid zero dynamics (cf. Freidovich et al., Fig. 5).")
     if json:
         emit_json({"model": m.name, "params": {k: float(v) for k, v in p.items()}, "cycle": c.to_dict(),
                    **inv.to_dict(), "plot": plot})

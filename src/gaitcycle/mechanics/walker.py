@@ -182,6 +182,7 @@ class Walker:
         control: Callable | None = None,
         impulse: Callable | None = None,
         geometry: Callable | None = None,
+        units: Mapping | None = None,
     ) -> dict:
         """The fields of this walker's ``Model``: its hybrid system (``system``), the section
         (default: the full state), the parameters, catalogued gaits and descriptions.
@@ -204,6 +205,7 @@ class Walker:
             check=check,
             fall_text=fall_text,
             geometry=geometry,
+            units=dict(units or {}),
         )
 
     def model(self, name: str, **options):

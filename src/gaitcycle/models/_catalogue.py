@@ -29,6 +29,8 @@ SIMPLEST = ModelInfo(
         "short": GaitInfo(1, "short-period gait (unstable)", {"slope": 1e-5}),
     },
     fall_text="the hip reached the ground (|θ − γ| = π/2)",
+    # lengths in l, time dimensionless (in units of √(l/g)), so angular velocities are rad per √(l/g)
+    units={"time": "1", "theta_dot": "rad/√(l/g)", "phi_dot": "rad/√(l/g)"},
 )
 
 # --------------------------------------------------------------------------- rimless wheel
@@ -206,6 +208,7 @@ SLIP = ModelInfo(
     domains=(("descent", ("x", "y", "x_dot", "y_dot"), "touchdown"),
              ("stance", ("r", "theta", "r_dot", "theta_dot", "x_foot"), "take-off"),
              ("ascent", ("x", "y", "x_dot", "y_dot"), "apex")),
+    units={"time": "s", "x": "m", "y": "m", "r": "m", "x_foot": "m", "theta": "rad"},
 )
 
 # --------------------------------------------------------------------------- powered simplest walker
@@ -228,6 +231,8 @@ POWERED = ModelInfo(
     gaits={"long": GaitInfo(1, "long-period gait (near Garcia's long gait at κ = 0; the small-angle step time τ(κ))",
                             {"slope": 0.0, "push_off": 0.01})},
     fall_text="the hip reached the ground (|θ − γ| = π/2)",
+    # lengths in l, time dimensionless (in units of √(l/g)), so angular velocities are rad per √(l/g)
+    units={"time": "1", "theta_dot": "rad/√(l/g)", "phi_dot": "rad/√(l/g)"},
 )
 
 #: name -> (description, the private module that builds the model from it)

@@ -120,6 +120,9 @@ class Model:
     key ``"swing_foot"`` (a (1, 2) array: where the next stance foot lands). Used by the
     animation and the report; optional."""
     parts: Parts = field(default_factory=Parts)
+    units: Mapping[str, str] = field(default_factory=dict)
+    """The unit of ``"time"`` and of each state coordinate, by name (see ``ModelInfo.unit``):
+    what figures write on their axes. Empty: time in s, coordinates in rad."""
 
     @property
     def state_names(self) -> tuple[str, ...]:

@@ -137,7 +137,10 @@ class ModelInfo:
     arguments of ``Model`` (and of ``Walker.model``, less ``name``) that come from it, given
     each catalogued gait's ``(guess, accepts)``. ``domains``: for a model with several domains,
     each one's ``(name, state names, event)`` in the order of the cycle (empty for one domain;
-    ``state_names`` are then domain 0's).
+    ``state_names`` are then domain 0's). ``units``: the unit of ``"time"`` and of each state
+    coordinate, by name, as figures label their axes ("1" for a dimensionless quantity, as the
+    simplest walker's time in units of √(l/g)); a name not listed is taken as an angle (rad,
+    and rad per time unit for its ``_dot``), see ``ModelInfo.unit``.
     """
 
     name: str
@@ -148,6 +151,19 @@ class ModelInfo:
     gaits: Mapping[str, GaitInfo] = field(default_factory=dict)
     fall_text: str = ""
     domains: tuple[tuple[str, tuple[str, ...], str], ...] = ()
+    units: Mapping[str, str] = field(default_factory=dict)
+
+    def unit(self, name: str) -> str:
+        """The unit of ``"time"`` or of a state coordinate: as listed in ``units``, else s for time,
+        rad for a coordinate and rad per time unit for a velocity ``<name>_dot``."""
+        if name in self.units:
+            return self.units[name]
+        if name == "time":
+            return "s"
+        if name.endswith("_dot"):
+            base, t = self.unit(name[:-4]), self.unit("time")
+            return f"{base} per unit time" if t == "1" else (f"1/{t}" if base == "1" else f"{base}/{t}")
+        return "rad"
 
     @classmethod
     def of(cls, model) -> "ModelInfo":
@@ -155,7 +171,8 @@ class ModelInfo:
         doms = model.system.domains
         domains = tuple((d.name, tuple(d.state_names), d.event) for d in doms) if len(doms) > 1 else ()
         return cls(model.name, model.title, model.citation, tuple(model.state_names), tuple(model.params),
-                   {k: GaitInfo(e.k, e.doc, dict(e.seed)) for k, e in model.gaits.items()}, model.fall_text, domains)
+                   {k: GaitInfo(e.k, e.doc, dict(e.seed)) for k, e in model.gaits.items()}, model.fall_text, domains,
+                   dict(model.units))
 
     @property
     def coordinates(self) -> tuple[str, ...]:
@@ -163,13 +180,13 @@ class ModelInfo:
         return self.state_names[: len(self.state_names) // 2]
 
     def fields(self, **gaits: tuple) -> dict:
-        """``title``, ``citation``, ``params``, ``fall_text`` and ``gaits`` (``GaitEntry``\\ s built
+        """``title``, ``citation``, ``params``, ``fall_text``, ``units`` and ``gaits`` (``GaitEntry``\\ s built
         from ``gaits[name] = (guess, accepts)`` or ``(guess, accepts, section_guess)``; every catalogued
         gait, and no other, must be given)."""
         if set(gaits) != set(self.gaits):
             raise ValueError(f"model {self.name!r}: gaits given {sorted(gaits)}, catalogued {sorted(self.gaits)}")
         return dict(title=self.title, citation=self.citation, params=self.params, fall_text=self.fall_text,
-                    gaits={k: g.entry(*gaits[k]) for k, g in self.gaits.items()})
+                    units=dict(self.units), gaits={k: g.entry(*gaits[k]) for k, g in self.gaits.items()})
 
 
 class Parts(Mapping):

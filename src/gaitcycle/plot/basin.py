@@ -12,10 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 from .branch import _plt, save
+from .style import OKABE_ITO, axis_label
 
 __all__ = ["plot_basin", "save"]
 
-_GAIT_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#17becf", "#e377c2", "#bcbd22", "#8c564b"]
+_GAIT_COLORS = [c for c in OKABE_ITO if c != "#000000"]  # Okabe–Ito; black is kept for the markers
 _CODE_COLORS = {-1: "#d0d0d0", -2: "#303030", -3: "#ffffff"}
 
 
@@ -36,8 +37,9 @@ def _edges(c):
     return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
 
 
-def plot_basin(b, *, show_steps: bool = True):
-    """The figure of a ``Basin`` (returns the matplotlib Figure)."""
+def plot_basin(b, *, show_steps: bool = True, model=None):
+    """The figure of a ``Basin`` (returns the matplotlib Figure); axes in ``model``'s units
+    (default: the basin's model, by name). The legend sits below the panels, off the data."""
     plt = _plt()
     from matplotlib.colors import BoundaryNorm, ListedColormap
     from matplotlib.patches import Patch
@@ -49,7 +51,8 @@ def plot_basin(b, *, show_steps: bool = True):
     norm = BoundaryNorm(np.arange(len(codes) + 1) - 0.5, len(codes))
     index = np.searchsorted(codes, labels)
     ncols = 2 if show_steps else 1
-    fig, axs = plt.subplots(1, ncols, figsize=(6.6 * ncols, 5.4), squeeze=False)
+    fig, axs = plt.subplots(1, ncols, figsize=(4.2 * ncols, 4.0), squeeze=False, layout="constrained")
+    m = model if model is not None else b.model
     ax = axs[0, 0]
     ax.pcolormesh(_edges(x), _edges(y), index.T, cmap=cmap, norm=norm, shading="flat", rasterized=True)
     legend = b.legend()
@@ -79,20 +82,20 @@ def plot_basin(b, *, show_steps: bool = True):
                                       label=f"gait {c} ({'stable' if g.stable else 'unstable'}, period {g.k})"))
     ax.set_xlim(_edges(x)[0], _edges(x)[-1])
     ax.set_ylim(_edges(y)[0], _edges(y)[-1])
-    ax.set_xlabel(nx)
-    ax.set_ylabel(ny)
+    ax.set_xlabel(axis_label(m, nx))
+    ax.set_ylabel(axis_label(m, ny) if ny else "")
     fixed = [f"{n} = {v:.4g}" for n, v in zip(names, b.base_state) if n not in b.grid.axes]
     params = ", ".join(f"{k} = {v:.4g}" for k, v in b.params.items())
-    ax.set_title(f"{b.model} basin, {b.labels.size} points, {b.n_steps} strides, tol {b.tol:g}\n{params}"
-                 + (f"\nfixed: {', '.join(fixed)}" if fixed else ""), fontsize=8)
-    ax.legend(handles=handles, fontsize=7, loc="best", framealpha=0.85)
+    ax.set_title(f"basin: {b.labels.size} points, {b.n_steps} strides\n{params}"
+                 + (f"; fixed: {', '.join(fixed)}" if fixed else ""), fontsize=8)
+    fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=7)
     if show_steps:
         ax2 = axs[0, 1]
         s = np.where(labels >= 0, steps, np.nan).astype(float)
         mesh = ax2.pcolormesh(_edges(x), _edges(y), s.T, cmap="viridis", shading="flat", rasterized=True)
         ax2.set_facecolor("#d0d0d0")
-        fig.colorbar(mesh, ax=ax2, label="strides to converge")
-        ax2.set_xlabel(nx)
-        ax2.set_ylabel(ny)
-        ax2.set_title("strides taken by converging points (grey: fell or undecided)", fontsize=9)
+        fig.colorbar(mesh, ax=ax2, label="strides to converge (count)")
+        ax2.set_xlabel(axis_label(m, nx))
+        ax2.set_ylabel(axis_label(m, ny) if ny else "")
+        ax2.set_title("strides taken to converge\n(grey: fell or undecided)", fontsize=8)
     return fig

@@ -12,17 +12,19 @@ from __future__ import annotations
 import numpy as np
 
 from ._mpl import pyplot as _plt
+from .style import OKABE_ITO, axis_label, param_label
 
 __all__ = ["figure", "plot_branch", "plot_multipliers", "plot_orbit_diagram", "save"]
 
-_MARK = {"fold": ("s", "tab:red"), "branch-point": ("D", "tab:brown"), "period-doubling": ("o", "tab:purple"),
-         "neimark-sacker": ("^", "tab:green"), "fall": ("X", "black")}
-_COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive"]
+# special points told apart by marker shape first, colour second (Okabe–Ito)
+_MARK = {"fold": ("s", OKABE_ITO[3]), "branch-point": ("D", OKABE_ITO[4]), "period-doubling": ("o", OKABE_ITO[1]),
+         "neimark-sacker": ("^", OKABE_ITO[2]), "fall": ("X", "black")}
+_COLORS = list(OKABE_ITO)
 
 
 def figure(ncols: int = 1, nrows: int = 1, size=(6.4, 4.4)):
     plt = _plt()
-    return plt.subplots(nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), squeeze=False)
+    return plt.subplots(nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), squeeze=False, layout="constrained")
 
 
 def _pieces(lam, y, stable, special):
@@ -53,8 +55,11 @@ def _coord(branch_or_names, coord):
     return names.index(coord)
 
 
-def plot_branch(branches, *, coord=0, ax=None, scale: float = 1.0, label=None, special: bool = True, color=None):
-    """Draw one branch or a list of branches: ``coord`` (name, index or 'period') against λ·scale."""
+def plot_branch(branches, *, coord=0, ax=None, scale: float = 1.0, label=None, special: bool = True, color=None,
+                model=None):
+    """Draw one branch or a list of branches: ``coord`` (name, index or 'period') against λ·scale.
+
+    Axis labels carry the units of ``model`` (a Model or name; default: the branch's model)."""
     if not isinstance(branches, (list, tuple)):
         branches = [branches]
     if ax is None:
@@ -84,8 +89,12 @@ def plot_branch(branches, *, coord=0, ax=None, scale: float = 1.0, label=None, s
                 else:
                     yv = [sp.state[_coord(br.state_names, coord)]]
                 ax.plot([sp.param * scale] * len(yv), yv, mk, color=c, ms=7, mfc="none", mew=1.5)
-    ax.set_xlabel(f"{branches[0].param_name}" + ("" if scale == 1.0 else f" × {scale:g}"))
-    ax.set_ylabel("step time" if coord == "period" else (coord if isinstance(coord, str) else branches[0].state_names[coord]))
+    m = model if model is not None else branches[0].model
+    ax.set_xlabel(param_label(m, branches[0].param_name, scale))
+    if coord == "period":
+        ax.set_ylabel("step time " + axis_label(m, "time")[2:])
+    else:
+        ax.set_ylabel(axis_label(m, coord if isinstance(coord, str) else branches[0].state_names[coord]))
     return ax
 
 
@@ -104,19 +113,19 @@ def plot_multipliers(branch, *, ax=None, color_by_param: bool = True):
         else:
             ax.plot(mu[:, i].real, mu[:, i].imag, ".", ms=3)
     if color_by_param and mu.shape[1]:
-        plt.colorbar(sc, ax=ax, label=branch.param_name, shrink=0.75)
+        plt.colorbar(sc, ax=ax, label=param_label(branch.model, branch.param_name), shrink=0.75)
     for sp in branch.special_points:
         mk, c = _MARK.get(sp.kind, ("o", "k"))
         ax.plot(sp.multipliers.real, sp.multipliers.imag, mk, color=c, mfc="none", ms=8, mew=1.5, label=sp.kind)
     ax.set_aspect("equal")
-    ax.set_xlabel("Re μ")
-    ax.set_ylabel("Im μ")
+    ax.set_xlabel("Re μ (dimensionless)")
+    ax.set_ylabel("Im μ (dimensionless)")
     ax.axhline(0, color="0.85", lw=0.8, zorder=0)
     ax.axvline(0, color="0.85", lw=0.8, zorder=0)
     return ax
 
 
-def plot_orbit_diagram(od, *, coord=0, ax=None, scale: float = 1.0, color="0.25", size: float = 0.6):
+def plot_orbit_diagram(od, *, coord=0, ax=None, scale: float = 1.0, color="0.25", size: float = 0.6, model=None):
     """Kept post-impact states against λ·scale; values from which the walker fell as crosses at the bottom."""
     if ax is None:
         _, axs = figure()
@@ -129,13 +138,15 @@ def plot_orbit_diagram(od, *, coord=0, ax=None, scale: float = 1.0, color="0.25"
     ax.plot(lam[ok], y[ok], ".", color=color, ms=size, ls="none", label="orbit diagram")
     if np.any(od.fell):
         lo = np.nanmin(y) if np.any(ok) else 0.0
-        ax.plot(od.values[od.fell] * scale, np.full(int(np.sum(od.fell)), lo), "x", color="tab:red", ms=3, label="fell")
-    ax.set_xlabel(od.param_name + ("" if scale == 1.0 else f" × {scale:g}"))
-    ax.set_ylabel(od.state_names[i])
+        ax.plot(od.values[od.fell] * scale, np.full(int(np.sum(od.fell)), lo), "x", color=OKABE_ITO[3], ms=3, label="fell")
+    m = model if model is not None else getattr(od, "model", None)
+    ax.set_xlabel(param_label(m, od.param_name, scale))
+    ax.set_ylabel(axis_label(m, od.state_names[i]))
     return ax
 
 
-def save(fig, path, dpi: int = 150) -> None:
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    _plt().close(fig)
+def save(fig, path, dpi: int | None = None, *, fmt: str | None = None, caption: str = "", metadata=None) -> None:
+    """Write ``fig`` (PNG, SVG or PDF by ``fmt`` or the extension) with its caption and provenance."""
+    from .style import save_figure
+
+    save_figure(fig, path, fmt=fmt, caption=caption, metadata=metadata, dpi=dpi)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._mpl import pyplot as _plt
+from .style import axis_label, legend_outside, short_title
 
 __all__ = ["phase_portrait", "time_series", "multipliers_plot", "save"]
 
@@ -22,11 +23,6 @@ def _pairs(names):
 
 
 _SYMBOLS = {"theta": "θ", "phi": "φ", "q1": "q₁", "q2": "q₂", "q3": "q₃"}
-
-
-def _label(name, dot=False, unit="rad"):
-    s = _SYMBOLS.get(name, name)
-    return f"{s}{'̇' if dot else ''} [{unit}{'/s' if dot else ''}]"
 
 
 def _domains(model):
@@ -61,21 +57,24 @@ def phase_portrait(model, walk, gait=None, title=None):
                 ax.plot(walk.post_impact[:, i], walk.post_impact[:, j], "o", ms=4, color="C3", label="post-impact")
                 if len(walk.pre_impact):
                     ax.plot(walk.pre_impact[:, i], walk.pre_impact[:, j], "s", ms=4, color="C2", label="pre-impact")
-            ax.set_xlabel(_label(n))
-            ax.set_ylabel(_label(n, dot=True))
+            ax.set_xlabel(axis_label(model, n))
+            ax.set_ylabel(axis_label(model, n + "_dot"))
             if len(doms) > 1:
                 ax.set_title(f"domain {r}: {name}", fontsize=9)
             ax.grid(alpha=0.3)
         if rows[r][1]:
-            axes[r][0].legend(fontsize=8)
-    fig.suptitle(title or f"{model.title}: phase portrait")
+            legend_outside(axes[r][len(rows[r][1]) - 1])
+    fig.suptitle(title or f"{short_title(model)}: phase portrait")
     fig.tight_layout()
     return fig
 
 
-def time_series(model, walk, title=None, unit="s"):
+def time_series(model, walk, title=None, unit=None):
     """Joint angles against time over the walk (as in Fridman et al., Figs. 2–3); with several
-    domains, each coordinate where its domain has it (dotted lines: intermediate events)."""
+    domains, each coordinate where its domain has it (dotted lines: intermediate events).
+
+    Time is in the model's unit (``Model.units``; dimensionless for the simplest walker);
+    ``unit`` overrides the text of the time axis."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7.5, 3.6))
     doms = _domains(model)
@@ -97,11 +96,12 @@ def time_series(model, walk, title=None, unit="s"):
                 ax.axvline(t, color="0.8", lw=0.8, ls=":")
     for t in walk.strike_times:
         ax.axvline(t, color="0.7", lw=0.8, ls="--")
-    ax.set_xlabel(f"t [{unit}]")
-    ax.set_ylabel("angle [rad]")
-    ax.legend(fontsize=8, ncol=4)
+    ax.set_xlabel(f"t [{unit}]" if unit else axis_label(model, "time"))
+    coords = {model.info.unit(n) for _, _, n in _pairs(model.state_names)}
+    ax.set_ylabel("coordinate" + (f" [{coords.pop()}]" if len(coords) == 1 else " [" + ", ".join(sorted(coords)) + "]"))
+    legend_outside(ax)
     ax.grid(alpha=0.3)
-    ax.set_title(title or f"{model.title}: joint angles (dashed: impacts)")
+    ax.set_title(title or f"{short_title(model)}: coordinates (dashed: impacts)")
     fig.tight_layout()
     return fig
 
@@ -122,20 +122,18 @@ def multipliers_plot(gait, title=None):
     ax.set_aspect("equal")
     ax.axhline(0, color="0.85", lw=0.8)
     ax.axvline(0, color="0.85", lw=0.8)
-    ax.set_xlabel("Re μ")
-    ax.set_ylabel("Im μ")
-    ax.legend(fontsize=8, loc="lower left")
+    ax.set_xlabel("Re μ (dimensionless)")
+    ax.set_ylabel("Im μ (dimensionless)")
+    legend_outside(ax)
     ax.set_title(title or f"Floquet multipliers ({'stable' if gait.stable else 'unstable'})")
     fig.tight_layout()
     return fig
 
 
-def save(fig, path_stem) -> list[str]:
-    """Write ``path_stem.png`` and ``path_stem.svg``; returns the paths."""
-    out = []
-    for ext in ("png", "svg"):
-        p = f"{path_stem}.{ext}"
-        fig.savefig(p, dpi=120)
-        out.append(p)
+def save(fig, path_stem, formats=("png", "svg"), *, caption: str = "", metadata=None) -> list[str]:
+    """Write ``path_stem.<ext>`` for each of ``formats`` (png, svg, pdf); returns the paths."""
+    from .style import save_figure
+
+    out = [save_figure(fig, f"{path_stem}.{ext}", caption=caption, metadata=metadata, close=False) for ext in formats]
     _plt().close(fig)
     return out

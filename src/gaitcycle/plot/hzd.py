@@ -15,10 +15,11 @@ from ._mpl import pyplot as _plt
 __all__ = ["plot_invariance"]
 
 
-def plot_invariance(model, cycle, invariance, *, neighbours=(-0.1, 0.1), path=None):
-    """Draw the Fig. 5 experiment; ``neighbours``: start offsets δ/|b| of the two dashed trajectories.
+def plot_invariance(model, cycle, invariance, *, neighbours=(-0.1, 0.1), path=None, save=None):
+    """Draw the Fig. 5 experiment; ``neighbours``: start offsets δ/|b| of the two dashed trajectories;
+    ``save``: keywords of ``plot.style.save_figure`` (``fmt``, ``caption``, ``metadata``).
 
-    Saves a PNG to ``path`` if given; returns the figure.
+    Saves to ``path`` if given (PNG, SVG or PDF by its extension, ``plot.style.save_figure``); returns the figure.
     """
     from ..maps.simulate import simulate
     from ..theory.hzd_invariance import gamma_minus, gamma_plus
@@ -50,7 +51,7 @@ def plot_invariance(model, cycle, invariance, *, neighbours=(-0.1, 0.1), path=No
     ax.set_ylabel("q̇1 [rad/s]")
     ax.set_zlabel("q̇2 [rad/s]")
     ax.set_title(f"slope {np.degrees(cycle.params['slope']):.3g}°: trajectories from γ₊ miss γ₋")
-    ax.legend(loc="upper left", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.05), fontsize=7)  # below the 3-D box, off the data
     ax2 = fig.add_subplot(1, 2, 2)
     off, dist = invariance.offsets, invariance.distance
     for sign, mk, lab in ((1, "o", "δ > 0"), (-1, "s", "δ < 0")):
@@ -62,11 +63,13 @@ def plot_invariance(model, cycle, invariance, *, neighbours=(-0.1, 0.1), path=No
     if at0.size:
         ax2.axhline(max(float(at0[0]), 1e-16), color="0.5", lw=0.8, label=f"at the cycle: {float(at0[0]):.1e}")
     ax2.set_xlabel("start offset |δ| along γ₊ (q̇1(0+) = b + δ) [rad/s]")
-    ax2.set_ylabel("distance of x⁻ from γ₋ at the next impact")
+    ax2.set_ylabel("distance of x⁻ from γ₋ at the next impact\n(max norm over the state) [rad, rad/s]")
     ax2.set_title(f"non-invariance of Z under the flow: {invariance.behaviour} near the cycle")
-    ax2.legend(fontsize=8)
+    ax2.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)  # outside, right of the data
     ax2.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=130)
+        from .style import save_figure
+
+        save_figure(fig, path, close=False, **(save or {}))
     return fig

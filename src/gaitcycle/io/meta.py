@@ -1,0 +1,68 @@
+"""What every file gaitcycle writes records about how it was made.
+
+``provenance(model=, params=, integrator=)`` is one JSON-ready dict::
+
+    {"gaitcycle": "0.1.0", "model": "simplest", "params": {"slope": 0.009},
+     "integrator": {"type": "Integrator", "solver": "Dopri8", "rtol": 1e-10, ...}}
+
+Branch CSVs carry it in their JSON sidecar, Parquet files in the schema metadata, basin
+stores in the Zarr attributes, figures in their own metadata (``plot.style.save_figure``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+__all__ = ["integrator_settings", "package_version", "provenance"]
+
+
+def package_version() -> str:
+    """The installed gaitcycle's version ("unknown" in a source tree that is not installed)."""
+    try:
+        from importlib.metadata import version
+
+        return version("gaitcycle")
+    except Exception:
+        return "unknown"
+
+
+def _plain(v):
+    if isinstance(v, (bool, int, str)) or v is None:
+        return v
+    if isinstance(v, float):
+        return v if math.isfinite(v) else str(v)
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return type(v).__name__
+    return f if math.isfinite(f) else str(f)
+
+
+def integrator_settings(integrator=None) -> dict:
+    """The integrator's type and its settings (solver by class name, tolerances, limits); the
+    default ``Integrator()`` when None."""
+    if integrator is None:
+        from ..hybrid.integrate import Integrator
+
+        integrator = Integrator()
+    out = {"type": type(integrator).__name__}
+    fields = dataclasses.fields(integrator) if dataclasses.is_dataclass(integrator) else ()
+    for f in fields:
+        v = getattr(integrator, f.name, None)
+        out[f.name] = _plain(v) if not hasattr(v, "__dict__") or isinstance(v, (int, float)) else type(v).__name__
+    return out
+
+
+def provenance(*, model=None, params=None, integrator=None, **more) -> dict:
+    """``{"gaitcycle": version, "model": name, "params": {...}, "integrator": {...}, **more}``.
+
+    ``model``: a Model or its name; ``params``: a mapping (a model's full parameter set when
+    ``model`` is a Model and ``params`` is None or partial, its defaults filled in)."""
+    name = getattr(model, "name", model)
+    values = dict(params or {})
+    if hasattr(model, "params") and not isinstance(model, str):
+        values = {**{p.name: float(p.default) for p in model.params}, **values}
+    return {"gaitcycle": package_version(), "model": name,
+            "params": {str(k): _plain(v) for k, v in values.items()},
+            "integrator": integrator_settings(integrator), **more}
