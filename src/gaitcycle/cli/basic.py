@@ -276,7 +276,7 @@ def simulate_cmd(
         start = np.asarray(m.guess(next(iter(m.gaits)), p))
     else:
         start = np.asarray(parse_vector(x0, len(m.state_names), what="--x0", names=m.state_names))
-    walk = simulate(m.system, start, p, steps, fall_text=m.fall_text)
+    walk = simulate(m, start, p, steps)
     if out:
 
         def write(path):

@@ -46,7 +46,7 @@ def gait_and_walk(m, params: dict, guess, x0, steps: int, gait_name=None):
             if g0 is None:
                 raise
             start, note = g0, f"no gait from the guess ({e.reason}); drawing the walk from the guess itself"
-    walk = simulate(m.system, start, p, steps, fall_text=m.fall_text)
+    walk = simulate(m, start, p, steps)
     return gait, walk, p, note
 
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import Integrator, StrideStatus
+from ..models import as_model
 from ..models.base import Model
 from .._kernels import Deferred, disk_jit, keeps_on_disk
 from .floquet import order_multipliers
@@ -97,6 +98,32 @@ class Gait:
 
     def to_json(self) -> str:
         return json.dumps({"model": self.model, **self.to_dict()})
+
+    def to_series(self, model=None):
+        """The gait as one flat ``pandas.Series`` (a row of a tidy table of gaits): ``model``, ``k``,
+        ``period``, ``stable``, ``residual``, ``iterations``, the parameters, ``x.<name>`` for the
+        state, ``step_time.<j>`` and ``mu<i>.re``/``mu<i>.im``. Names come from ``model`` (the
+        Model, or by default the registered model of the gait's name; ``x<i>`` when unknown)."""
+        import pandas as pd
+
+        names = None
+        try:
+            from ..models import as_model
+
+            names = as_model(model if model is not None else self.model).state_names
+        except ValueError:
+            pass
+        if names is None or len(names) != len(self.state):
+            names = tuple(f"x{i}" for i in range(len(self.state)))
+        row: dict[str, Any] = {"model": self.model, "k": self.k, "period": self.period, "stable": self.stable,
+                               "converged": bool(self.converged), "residual": float(self.residual),
+                               "iterations": int(self.iterations)}
+        row.update({f"param.{k}": float(v) for k, v in self.params.items()})
+        row.update({f"x.{n}": float(v) for n, v in zip(names, self.state)})
+        row.update({f"step_time.{j}": float(t) for j, t in enumerate(self.step_times)})
+        for i, mu in enumerate(self.multipliers):
+            row[f"mu{i}.re"], row[f"mu{i}.im"] = float(np.real(mu)), float(np.imag(mu))
+        return pd.Series(row, name=self.model)
 
 
 def multipliers(J_z, J_full):
@@ -313,7 +340,8 @@ def find_gait(
     newton: Newton | None = None,
     throw: bool = True,
 ) -> Gait:
-    """Find a period-k gait of ``model`` by damped Newton from ``guess`` (a full state).
+    """Find a period-k gait of ``model`` (a ``Model`` or its registered name) by damped Newton
+    from ``guess`` (a full state).
 
     Without ``guess``, the catalogued gait ``gait`` (default: the model's first) is
     used; if Newton fails from its guess or lands on another gait, the gait is
@@ -323,9 +351,7 @@ def find_gait(
     reason. Bad arguments (a guess of the wrong shape or with NaN, unknown parameters or
     gait names, a period outside 1..1000) raise ``UsageError`` (a ``ValueError``).
     """
-    if not isinstance(model, Model):
-        raise UsageError(f"find_gait: model must be a Model (e.g. gc.models.simplest), got {type(model).__name__}",
-                         "get one with gc.get_model(name)")
+    model = as_model(model, what="find_gait: model")
     if newton is not None and not isinstance(newton, Newton):
         raise UsageError(f"find_gait: newton must be a Newton(...), got {type(newton).__name__}", "e.g. newton=Newton(tol=1e-10)")
     if gait is not None and not isinstance(gait, str):

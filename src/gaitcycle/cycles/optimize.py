@@ -64,6 +64,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import UsageError
+from ..models import as_model
 from ..models.base import Model
 from .gait import Gait, GaitNotFound, find_gait
 from .sensitivity import NotDifferentiable, Resolver, _at, _names
@@ -202,8 +203,7 @@ def optimize(
     """
     from scipy.optimize import minimize
 
-    if not isinstance(model, Model):
-        raise UsageError(f"optimize: model must be a Model, got {type(model).__name__}", "e.g. gc.models.compass")
+    model = as_model(model, what="optimize: model")
     if method not in ("L-BFGS-B", "trust-constr"):
         raise UsageError(f"optimize: method must be 'L-BFGS-B' or 'trust-constr', got {method!r}", "e.g. method='L-BFGS-B'")
     if not (isinstance(max_iter, int) and not isinstance(max_iter, bool) and max_iter >= 1):

@@ -74,6 +74,7 @@ import numpy as np
 from ..errors import RefusedResult, UsageError
 from ..hybrid.integrate import AbstractIntegrator, Integrator, StrideStatus, check_integrator
 from ..maps.stride import return_map
+from ..models import as_model
 from ..models.base import Model
 from .._kernels import disk_jit
 from .floquet import order_multipliers
@@ -265,6 +266,8 @@ def sensitivity(
             model = get_model(gait.model)
         except ValueError:
             raise UsageError(f"sensitivity: the gait's model {gait.model!r} is not registered", "pass model=") from None
+    if isinstance(model, str):
+        model = as_model(model, what="sensitivity: model")
     if not isinstance(model, Model) or model.name != gait.model:
         raise UsageError(f"sensitivity: model must be the gait's Model ({gait.model!r}), got {model!r}",
                          "pass the model the gait was found on")
@@ -635,8 +638,7 @@ def identify(
     from ..errors import ComputationError
     from .gait import GaitNotFound, find_gait
 
-    if not isinstance(model, Model):
-        raise UsageError(f"identify: model must be a Model, got {type(model).__name__}", "e.g. gc.models.compass")
+    model = as_model(model, what="identify: model")
     if not isinstance(targets, Mapping) or not targets:
         raise UsageError(f"identify: targets must be a non-empty mapping name -> value, got {targets!r}",
                          'e.g. targets={"period": 1.2}')

@@ -35,6 +35,7 @@ from .._kernels import disk_jit
 from ..cycles.gait import Gait, find_gait
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..maps.stride import iterate
+from ..models import as_model
 from ..models.base import Model
 from .kernel import Lens
 
@@ -183,6 +184,7 @@ def orbit_diagram(
         if not (isinstance(v, (int, np.integer)) and v >= (0 if name == "n_transient" else 1)):
             raise ValueError(f"orbit_diagram: {name} must be a non-negative integer, got {v!r}")
     lens = Lens((param,) if isinstance(param, str) else tuple(param))
+    model = as_model(model, what="orbit_diagram: model")
     names = [q.name for q in model.params]
     if lens.path[0] not in names:
         raise ValueError(f"model {model.name!r} has no parameter {lens.path[0]!r}; its parameters are: {', '.join(names)}")

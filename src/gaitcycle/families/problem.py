@@ -25,6 +25,7 @@ import numpy as np
 
 from ..cycles.gait import Gait
 from ..hybrid.integrate import Integrator
+from ..models import as_model
 from ..models.base import Model
 from .algorithms import Natural, PseudoArclength
 from .kernel import Lens
@@ -53,8 +54,7 @@ class GaitProblem:
     integrator: Integrator = field(default_factory=Integrator)
 
     def __post_init__(self):
-        if not isinstance(self.model, Model):
-            raise ValueError(f"GaitProblem: model must be a Model, got {type(self.model).__name__}")
+        object.__setattr__(self, "model", as_model(self.model, what="GaitProblem: model"))  # a Model or its name
         path = (self.param,) if isinstance(self.param, str) else tuple(self.param)
         if not path:
             raise ValueError("GaitProblem: param must name a parameter, got an empty path")

@@ -13,7 +13,7 @@ from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import AbstractIntegrator, StrideStatus, check_integrator, fell_on_entry
 from ..hybrid.system import HybridSystem, MultiDomainSystem
 
-__all__ = ["Walk", "simulate"]
+__all__ = ["Walk", "simulate", "simulate_system"]
 
 
 @dataclass(frozen=True)
@@ -33,6 +33,8 @@ class Walk:
     gives one domain's samples unpadded), ``pre_impact`` the last domain's state before its
     event, and ``events`` lists every event as ``(time, stride, domain, label)``, the intermediate
     ones included. For one domain, ``domain`` is all zeros and ``events`` lists the strikes.
+    ``domain_state_names`` names each domain's coordinates; ``model`` and ``params`` are the
+    model's name and the full parameter set when the walk came from ``simulate(model, ...)``.
     """
 
     strike_times: np.ndarray
@@ -48,6 +50,9 @@ class Walk:
     events: tuple = ()
     domain_names: tuple[str, ...] = ()
     domain_dims: tuple[int, ...] = ()
+    domain_state_names: tuple[tuple[str, ...], ...] = ()
+    model: str = ""
+    params: dict = dataclasses.field(default_factory=dict)
 
     def truncated(self, strides: int, *, reason: str, fell_at: int | None = None) -> "Walk":
         """The walk's first ``strides`` strides (their samples, impacts and events), ending with
@@ -64,6 +69,29 @@ class Walk:
         sel = (self.domain if self.domain is not None else np.zeros(self.t.shape, int)) == j
         n = self.domain_dims[j] if self.domain_dims else self.x.shape[1]
         return self.t[sel], self.x[sel, :n], self.stride_index[sel]
+
+    def to_frame(self):
+        """The walk as a tidy ``pandas.DataFrame``: one row per sample, columns ``t``, ``stride``,
+        ``domain`` (the domain's name) and the named state coordinates, each in its own domain's
+        coordinates (NaN where the sample's domain does not have it). ``frame.attrs`` holds the
+        model, the parameters and the strikes' times. (pandas is imported here, on first use.)"""
+        import pandas as pd
+
+        names = self.domain_state_names or (tuple(f"x{i}" for i in range(self.x.shape[1])),)
+        dom = self.domain if self.domain is not None else np.zeros(self.t.shape, int)
+        cols = {"t": np.asarray(self.t, float), "stride": np.asarray(self.stride_index, int),
+                "domain": pd.Categorical.from_codes(dom.astype(int), list(self.domain_names or ("stride",)))}
+        for n in dict.fromkeys(n for ns in names for n in ns):  # the union, in the order the domains give them
+            col = np.full(self.t.shape, np.nan)
+            for j, ns in enumerate(names):
+                if n in ns:
+                    sel = dom == j
+                    col[sel] = self.x[sel, ns.index(n)]
+            cols[n] = col
+        frame = pd.DataFrame(cols)
+        frame.attrs.update(model=self.model, params=dict(self.params), strike_times=self.strike_times.tolist(),
+                           fell_at=self.fell_at, reason=self.reason)
+        return frame
 
     @property
     def fell(self) -> bool:
@@ -89,6 +117,48 @@ def _dense_stride(system, x0, p, integ, n):
 
 
 def simulate(
+    model,
+    state,
+    params=None,
+    steps: int = 1,
+    *,
+    integrator: AbstractIntegrator | None = None,
+    samples_per_phase: int = 60,
+    fall_text: str | None = None,
+) -> Walk:
+    """Walk ``steps`` strides of ``model`` (a ``Model`` or its registered name) from the
+    post-impact state ``state``, with ``params`` over the model's defaults; stops at the first
+    failure (the walk says where and why: ``Walk.fell_at``, ``Walk.reason``).
+
+    The arguments are ``find_gait``'s: the parameters are filled from the model's defaults
+    and validated (``Model.make_params``), and the fall is told in the model's words.
+    ``simulate(model.system, x, params, steps)``, the old spelling with a hybrid system, still
+    works and warns (``DeprecationWarning``): that is ``simulate_system``.
+
+    >>> import gaitcycle as gc
+    >>> g = gc.find_gait("simplest", params={"slope": 0.009})
+    >>> w = gc.simulate("simplest", g.state, {"slope": 0.009}, 2)
+    >>> w.steps, list(w.to_frame().columns[:4])
+    (2, ['t', 'stride', 'domain', 'theta'])
+    """
+    if isinstance(model, (HybridSystem, MultiDomainSystem)):
+        import warnings
+
+        warnings.warn("simulate(system, x, params, steps) is deprecated: pass the model (or its name), "
+                      "simulate(model, x, params, steps), or call simulate_system(system, ...)",
+                      DeprecationWarning, stacklevel=2)
+        return simulate_system(model, state, params, steps, integrator=integrator, samples_per_phase=samples_per_phase,
+                               fall_text=fall_text or "")
+    from ..models import as_model
+
+    m = as_model(model, what="simulate: model")
+    p = m.make_params(params)
+    walk = simulate_system(m.system, state, p, steps, integrator=integrator, samples_per_phase=samples_per_phase,
+                           fall_text=m.fall_text if fall_text is None else fall_text)
+    return dataclasses.replace(walk, model=m.name, params={k: float(v) for k, v in p.items()})
+
+
+def simulate_system(
     system: HybridSystem | MultiDomainSystem,
     x0,
     p,
@@ -98,7 +168,8 @@ def simulate(
     samples_per_phase: int = 60,
     fall_text: str = "",
 ) -> Walk:
-    """Walk ``steps`` strides from the post-impact state ``x0``; stops at the first failure.
+    """Walk ``steps`` strides of the hybrid ``system`` from the post-impact state ``x0`` with the
+    parameters ``p`` as given (no defaults filled); stops at the first failure.
 
     Raises ``UsageError`` for a start state of the wrong shape or dtype or with NaN/inf, params
     that are not a mapping, or ``steps`` that is not an integer ≥ 1.
@@ -168,4 +239,5 @@ def simulate(
         events=tuple(events),
         domain_names=tuple(d.name for d in doms),
         domain_dims=dims,
+        domain_state_names=tuple(tuple(d.state_names) or tuple(system.state_names) for d in doms),
     )

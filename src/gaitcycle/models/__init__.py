@@ -149,6 +149,25 @@ def get_model(name: str) -> "Model":
     raise ValueError(f"unknown model {name!r}; known models: {', '.join(_names())} (see `gaitcycle models`)")
 
 
+def as_model(model, *, what: str = "model") -> "Model":
+    """``model`` itself when it is a ``Model``, the registered model when it is a name.
+
+    Every public entry point that takes a model takes either (``find_gait("simplest")``).
+    Anything else is a ``UsageError`` naming the argument and what it received."""
+    from ..errors import UsageError
+    from .base import Model
+
+    if isinstance(model, Model):
+        return model
+    if isinstance(model, str):
+        try:
+            return get_model(model)
+        except ValueError as e:
+            raise UsageError(str(e), "see `gaitcycle models` or gaitcycle.models.list_models()") from None
+    raise UsageError(f"{what} must be a Model or a registered model's name, got {type(model).__name__}",
+                     "e.g. gc.models.simplest or \"simplest\"")
+
+
 def _warn_broken() -> None:
     for why in _BROKEN.values():
         warnings.warn(f"gaitcycle: {why}; skipped", stacklevel=3)
@@ -172,6 +191,6 @@ def describe_models() -> list[ModelInfo]:
     return [_REGISTRY[k].info if k in _REGISTRY else BUILTIN[k][0] for k in _names()]
 
 
-__all__ = ["ENTRY_POINT_GROUP", "GaitEntry", "GaitInfo", "Model", "ModelInfo", "Param", "Params", "Parts",
+__all__ = ["ENTRY_POINT_GROUP", "as_model", "GaitEntry", "GaitInfo", "Model", "ModelInfo", "Param", "Params", "Parts",
            "SectionCheck", "compass", "describe_models", "get_model", "is_registered", "list_models", "register",
            "kneed", "powered", "rimless", "simplest", "slip", "torso3"]

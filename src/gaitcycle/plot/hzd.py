@@ -32,7 +32,7 @@ def plot_invariance(model, cycle, invariance, *, neighbours=(-0.1, 0.1), path=No
     styles = [("-", "k", "cycle"), ("--", "tab:blue", None), ("-.", "tab:red", None)]
     starts = [cycle.state] + [gamma_plus(cycle, b * (1.0 + s))[0] for s in neighbours]
     for (ls, col, label), x0, s in zip(styles, starts, (0.0, *neighbours)):
-        w = simulate(model.system, x0, p, 1, samples_per_phase=120)
+        w = simulate(model, x0, p, 1, samples_per_phase=120)
         ax.plot(w.x[:, 0], w.x[:, 2], w.x[:, 3], ls=ls, color=col, lw=1.6,
                 label=label or f"start on γ₊, q̇1 = b(1{s:+.0%})".replace("%", " %"))
         if len(w.pre_impact):

@@ -152,7 +152,7 @@ def _figures(paper: str, outdir) -> list[str]:
     except ValueError:
         return out
     g = gc.find_gait(m)
-    walk = gc.simulate(m.system, g.state, g.params, 4)
+    walk = gc.simulate(m, g.state, g.params, 4)
     stem = str(Path(outdir) / f"{paper}_")
     out += gplot.save(gplot.phase_portrait(m, walk), stem + "phase_portrait")
     out += gplot.save(gplot.time_series(m, walk), stem + "time_series")

@@ -35,7 +35,7 @@ import numpy as np
 from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import Integrator
 from ..cycles.solve import NewtonStatus, damped_newton
-from ..maps.simulate import simulate
+from ..maps.simulate import simulate_system as simulate
 
 from ..models import torso3 as model
 

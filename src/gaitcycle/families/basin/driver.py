@@ -23,6 +23,7 @@ import numpy as np
 
 from ...errors import UsageError
 from ...hybrid.integrate import AbstractIntegrator, Integrator, check_integrator
+from ...models import as_model
 from ...models.base import Model
 from .discovery import _final_discovery, _scout, catalogue_gaits
 from .kernel import _Job, _targets, run_chunk
@@ -240,8 +241,7 @@ def compute_basin(
     the CPU count; 0 runs in this process without Dask). ``scheduler``: address of a
     running Dask scheduler. ``progress(done, total)`` after each chunk.
     """
-    if not isinstance(model, Model):
-        raise ValueError(f"compute_basin: model must be a Model, got {type(model).__name__}")
+    model = as_model(model, what="compute_basin: model")
     if not isinstance(grid, BasinGrid):
         raise ValueError(f"compute_basin: grid must be a BasinGrid, got {type(grid).__name__}")
     if not (isinstance(steps, (int, np.integer)) and steps >= 1):
