@@ -293,7 +293,12 @@ def simulate_cmd(
                 for t, i, j, x in zip(walk.t, walk.stride_index, walk.domain, walk.x):
                     w.writerow([f"{t:.12g}", int(i), doms[j].name, *(f"{v:.12g}" for v in x[: doms[j].dim])])
 
+        from ..io.meta import provenance, sidecar_path, write_sidecar
+
         write_output(out, write)
+        meta = provenance(model=m, params=p, samples_per_phase=60, steps=steps, start=[float(v) for v in start],
+                          columns={"t": m.info.unit("time"), **{n: m.info.unit(n) for n in m.state_names}})  # "1": dimensionless
+        write_output(sidecar_path(out), lambda tmp: write_sidecar(tmp, meta), what="--out sidecar")
     result = {
         "model": m.name,
         "params": {k: float(v) for k, v in p.items()},

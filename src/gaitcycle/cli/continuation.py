@@ -87,7 +87,7 @@ def continue_cmd(
     max_points: Annotated[int, typer.Option(help="Point budget per branch.")] = 300,
     natural: Annotated[bool, typer.Option("--natural", help="Natural-parameter continuation (stops at folds).")] = False,
     cascade: Annotated[int, typer.Option(help="Follow this many period doublings by branch switching.")] = 0,
-    out: Annotated[Optional[Path], typer.Option(help="Write the branch to .csv or .parquet (cascade: NAME.k2.csv, ...).")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="Write the branch to .csv (with its metadata in NAME.csv.json) or .parquet (cascade: NAME.k2.csv, ...).")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="Write a figure (state against parameter, multipliers): .png, .svg or .pdf.")] = None,
     fmt: FormatOpt = None,
     style: StyleOpt = None,
@@ -98,7 +98,7 @@ def continue_cmd(
     from ..families import ContinuationOptions, GaitProblem, Natural, PseudoArclength
     from ..families import cascade as run_cascade
     from ..families import continuation
-    from ..io.branch import save_branch
+    from ..io.branch import save_branch, save_branch_meta, sidecar_path
 
     m = _model(model)
     p_info = _param(m, param)
@@ -153,7 +153,10 @@ def continue_cmd(
             branches = [continuation(prob, alg, opts, progress=lambda n, lam: bar.branch(0, n, lam))]
     if out is not None:
         for level, br in enumerate(branches):
-            write_output(_out_path(out, br.k, level), lambda tmp: save_branch(br, tmp))
+            path = _out_path(out, br.k, level)
+            write_output(path, lambda tmp: save_branch(br, tmp, integrator=prob.integrator, sidecar=False))
+            if path.suffix.lower() == ".csv":  # its metadata: NAME.csv.json beside it
+                write_output(sidecar_path(path), lambda tmp: save_branch_meta(br, tmp, integrator=prob.integrator))
     if plot is not None:
         _plot_branches(branches, plot, m, fmt=fmt, style=style, params=sets, integrator=prob.integrator)
     if json:
@@ -236,7 +239,12 @@ def orbit_cmd(
             follow=follow, progress=bar.count,
         )
     if out is not None:
+        from ..io.meta import provenance, sidecar_path, write_sidecar
+
         write_output(out, lambda tmp: od.save(str(tmp)))
+        meta = provenance(model=m, params={**sets, param: lo}, grid={"param": param, "lo": lo, "hi": hi, "n": n},
+                          transient=transient, keep=keep, follow=follow)
+        write_output(sidecar_path(out), lambda tmp: write_sidecar(tmp, meta), what="--out sidecar")
     if plot is not None:
         from ..plot.branch import figure, plot_orbit_diagram
         from ..plot.style import short_title

@@ -159,8 +159,10 @@ class BasinStore(BasinSink):
         n_chunks = tuple(-(-s // b) for s, b in zip(shape, block))
         group.create_array("chunk_done", shape=n_chunks, chunks=(1,) * len(n_chunks), dtype="uint8", fill_value=0,
                            dimension_names=[f"chunk_{a}" for a in dims])
+        from .meta import package_version
+
         group.attrs.update({**meta, "fingerprint": json.dumps(fingerprint, sort_keys=True), "format": _FORMAT,
-                            "section": list(section_names)})
+                            "section": list(section_names), "gaitcycle": package_version()})
         if path.exists():
             path.rmdir()  # an empty directory (open_existing refuses anything else)
         os.replace(tmp, path)

@@ -1,10 +1,17 @@
-"""Branches as files: CSV (metadata on a leading ``#`` line) and Parquet (schema metadata).
+"""Branches as files: CSV with a JSON sidecar, and Parquet (schema metadata).
+
+A branch CSV ``NAME.csv`` is a plain table that ``pandas.read_csv(path)`` reads as it is; its
+metadata is the JSON sidecar ``NAME.csv.json`` beside it (``sidecar_path``). Files of the
+first format, with the metadata on a leading ``# gaitcycle-branch {json}`` line, still load,
+with a ``DeprecationWarning``.
 
 One row per gait. Columns: ``param``, ``arclength``, ``period``, ``stable``,
 ``iterations``, then ``x<j>.<state name>`` for the j-th post-impact state of the
 period-k orbit, ``z.<section name>``, ``step_time.<j>``, ``mu<i>.re``/``mu<i>.im``.
 The model, parameter name, base parameters, k, special points, stop reason and
-origin travel as one JSON object, so a loaded branch equals the saved one.
+origin travel as one JSON object, so a loaded branch equals the saved one; with them the
+provenance (``gaitcycle.io.meta.provenance``: package version, model, parameters, integrator
+settings).
 """
 
 from __future__ import annotations
@@ -14,14 +21,19 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["branch_to_frame", "load_branch", "save_branch"]
+from .meta import sidecar_path
 
-_MAGIC = "# gaitcycle-branch "
+__all__ = ["branch_to_frame", "load_branch", "save_branch", "save_branch_meta", "sidecar_path"]
+
+_MAGIC = "# gaitcycle-branch "  # the first format's metadata line (read, deprecated; no longer written)
 
 
-def _meta(br) -> dict:
+def _meta(br, integrator=None) -> dict:
+    from .meta import provenance
+
     return {
-        "format": 1,
+        "format": 2,
+        "provenance": provenance(model=br.model, params=br.params, integrator=integrator),
         "model": br.model,
         "param_name": br.param_name,
         "k": br.k,
@@ -96,17 +108,29 @@ def _kind(path: Path) -> str:
     raise ValueError(f"branch file {str(path)!r}: unknown extension {suffix!r}; use .csv or .parquet")
 
 
-def save_branch(br, path) -> None:
-    """Write ``br`` to ``path`` (.csv or .parquet); floats keep 17 significant digits."""
+def save_branch_meta(br, path, *, integrator=None) -> None:
+    """Write the JSON sidecar of ``br`` (model, parameters, special points, provenance) to ``path``."""
+    with open(path, "w") as f:
+        json.dump(_meta(br, integrator), f, indent=1)
+        f.write("\n")
+
+
+def save_branch(br, path, *, integrator=None, sidecar: bool = True) -> None:
+    """Write ``br`` to ``path`` (.csv or .parquet); floats keep 17 significant digits.
+
+    A CSV gets its metadata in the sidecar ``sidecar_path(path)`` (``sidecar=False`` leaves it
+    to the caller, who writes it with ``save_branch_meta``, e.g. atomically beside the CSV).
+    ``integrator``: the settings the branch was computed with, for the provenance (default:
+    ``Integrator()``'s)."""
     path = Path(path)
     kind = _kind(path)
     df = branch_to_frame(br)
-    meta = json.dumps(_meta(br))
     if kind == "csv":
-        with open(path, "w", newline="") as f:
-            f.write(_MAGIC + meta + "\n")
-            df.to_csv(f, index=False, float_format="%.17g")
+        df.to_csv(path, index=False, float_format="%.17g")
+        if sidecar:
+            save_branch_meta(br, sidecar_path(path), integrator=integrator)
         return
+    meta = json.dumps(_meta(br, integrator))
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -118,7 +142,7 @@ def save_branch(br, path) -> None:
 
 
 def load_branch(path):
-    """Read a branch written by ``save_branch``."""
+    """Read a branch written by ``save_branch`` (a CSV with its sidecar, an old-format CSV, or Parquet)."""
     import pandas as pd
 
     path = Path(path)
@@ -126,13 +150,22 @@ def load_branch(path):
     if not path.exists():
         raise ValueError(f"branch file {str(path)!r} does not exist")
     if kind == "csv":
+        side = sidecar_path(path)
         with open(path) as f:
             first = f.readline()
-        if not first.startswith(_MAGIC):
-            raise ValueError(f"{str(path)!r} is not a gaitcycle branch CSV (no '{_MAGIC.strip()}' header line)")
-        meta = json.loads(first[len(_MAGIC):])
-        df = pd.read_csv(path, skiprows=1)
-        return _from_frame(df, meta)
+        if first.startswith(_MAGIC):
+            import warnings
+
+            warnings.warn(f"{path}: a branch CSV of the first format (metadata on a '#' line); save it again with "
+                          "gaitcycle.io.save_branch to get a plain CSV and its JSON sidecar", DeprecationWarning,
+                          stacklevel=2)
+            return _from_frame(pd.read_csv(path, skiprows=1), json.loads(first[len(_MAGIC):]))
+        if not side.exists():
+            raise ValueError(f"{str(path)!r} has no metadata sidecar {side.name!r}: a gaitcycle branch CSV is "
+                             "written with one (gaitcycle.io.save_branch)")
+        with open(side) as f:
+            meta = json.load(f)
+        return _from_frame(pd.read_csv(path), meta)
     try:
         import pyarrow.parquet as pq
     except ImportError:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-__all__ = ["integrator_settings", "package_version", "provenance"]
+__all__ = ["integrator_settings", "package_version", "provenance", "sidecar_path", "write_sidecar"]
 
 
 def package_version() -> str:
@@ -66,3 +66,20 @@ def provenance(*, model=None, params=None, integrator=None, **more) -> dict:
     return {"gaitcycle": package_version(), "model": name,
             "params": {str(k): _plain(v) for k, v in values.items()},
             "integrator": integrator_settings(integrator), **more}
+
+
+def sidecar_path(path):
+    """The JSON sidecar of a data file: ``NAME.csv`` -> ``NAME.csv.json``."""
+    from pathlib import Path
+
+    path = Path(path)
+    return path.with_name(path.name + ".json")
+
+
+def write_sidecar(path, meta: dict) -> None:
+    """Write ``meta`` as the JSON document ``path`` (a sidecar: the metadata a CSV cannot carry)."""
+    import json
+
+    with open(path, "w") as f:
+        json.dump(meta, f, indent=1, default=str)
+        f.write("\n")
