@@ -10,7 +10,8 @@ from typing import Annotated, Optional
 import typer
 
 from . import common
-from .common import CliError, check_int, check_job, check_output, console, emit_json, parse_number, parse_ranges, parse_sets, parse_shape, write_output
+from .common import (CliError, check_int, check_job, check_output, console, deprecated, emit_json, parse_axis_ranges,  # noqa: F401
+                     parse_number, parse_ranges, parse_sets, parse_shape, write_output)
 
 SECONDS_PER_POINT_STRIDE = 4e-5  # one stride of one lane in a batched chunk, on one core (lean stepper)
 
@@ -128,12 +129,37 @@ def _summary_text(b, store) -> str:
     return "\n".join(lines)
 
 
+def _grid_ranges(m, names, items, axes):
+    """(axes, [lo1, hi1, lo2, hi2, ...]) from ``--range NAME=LO:HI`` (one per axis), or from the old
+    ``--axes A,B --range LO1,HI1,LO2,HI2`` (a deprecation notice)."""
+    example = " ".join(f"--range {n}={lo}:{hi}" for n, (lo, hi) in zip(names[:2], (("0.1", "0.3"), ("-0.4", "-0.05"))))
+    ax = _list(axes, "--axes", ",".join(names[:2])) if axes is not None else None
+    for a in ax or ():
+        if a not in names:
+            raise CliError(f"--axes: {a!r} is not a section coordinate of {m.name}", f"choose from {', '.join(names)}")
+    if len(items) == 1 and "=" not in items[0] and "," in items[0]:  # the old spelling LO1,HI1,LO2,HI2
+        if ax is None:
+            raise CliError(f"--range {items[0]} names no axes", f"write one --range NAME=LO:HI per axis, e.g. {example}")
+        pairs = parse_ranges(items[0], len(ax), example=",".join(["0.1,0.3", "-0.4,-0.05"][: len(ax)] + ["0,1"] * max(0, len(ax) - 2)))
+        deprecated(f"--range {items[0]}", " ".join(f"--range {a}={lo:g}:{hi:g}" for a, (lo, hi) in zip(ax, pairs)))
+        return ax, [v for pair in pairs for v in pair]
+    given = parse_axis_ranges(items, example=f"{names[0]}=0.1:0.3")
+    for a in given:
+        if a not in names:
+            raise CliError(f"--range: {a!r} is not a section coordinate of {m.name}", f"choose from {', '.join(names)}")
+    if ax is not None and set(ax) != set(given):
+        raise CliError(f"--axes {','.join(ax)} and the --range axes {','.join(given)} differ",
+                       "drop --axes (the --range order is the grid's), or give a --range for each of them")
+    ax = ax or list(given)
+    return ax, [v for a in ax for v in given[a]]
+
+
 def basin_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
-    axes: Annotated[str, typer.Option("--axes", help="Section coordinates on the grid, NAME1,NAME2 (e.g. theta,theta_dot).")],
-    range_: Annotated[str, typer.Option("--range", help="LO1,HI1,LO2,HI2: the grid's extent on each axis.")],
+    range_: Annotated[list[str], typer.Option("--range", help="NAME=LO:HI, once per axis, in the grid's order: a section coordinate and its extent (e.g. --range theta=0.1:0.3 --range theta_dot=-0.4:-0.05).")],
     shape: Annotated[str, typer.Option("--shape", help="N1,N2: grid points on each axis.")],
     store: Annotated[Path, typer.Option("--store", help="Zarr store (a directory); a rerun resumes it.")],
+    axes: Annotated[Optional[str], typer.Option("--axes", help="NAME1,NAME2: the axes' order (default: the order of --range).")] = None,
     set_: SetOpt = None,
     fix: Annotated[
         Optional[list[str]],
@@ -161,13 +187,7 @@ def basin_cmd(
     m = _model(model)
     params = parse_sets(m, set_)
     names = list(m.section.names)
-    ax = _list(axes, "--axes", ",".join(names[:2]))
-    for a in ax:
-        if a not in names:
-            raise CliError(f"--axes: {a!r} is not a section coordinate of {m.name}",
-                           f"choose from {', '.join(names)}")
-    ex_range = ",".join(["0.1,0.3", "-0.4,-0.05"][: len(ax)] + ["0,1"] * max(0, len(ax) - 2))
-    rng = [v for pair in parse_ranges(range_, len(ax), example=ex_range) for v in pair]
+    ax, rng = _grid_ranges(m, names, range_, axes)
     shp = parse_shape(shape, len(ax), example=",".join(["100"] * len(ax)))
     fixed = {}
     for item in fix or ():
@@ -198,7 +218,7 @@ def basin_cmd(
     try:
         grid = BasinGrid(tuple(ax), tuple(rng[0::2]), tuple(rng[1::2]), tuple(shp), fixed)
     except ValueError as e:
-        raise CliError(str(e), "e.g. --axes theta,theta_dot --range 0.1,0.3,-0.4,-0.05 --shape 100,100") from None
+        raise CliError(str(e), "e.g. --range theta=0.1:0.3 --range theta_dot=-0.4:-0.05 --shape 100,100") from None
     common.STATE.interrupt_note = f"the store {store} keeps every finished chunk: run the same command again to resume"
 
     def progress(done, total):

@@ -295,6 +295,55 @@ def parse_ranges(text: str, n: int, *, what: str = "--range", example: str = "0.
     return out
 
 
+def deprecated(old: str, new: str) -> None:
+    """A deprecation notice on stderr: the spelling ``old`` still works; write ``new``."""
+    print(f"deprecated: {old} is the old spelling; write {new}", file=sys.stderr)
+    sys.stderr.flush()
+
+
+def parse_axis_ranges(items: Sequence[str], *, what: str = "--range", angles: Sequence[str] = (),
+                      example: str = "theta=0.1:0.3") -> dict[str, tuple[float, float]]:
+    """``NAME=LO:HI`` items, one per axis, in the order given: ``{name: (lo, hi)}`` with finite lo < hi.
+
+    ``angles``: names whose bounds may carry a ``deg`` suffix. A malformed item, a name given
+    twice, and an empty or reversed interval are ``CliError``\ s (exit 2). Names are checked by
+    the caller, who knows which are allowed."""
+    out: dict[str, tuple[float, float]] = {}
+    for item in items:
+        name, sep, bounds = str(item).partition("=")
+        name = name.strip()
+        lo_text, colon, hi_text = bounds.partition(":")
+        if not sep or not name or not colon or ":" in hi_text:
+            raise CliError(f"{what} expects NAME=LO:HI, got {item!r}", f"e.g. {what} {example}")
+        if name in out:
+            raise CliError(f"{what} {name} is given twice", f"give each axis once, e.g. {what} {example}")
+        lo = parse_number(lo_text, what=f"{what} {name} LO", angle_ok=name in angles)
+        hi = parse_number(hi_text, what=f"{what} {name} HI", angle_ok=name in angles)
+        if not lo < hi:
+            kind = "empty" if lo == hi else "reversed"
+            raise CliError(f"{what} {name}: the interval [{lo:g}, {hi:g}] is {kind}: each axis needs finite LO < HI",
+                           f"e.g. {what} {example}")
+        out[name] = (lo, hi)
+    return out
+
+
+def legacy_range_args(args: list[str]) -> list[str]:
+    """``--range LO HI`` (two words, the old ``orbit-diagram`` spelling) as the one word ``LO:HI``,
+    which the command reads as the old form (with a deprecation notice); other words pass as they are."""
+    out, i = [], 0
+    while i < len(args):
+        a = args[i]
+        if a == "--range" and i + 2 < len(args):
+            first, second = args[i + 1], args[i + 2]
+            if first and not any(c in first for c in "=:,") and not first.startswith("--") and not second.startswith("--"):
+                out += [a, f"{first}:{second}"]
+                i += 3
+                continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def parse_shape(text: str, n: int, *, what: str = "--shape", example: str = "100,100", low: int = 2) -> list[int]:
     """``N1,N2,...``: n integers, each at least ``low``."""
     shp = [parse_int(s, what=what, low=low, example=example) for s in parse_list(text, what=what, example=example)]

@@ -8,8 +8,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import (CliError, check_int, check_job, check_output, console, emit_json, parse_number, parse_sets,
-                     parse_vector, write_output)
+from .common import (CliError, check_int, check_job, check_output, console, deprecated, emit_json, parse_axis_ranges,
+                     parse_number, parse_sets, parse_vector, write_output)
 
 BRANCH_SUFFIXES = (".csv", ".parquet", ".pq")
 SECONDS_PER_POINT = 0.05  # one continuation point (predictor, Newton corrector, multipliers), period 1 (an upper estimate)
@@ -187,10 +187,31 @@ def _plot_branches(branches, path: Path, model, od=None, *, fmt=None, style=None
                      caption=f"Continuation of the period-{branches[0].k} gait in {branches[0].param_name}.")
 
 
+def _one_range(m, items, param):
+    """(parameter, (lo, hi)) from ``--range NAME=LO:HI`` (one axis), or from the old ``--range LO HI``
+    with ``--param`` (a deprecation notice)."""
+    angles = [q.name for q in m.params if q.angle]
+    if len(items) != 1:
+        raise CliError(f"orbit-diagram has one axis: give --range once, got it {len(items)} times",
+                       "e.g. --range slope=0.014:0.0196")
+    item = items[0]
+    if "=" not in item and ":" in item:  # the old spelling LO HI (joined by legacy_range_args)
+        if param is None:
+            raise CliError(f"--range {item.replace(':', ' ')} names no parameter", "write --range NAME=LO:HI, e.g. --range slope=0.014:0.0196")
+        deprecated(f"--range {item.replace(':', ' ')}", f"--range {param}={item}")
+        item = f"{param}={item}"
+    if "=" in item:
+        _param(m, item.split("=", 1)[0].strip())
+    ((name, bounds),) = parse_axis_ranges([item], angles=angles, example="slope=0.014:0.0196").items()
+    if param is not None and param != name:
+        raise CliError(f"--param {param} and --range {name}=... name different parameters", f"drop --param, or write --range {param}=LO:HI")
+    return name, bounds
+
+
 def orbit_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
-    param: Annotated[str, typer.Option("--param", help="Parameter on the grid.")],
-    range_: Annotated[tuple[str, str], typer.Option("--range", help="LO HI of the grid.")],
+    range_: Annotated[list[str], typer.Option("--range", help="NAME=LO:HI: the parameter on the grid and its interval, e.g. slope=0.014:0.0196.")],
+    param: Annotated[Optional[str], typer.Option("--param", help="Parameter on the grid (default: the --range's NAME).")] = None,
     n: Annotated[int, typer.Option("--n", help="Number of grid values.")] = 100,
     set_: SetOpt = None,
     guess: Annotated[Optional[str], typer.Option(help="Full-state start V1,V2,... (default: the catalogued gait at LO).")] = None,
@@ -210,6 +231,7 @@ def orbit_cmd(
     from ..families import orbit_diagram
 
     m = _model(model)
+    param, (lo, hi) = _one_range(m, range_, param)
     p_info = _param(m, param)
     sets = parse_sets(m, set_)
     if out is not None:
@@ -217,10 +239,6 @@ def orbit_cmd(
     if plot is not None:
         plot, fmt = figure_path(plot, fmt)
     check_style(style)
-    lo = parse_number(range_[0], what="--range LO", angle_ok=p_info.angle)
-    hi = parse_number(range_[1], what="--range HI", angle_ok=p_info.angle)
-    if not lo < hi:
-        raise CliError(f"--range needs LO < HI, got {lo:g} {hi:g}", "e.g. --range 0.014 0.0195")
     check_int(n, what="--n", low=2, example="100")
     check_int(keep, what="--keep", low=1, example="32")
     check_int(transient, what="--transient", low=0, example="300")

@@ -53,7 +53,7 @@ class _Group(TyperGroup):
     """The root group: every parse error and every command's exception passes here."""
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
-        args = list(sys.argv[1:] if args is None else args)
+        args = common.legacy_range_args(list(sys.argv[1:] if args is None else args))
         common.STATE.debug, common.STATE.command, common.STATE.interrupt_note = False, "", ""
         common.STATE.json = "--json" in args
         clicks, exits, aborts = common.click_classes()
