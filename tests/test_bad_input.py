@@ -337,12 +337,15 @@ API_CASES = [
     ("find_gait: period 0", lambda: gc.find_gait(M, k=0)),
     ("find_gait: period absurdly large", lambda: gc.find_gait(M, k=10**6)),
     ("find_gait: period not an integer", lambda: gc.find_gait(M, k=1.5)),
-    ("find_gait: not a model", lambda: gc.find_gait("simplest")),
+    ("find_gait: not a model", lambda: gc.find_gait(42)),
+    ("find_gait: no such model", lambda: gc.find_gait("no-such-walker")),
+    ("simulate: not a model", lambda: gc.simulate(42, [0.2, -0.2, 0.4, -0.02], None, 1)),
+    ("simulate: unknown parameter", lambda: gc.simulate("simplest", [0.2, -0.2, 0.4, -0.02], {"slop": 0.01}, 1)),
     ("integrator: bad settings", lambda: gc.Integrator(rtol=0.0)),
     ("lean integrator: bad settings", lambda: gc.LeanDOP853(t_max=math.inf)),
     ("newton: bad settings", lambda: gc.Newton(tol=math.nan)),
 ]
-assert len({c[0] for c in API_CASES}) == len(API_CASES) == 33
+assert len({c[0] for c in API_CASES}) == len(API_CASES) == 36
 PLAIN_VALUE_ERROR = {"lean integrator: bad settings"}  # the lean stepper's own
 
 
@@ -372,7 +375,7 @@ def test_nan_state_is_a_status_not_an_exception():
 
 
 def test_the_count_of_classes():
-    assert len(CLI_CASES) + len(API_CASES) == 103 >= 40
+    assert len(CLI_CASES) + len(API_CASES) == 106 >= 40
 
 
 @pytest.mark.slow

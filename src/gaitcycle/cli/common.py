@@ -73,6 +73,7 @@ class _State:
     json = False
     command = ""
     interrupt_note = ""  # what Ctrl-C leaves behind, when a command knows better than the default
+    deprecations: list[str] = []  # notices of old spellings, printed after the command's own output
 
 
 STATE = _State()
@@ -193,13 +194,25 @@ def handle(exc: BaseException) -> int:
 def run_command(fn: Callable[[], object]):
     """Run ``fn`` inside the boundary: expected failures become messages and exit codes."""
     clicks, exits, aborts = click_classes()
+    STATE.deprecations = []
     try:
-        return fn()
+        result = fn()
     except exits + aborts + clicks:
+        _flush_deprecations()
         raise  # exits, and parse errors (formatted by the group's ``main``, which sees them all)
     except (Exception, KeyboardInterrupt) as e:
         code = handle(e)
+        _flush_deprecations()
         raise typer.Exit(code) from None
+    _flush_deprecations()
+    return result
+
+
+def _flush_deprecations() -> None:
+    for note in dict.fromkeys(STATE.deprecations):
+        print(note, file=sys.stderr)
+    STATE.deprecations = []
+    sys.stderr.flush()
 
 
 # --------------------------------------------------------------------------- parsing
@@ -296,9 +309,9 @@ def parse_ranges(text: str, n: int, *, what: str = "--range", example: str = "0.
 
 
 def deprecated(old: str, new: str) -> None:
-    """A deprecation notice on stderr: the spelling ``old`` still works; write ``new``."""
-    print(f"deprecated: {old} is the old spelling; write {new}", file=sys.stderr)
-    sys.stderr.flush()
+    """A deprecation notice on stderr: the spelling ``old`` still works; write ``new``. Printed when
+    the command ends, after its output (or its ``error:`` line)."""
+    STATE.deprecations.append(f"deprecated: {old} is the old spelling; write {new}")
 
 
 def parse_axis_ranges(items: Sequence[str], *, what: str = "--range", angles: Sequence[str] = (),
@@ -306,7 +319,7 @@ def parse_axis_ranges(items: Sequence[str], *, what: str = "--range", angles: Se
     """``NAME=LO:HI`` items, one per axis, in the order given: ``{name: (lo, hi)}`` with finite lo < hi.
 
     ``angles``: names whose bounds may carry a ``deg`` suffix. A malformed item, a name given
-    twice, and an empty or reversed interval are ``CliError``\ s (exit 2). Names are checked by
+    twice, and an empty or reversed interval are usage errors (``CliError``, exit 2). Names are checked by
     the caller, who knows which are allowed."""
     out: dict[str, tuple[float, float]] = {}
     for item in items:
