@@ -74,9 +74,9 @@ def _titles_without_citation(fig_titles):
 
 CASES = {
     "continue": (["continue", "simplest", "--param", "slope", "--to", "0.0093", "--max-points", "4"], "simplest"),
-    "orbit": (["orbit-diagram", "simplest", "--param", "slope", "--range", "0.009", "0.0095", "--n", "3",
+    "orbit": (["orbit-diagram", "simplest", "--range", "slope=0.009:0.0095", "--n", "3",
                "--transient", "4", "--keep", "4"], "simplest"),
-    "basin": (["basin", "simplest", "--axes", "theta,theta_dot", "--range", "0.18,0.22,-0.22,-0.18", "--shape", "3,3",
+    "basin": (["basin", "simplest", "--range", "theta=0.18:0.22", "--range", "theta_dot=-0.22:-0.18", "--shape", "3,3",
                "--steps", "20", "--workers", "0", "--no-discover"], "simplest"),
 }
 
