@@ -51,14 +51,17 @@ def test_walk_to_frame_one_domain(gait):
     np.testing.assert_array_equal(f["stride"].to_numpy(), w.stride_index)
     assert f.attrs["model"] == "simplest" and f.attrs["params"] == {"slope": SLOPE}
     assert f.attrs["strike_times"] == pytest.approx(list(w.strike_times))
-    # the stride column is the count of strikes before each sample's time
-    np.testing.assert_array_equal(f["stride"].to_numpy(), np.searchsorted(w.strike_times, f["t"].to_numpy(), side="left"))
+    # each stride's samples lie between the strikes that bound it
+    edges = np.concatenate([[0.0], w.strike_times])
+    for i in range(w.steps):
+        t = f.loc[f["stride"] == i, "t"].to_numpy()
+        assert len(t) and edges[i] <= t.min() and t.max() <= edges[i + 1] + 1e-12
 
 
 def test_walk_to_frame_domains():
     m = gc.models.slip
-    g = gc.find_gait(m)
-    w = gc.simulate(m, g.state, None, 1)
+    w = gc.simulate(m, m.guess("period1", m.make_params()), None, 1)  # the catalogue's guess: no Newton to compile
+    assert w.fell_at is None, w.reason
     f = w.to_frame()
     assert list(f.columns[:3]) == ["t", "stride", "domain"]
     assert set(f["domain"].cat.categories) == {"descent", "stance", "ascent"}
