@@ -41,8 +41,11 @@ def test_other_entry_points_take_a_name(gait):
     assert gc.models.as_model("simplest") is M and gc.models.as_model(M) is M
     od = families.orbit_diagram("simplest", "slope", [0.009], n_transient=2, n_keep=2)
     assert od.model == "simplest"
-    s = gc.sensitivity(gait, "slope", model="simplest")
-    assert np.all(np.isfinite(np.asarray(s.state)))
+    # the other entry points resolve a name through the same as_model (checked before any work)
+    for call in (lambda: gc.sensitivity(gait, "slope", model="nope"), lambda: gc.identify("nope", {}, []),
+                 lambda: gc.optimize("nope", "speed", {}), lambda: families.orbit_diagram("nope", "slope", [0.01])):
+        with pytest.raises(UsageError, match="unknown model 'nope'"):
+            call()
 
 
 def test_simulate_takes_find_gaits_arguments(gait):
@@ -86,7 +89,7 @@ def test_one_range_syntax_orbit_diagram():
     (["--range", "slop=0.009:0.0095"], "no parameter 'slop'"),
     (["--range", "slope=0.009:nan"], "not a number"),
     (["--range", "slope=0.009:0.0095", "--range", "slope=0.01:0.02"], "one axis"),
-    (["--param", "phi", "--range", "slope=0.009:0.0095"], "no parameter 'phi'"),
+    (["--param", "phi", "--range", "slope=0.009:0.0095"], "name different parameters"),
 ])
 def test_bad_ranges(rng, message):
     res = _od(*rng)
