@@ -3,18 +3,27 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
 from .basic import JsonOpt
 from .common import CliError, emit_json
+from .figures import FIGURE_FORMATS, StyleOpt, check_style
+
+
+def figure_context(style, formats):
+    from ..plot.style import context
+
+    return context(style, formats=formats)
 
 
 def reproduce_cmd(
     paper: Annotated[str, typer.Argument(help="makarenkov, freidovich, fridman or all.")] = "all",
-    out: Annotated[str, typer.Option("--out", help="Directory for the figures (PNG and SVG).")] = "reproduction",
+    out: Annotated[str, typer.Option("--out", help="Directory for the figures (PNG and SVG unless --format says).")] = "reproduction",
     full: Annotated[bool, typer.Option("--full", help="The long variants (more slopes, tighter grids).")] = False,
+    fmt: Annotated[Optional[list[str]], typer.Option("--format", help="Figure file type png, svg or pdf; repeat for several (default: png and svg).")] = None,
+    style: StyleOpt = None,
     json: JsonOpt = False,
 ):
     """Run the papers' reproductions; print printed vs ours with a verdict. Exits 1 on an unexplained difference."""
@@ -29,6 +38,13 @@ def reproduce_cmd(
     for n in names:
         if n not in PAPERS:
             raise CliError(f"unknown paper {n!r}", f"choose from: {', '.join(PAPERS)} or all")
+    formats = None
+    if fmt:
+        formats = tuple(dict.fromkeys(f.strip().lower().lstrip(".") for f in fmt))
+        bad = [f for f in formats if f not in FIGURE_FORMATS]
+        if bad:
+            raise CliError(f"--format {bad[0]!r}: unknown figure format", "choose png, svg or pdf (repeat --format for several)")
+    check_style(style)
     outdir = Path(out)
     try:
         outdir.mkdir(parents=True, exist_ok=True)
@@ -39,7 +55,8 @@ def reproduce_cmd(
         task = bar.add_task("reproducing", total=len(names))
         for n in names:
             bar.update(task, description=f"reproducing {n}")
-            tables.append(PAPERS[n](not full, outdir))
+            with figure_context(style, formats=formats):
+                tables.append(PAPERS[n](not full, outdir))
             bar.advance(task)
     if json:
         emit_json({t.paper: {"title": t.title, "doc": t.doc, "figures": t.figures, "unexplained": t.unexplained,

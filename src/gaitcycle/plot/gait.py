@@ -130,10 +130,12 @@ def multipliers_plot(gait, title=None):
     return fig
 
 
-def save(fig, path_stem, formats=("png", "svg"), *, caption: str = "", metadata=None) -> list[str]:
-    """Write ``path_stem.<ext>`` for each of ``formats`` (png, svg, pdf); returns the paths."""
-    from .style import save_figure
+def save(fig, path_stem, formats=None, *, caption: str = "", metadata=None) -> list[str]:
+    """Write ``path_stem.<ext>`` for each of ``formats`` (png, svg, pdf; default
+    ``plot.style.figure_formats()``, png and svg); returns the paths."""
+    from .style import figure_formats, save_figure
 
+    formats = figure_formats() if formats is None else formats
     out = [save_figure(fig, f"{path_stem}.{ext}", caption=caption, metadata=metadata, close=False) for ext in formats]
     _plt().close(fig)
     return out

@@ -24,10 +24,11 @@ matplotlib is imported lazily, inside the functions.
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import json
 from pathlib import Path
 
-__all__ = ["FORMATS", "OKABE_ITO", "STYLE_FILE", "axis_label", "caption", "context", "legend_outside", "param_label",
+__all__ = ["FORMATS", "OKABE_ITO", "STYLE_FILE", "axis_label", "caption", "context", "figure_formats", "legend_outside", "param_label",
            "resolve_style", "save_figure", "short_title"]
 
 STYLE_FILE = Path(__file__).with_name("gaitcycle.mplstyle")
@@ -63,13 +64,34 @@ def resolve_style(style) -> list:
     return out
 
 
+_FORMATS: contextvars.ContextVar[tuple[str, ...]] = contextvars.ContextVar("gaitcycle_figure_formats",
+                                                                          default=("png", "svg"))
+
+
+def figure_formats() -> tuple[str, ...]:
+    """The file types that writers of several files per figure (``plot.gait.save``, ``reproduce``)
+    write: png and svg unless a ``context(formats=...)`` says otherwise."""
+    return _FORMATS.get()
+
+
 @contextlib.contextmanager
-def context(style=None):
-    """Draw inside gaitcycle's style, with ``style`` (path or name) applied on top."""
+def context(style=None, formats=None):
+    """Draw inside gaitcycle's style, with ``style`` (path or name) applied on top; ``formats``:
+    the file types of ``figure_formats()`` inside it."""
     import matplotlib.pyplot as plt
 
-    with plt.style.context(resolve_style(style)):
-        yield
+    token = None
+    if formats is not None:
+        bad = [f for f in formats if f not in FORMATS]
+        if bad or not formats:
+            raise ValueError(f"figure formats {list(formats)!r}: choose from png, svg, pdf")
+        token = _FORMATS.set(tuple(formats))
+    try:
+        with plt.style.context(resolve_style(style)):
+            yield
+    finally:
+        if token is not None:
+            _FORMATS.reset(token)
 
 
 def _unit_text(unit: str) -> str:

@@ -289,14 +289,9 @@ def _freidovich(quick: bool, outdir=None) -> PaperTable:
         ax[0][0].set_xlabel("slope ψ [deg]")
         ax[0][0].set_ylabel("q₁(0+) [rad]")
         plot_multipliers(up, ax=ax[0][1])
-        fig.tight_layout()
-        for ext in ("png", "svg"):
-            path = str(Path(outdir) / f"freidovich_branch.{ext}")
-            fig.savefig(path, dpi=120)
-            figures.append(path)
-        import matplotlib.pyplot as plt
+        from ..plot import gait as gplot
 
-        plt.close(fig)
+        figures += gplot.save(fig, str(Path(outdir) / "freidovich_branch"))  # the formats of plot.style.figure_formats()
     return PaperTable("freidovich", "Freidovich, Mettin, Shiriaev, Spong: compass-gait cycles by virtual constraints",
                       rows, doc, figures)
 
