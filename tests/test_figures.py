@@ -152,3 +152,33 @@ def test_hzd_invariance_figure(tmp_path, drawn):
     for lab in drawn[0]:
         assert UNIT.search(lab), f"axis label without a unit: {lab!r}"
     _check_files(tmp_path, "h", [], "compass")
+
+
+def test_gait_figures_carry_units():
+    """The figures of one gait (reproduce's and report's): every axis labelled with its unit."""
+    import gaitcycle as gc
+    from gaitcycle.plot import gait as gp
+
+    for name in ("simplest", "compass"):
+        m = gc.get_model(name)
+        g = gc.find_gait(m) if name == "simplest" else None  # compass: its catalogued guess (no Newton to compile)
+        p = m.make_params()
+        w = gc.simulate(m, g.state if g else m.guess(next(iter(m.gaits)), p), p, 1)
+        for fig in (gp.phase_portrait(m, w), gp.time_series(m, w), *([gp.multipliers_plot(g)] if g else [])):
+            labels = _labels(fig)
+            assert labels and all(UNIT.search(lab) for lab in labels), labels
+            _titles_without_citation([ax.get_title() for ax in fig.axes] + [fig._suptitle.get_text() if fig._suptitle else ""])
+        assert ("t (dimensionless)" in _labels(gp.time_series(m, w))) == (name == "simplest")
+
+
+@pytest.mark.slow
+def test_reproduce_writes_the_formats_asked_for(tmp_path):
+    """`reproduce makarenkov --format pdf --format svg`: slow (about 40 s), for the paper's gait and walk."""
+    res = runner.invoke(app, ["reproduce", "makarenkov", "--format", "pdf", "--format", "svg", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names and all(n.endswith((".pdf", ".svg")) for n in names)
+    for p in tmp_path.glob("*.pdf"):
+        assert p.read_bytes().startswith(b"%PDF-")
+    for p in tmp_path.glob("*.svg"):
+        ET.fromstring(p.read_text())
