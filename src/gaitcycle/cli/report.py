@@ -9,6 +9,7 @@ import typer
 
 from .basic import JsonOpt, ModelArg, ModelFileOpt, SetOpt
 from .common import CliError, check_int, check_output, emit_json, parse_sets, parse_vector, resolve_model, write_output
+from .figures import StyleOpt, check_style
 
 MAX_DRAWN_STEPS = 500  # strides in one animation or report
 
@@ -93,6 +94,7 @@ def report_cmd(
     x0: X0Opt = None,
     gait: Annotated[Optional[str], typer.Option(help="Catalogued gait (default: the model's first).")] = None,
     model_file: ModelFileOpt = None,
+    style: StyleOpt = None,
     json: JsonOpt = False,
 ):
     """Write one self-contained HTML page: parameters, gait, multipliers, figures, animated walker."""
@@ -102,12 +104,16 @@ def report_cmd(
 
     m = resolve_model(model, model_file)
     check_output(out, suffixes=(".html", ".htm"))
+    check_style(style)
     g, walk, p, note = gait_and_walk(m, parse_sets(m, set_), guess, x0, steps, gait)
     params = {k: float(v) for k, v in p.items()}
-    figs = [("Phase portrait over the walk", figure_to_data_uri(gplot.phase_portrait(m, walk))),
-            ("Joint angles against time", figure_to_data_uri(gplot.time_series(m, walk)))]
-    if g is not None:
-        figs.append(("Floquet multipliers and the unit circle", figure_to_data_uri(gplot.multipliers_plot(g))))
+    from ..plot.style import context
+
+    with context(style):  # the page's figures in gaitcycle's figure style, and the user's --style
+        figs = [("Phase portrait over the walk", figure_to_data_uri(gplot.phase_portrait(m, walk))),
+                ("Coordinates against time", figure_to_data_uri(gplot.time_series(m, walk)))]
+        if g is not None:
+            figs.append(("Floquet multipliers and the unit circle", figure_to_data_uri(gplot.multipliers_plot(g))))
     page = render_report(title=f"{m.title}", model=m, params=params, gait=g,
                          frames=walk_frames(m, walk, p), figures=figs, notes=note or walk.reason)
     write_output(out, lambda tmp: tmp.write_text(page, encoding="utf-8"))
