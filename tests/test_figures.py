@@ -182,3 +182,15 @@ def test_reproduce_writes_the_formats_asked_for(tmp_path):
         assert p.read_bytes().startswith(b"%PDF-")
     for p in tmp_path.glob("*.svg"):
         ET.fromstring(p.read_text())
+
+
+def test_animation_stays_gif_with_provenance(tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "walk.gif"
+    res = runner.invoke(app, ["animate", "simplest", "--steps", "1", "--fps", "5", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    im = Image.open(out)
+    assert im.format == "GIF" and im.n_frames > 1
+    meta = json.loads(im.info["comment"])
+    assert meta["model"] == "simplest" and meta["params"] == {"slope": 0.009} and meta["integrator"]["rtol"] > 0

@@ -74,7 +74,13 @@ def animate_cmd(
     frames = walk_frames(m, walk, p, fps=fps)
     if len(frames.times) > 20_000:
         raise CliError(f"the animation would have {len(frames.times)} frames", "use fewer --steps or a lower --fps")
-    write_output(out, lambda tmp: animate_gif(frames, str(tmp), title=m.title, fps=fps))
+    import json as _json
+
+    from ..io.meta import provenance
+    from ..plot.style import short_title
+
+    comment = _json.dumps(provenance(model=m, params=p, steps=steps, fps=fps), default=str)
+    write_output(out, lambda tmp: animate_gif(frames, str(tmp), title=short_title(m), fps=fps, comment=comment))
     res = {"model": m.name, "out": out, "frames": int(len(frames.times)), "steps_completed": walk.steps,
            "fell": walk.fell, "fell_at_stride": walk.fell_at, "reason": walk.reason, "note": note}
     if json:

@@ -7,8 +7,9 @@ from .frames import Frames
 __all__ = ["animate_gif"]
 
 
-def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25) -> str:
-    """Draw ``frames`` with matplotlib and write them as a looping GIF at ``fps`` frames per second.
+def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25, comment: str = "") -> str:
+    """Draw ``frames`` with matplotlib and write them as a looping GIF at ``fps`` frames per second;
+    ``comment`` (e.g. the provenance as JSON) goes into the GIF's comment extension.
 
     Every frame is mapped onto one palette, taken once from the first frame (the stick
     figure's few colours and their anti-aliased blends with the background), without
@@ -54,5 +55,7 @@ def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25) -> st
         images += [draw(i).quantize(palette=palette, dither=Image.Dither.NONE) for i in range(1, len(frames.times))]
     finally:
         plt.close(fig)
-    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+    extra = {"comment": comment.encode()} if comment else {}
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0,
+                   **extra)
     return path
