@@ -73,6 +73,7 @@ class _State:
     json = False
     command = ""
     interrupt_note = ""  # what Ctrl-C leaves behind, when a command knows better than the default
+    deprecations: list[str] = []  # notices of old spellings, printed after the command's own output
 
 
 STATE = _State()
@@ -193,13 +194,25 @@ def handle(exc: BaseException) -> int:
 def run_command(fn: Callable[[], object]):
     """Run ``fn`` inside the boundary: expected failures become messages and exit codes."""
     clicks, exits, aborts = click_classes()
+    STATE.deprecations = []
     try:
-        return fn()
+        result = fn()
     except exits + aborts + clicks:
+        _flush_deprecations()
         raise  # exits, and parse errors (formatted by the group's ``main``, which sees them all)
     except (Exception, KeyboardInterrupt) as e:
         code = handle(e)
+        _flush_deprecations()
         raise typer.Exit(code) from None
+    _flush_deprecations()
+    return result
+
+
+def _flush_deprecations() -> None:
+    for note in dict.fromkeys(STATE.deprecations):
+        print(note, file=sys.stderr)
+    STATE.deprecations = []
+    sys.stderr.flush()
 
 
 # --------------------------------------------------------------------------- parsing
@@ -292,6 +305,55 @@ def parse_ranges(text: str, n: int, *, what: str = "--range", example: str = "0.
         if not lo < hi:
             kind = "empty" if lo == hi else "reversed"
             raise CliError(f"{what}: interval {i + 1} [{lo:g}, {hi:g}] is {kind}: each axis needs finite lo < hi", f"e.g. {what} {example}")
+    return out
+
+
+def deprecated(old: str, new: str) -> None:
+    """A deprecation notice on stderr: the spelling ``old`` still works; write ``new``. Printed when
+    the command ends, after its output (or its ``error:`` line)."""
+    STATE.deprecations.append(f"deprecated: {old} is the old spelling; write {new}")
+
+
+def parse_axis_ranges(items: Sequence[str], *, what: str = "--range", angles: Sequence[str] = (),
+                      example: str = "theta=0.1:0.3") -> dict[str, tuple[float, float]]:
+    """``NAME=LO:HI`` items, one per axis, in the order given: ``{name: (lo, hi)}`` with finite lo < hi.
+
+    ``angles``: names whose bounds may carry a ``deg`` suffix. A malformed item, a name given
+    twice, and an empty or reversed interval are usage errors (``CliError``, exit 2). Names are checked by
+    the caller, who knows which are allowed."""
+    out: dict[str, tuple[float, float]] = {}
+    for item in items:
+        name, sep, bounds = str(item).partition("=")
+        name = name.strip()
+        lo_text, colon, hi_text = bounds.partition(":")
+        if not sep or not name or not colon or ":" in hi_text:
+            raise CliError(f"{what} expects NAME=LO:HI, got {item!r}", f"e.g. {what} {example}")
+        if name in out:
+            raise CliError(f"{what} {name} is given twice", f"give each axis once, e.g. {what} {example}")
+        lo = parse_number(lo_text, what=f"{what} {name} LO", angle_ok=name in angles)
+        hi = parse_number(hi_text, what=f"{what} {name} HI", angle_ok=name in angles)
+        if not lo < hi:
+            kind = "empty" if lo == hi else "reversed"
+            raise CliError(f"{what} {name}: the interval [{lo:g}, {hi:g}] is {kind}: each axis needs finite LO < HI",
+                           f"e.g. {what} {example}")
+        out[name] = (lo, hi)
+    return out
+
+
+def legacy_range_args(args: list[str]) -> list[str]:
+    """``--range LO HI`` (two words, the old ``orbit-diagram`` spelling) as the one word ``LO:HI``,
+    which the command reads as the old form (with a deprecation notice); other words pass as they are."""
+    out, i = [], 0
+    while i < len(args):
+        a = args[i]
+        if a == "--range" and i + 2 < len(args):
+            first, second = args[i + 1], args[i + 2]
+            if first and not any(c in first for c in "=:,") and not first.startswith("--") and not second.startswith("--"):
+                out += [a, f"{first}:{second}"]
+                i += 3
+                continue
+        out.append(a)
+        i += 1
     return out
 
 

@@ -8,15 +8,15 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import (CliError, check_int, check_job, check_output, console, emit_json, parse_number, parse_sets,
-                     parse_vector, write_output)
+from .common import (CliError, check_int, check_job, check_output, console, deprecated, emit_json, parse_axis_ranges,
+                     parse_number, parse_sets, parse_vector, write_output)
 
 BRANCH_SUFFIXES = (".csv", ".parquet", ".pq")
-FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 SECONDS_PER_POINT = 0.05  # one continuation point (predictor, Newton corrector, multipliers), period 1 (an upper estimate)
 
 from .basic import JsonOpt, KOpt, PeriodOpt, SetOpt, stride_count
 from .common import resolve_model as _model
+from .figures import FIGURE_SUFFIXES, FormatOpt, StyleOpt, check_style, drawing, figure_path, write_figure  # noqa: F401
 
 
 def _param(model, name: str):
@@ -87,8 +87,10 @@ def continue_cmd(
     max_points: Annotated[int, typer.Option(help="Point budget per branch.")] = 300,
     natural: Annotated[bool, typer.Option("--natural", help="Natural-parameter continuation (stops at folds).")] = False,
     cascade: Annotated[int, typer.Option(help="Follow this many period doublings by branch switching.")] = 0,
-    out: Annotated[Optional[Path], typer.Option(help="Write the branch to .csv or .parquet (cascade: NAME.k2.csv, ...).")] = None,
-    plot: Annotated[Optional[Path], typer.Option(help="Write a figure (state against parameter, multipliers).")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="Write the branch to .csv (with its metadata in NAME.csv.json) or .parquet (cascade: NAME.k2.csv, ...).")] = None,
+    plot: Annotated[Optional[Path], typer.Option(help="Write a figure (state against parameter, multipliers): .png, .svg or .pdf.")] = None,
+    fmt: FormatOpt = None,
+    style: StyleOpt = None,
     yes: Annotated[bool, typer.Option("--yes", help="Run a job estimated to take over 10 minutes or 2 GB anyway.")] = False,
     json: JsonOpt = False,
 ):
@@ -96,7 +98,7 @@ def continue_cmd(
     from ..families import ContinuationOptions, GaitProblem, Natural, PseudoArclength
     from ..families import cascade as run_cascade
     from ..families import continuation
-    from ..io.branch import save_branch
+    from ..io.branch import save_branch, save_branch_meta, sidecar_path
 
     m = _model(model)
     p_info = _param(m, param)
@@ -104,7 +106,8 @@ def continue_cmd(
     if out is not None:
         check_output(out, suffixes=BRANCH_SUFFIXES)
     if plot is not None:
-        check_output(plot, what="--plot", suffixes=FIGURE_SUFFIXES)
+        plot, fmt = figure_path(plot, fmt)
+    check_style(style)
     if guess is not None and gait is not None:
         raise CliError("give either --guess or --gait, not both", "--guess starts at a state; --gait picks a catalogued gait")
     period = stride_count(k, period)
@@ -150,9 +153,12 @@ def continue_cmd(
             branches = [continuation(prob, alg, opts, progress=lambda n, lam: bar.branch(0, n, lam))]
     if out is not None:
         for level, br in enumerate(branches):
-            write_output(_out_path(out, br.k, level), lambda tmp: save_branch(br, tmp))
+            path = _out_path(out, br.k, level)
+            write_output(path, lambda tmp: save_branch(br, tmp, integrator=prob.integrator, sidecar=False))
+            if path.suffix.lower() == ".csv":  # its metadata: NAME.csv.json beside it
+                write_output(sidecar_path(path), lambda tmp: save_branch_meta(br, tmp, integrator=prob.integrator))
     if plot is not None:
-        _plot_branches(branches, plot, m)
+        _plot_branches(branches, plot, m, fmt=fmt, style=style, params=sets, integrator=prob.integrator)
     if json:
         first = branches[0].to_dict()
         if len(branches) > 1:
@@ -163,24 +169,49 @@ def continue_cmd(
         print(_branch_text(br))
 
 
-def _plot_branches(branches, path: Path, model, od=None) -> None:
-    from ..plot.branch import figure, plot_branch, plot_multipliers, plot_orbit_diagram, save
+def _plot_branches(branches, path: Path, model, od=None, *, fmt=None, style=None, params=None, integrator=None) -> None:
+    from ..plot.branch import figure, plot_branch, plot_multipliers, plot_orbit_diagram
+    from ..plot.style import legend_outside, short_title
 
-    fig, axs = figure(ncols=2)
-    if od is not None:
-        plot_orbit_diagram(od, coord=0, ax=axs[0, 0])
-    plot_branch(list(branches), coord=0, ax=axs[0, 0])
-    axs[0, 0].legend(fontsize=8)
-    axs[0, 0].set_title(f"{model.title}: solid stable, dashed unstable", fontsize=9)
-    plot_multipliers(branches[0], ax=axs[0, 1])
-    axs[0, 1].set_title(f"multipliers along the period-{branches[0].k} branch", fontsize=9)
-    write_output(path, lambda tmp: save(fig, tmp), what="--plot")
+    with drawing(style):
+        fig, axs = figure(ncols=2, size=(4.0, 3.4))
+        if od is not None:
+            plot_orbit_diagram(od, coord=0, ax=axs[0, 0], model=model)
+        plot_branch(list(branches), coord=0, ax=axs[0, 0], model=model)
+        axs[0, 0].set_title(f"{short_title(model)}\nsolid: stable, dashed: unstable")
+        plot_multipliers(branches[0], ax=axs[0, 1])
+        axs[0, 1].set_title(f"multipliers along the period-{branches[0].k} branch")
+        legend_outside(axs[0, 1])
+        fig.legend(*axs[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=4)  # off the data
+        write_figure(fig, path, fmt or path.suffix.lstrip("."), model=model, params=params, integrator=integrator,
+                     caption=f"Continuation of the period-{branches[0].k} gait in {branches[0].param_name}.")
+
+
+def _one_range(m, items, param):
+    """(parameter, (lo, hi)) from ``--range NAME=LO:HI`` (one axis), or from the old ``--range LO HI``
+    with ``--param`` (a deprecation notice)."""
+    angles = [q.name for q in m.params if q.angle]
+    if len(items) != 1:
+        raise CliError(f"orbit-diagram has one axis: give --range once, got it {len(items)} times",
+                       "e.g. --range slope=0.014:0.0196")
+    item = items[0]
+    if "=" not in item and ":" in item:  # the old spelling LO HI (joined by legacy_range_args)
+        if param is None:
+            raise CliError(f"--range {item.replace(':', ' ')} names no parameter", "write --range NAME=LO:HI, e.g. --range slope=0.014:0.0196")
+        deprecated(f"--range {item.replace(':', ' ')}", f"--range {param}={item}")
+        item = f"{param}={item}"
+    if "=" in item:
+        _param(m, item.split("=", 1)[0].strip())
+    ((name, bounds),) = parse_axis_ranges([item], angles=angles, example="slope=0.014:0.0196").items()
+    if param is not None and param != name:
+        raise CliError(f"--param {param} and --range {name}=... name different parameters", f"drop --param, or write --range {param}=LO:HI")
+    return name, bounds
 
 
 def orbit_cmd(
     model: Annotated[str, typer.Argument(help="Model name (see `gaitcycle models`).")],
-    param: Annotated[str, typer.Option("--param", help="Parameter on the grid.")],
-    range_: Annotated[tuple[str, str], typer.Option("--range", help="LO HI of the grid.")],
+    range_: Annotated[list[str], typer.Option("--range", help="NAME=LO:HI: the parameter on the grid and its interval, e.g. slope=0.014:0.0196.")],
+    param: Annotated[Optional[str], typer.Option("--param", help="Parameter on the grid (default: the --range's NAME).")] = None,
     n: Annotated[int, typer.Option("--n", help="Number of grid values.")] = 100,
     set_: SetOpt = None,
     guess: Annotated[Optional[str], typer.Option(help="Full-state start V1,V2,... (default: the catalogued gait at LO).")] = None,
@@ -189,7 +220,9 @@ def orbit_cmd(
     follow: Annotated[bool, typer.Option("--follow/--no-follow", help="Start each value from the previous value's final state.")] = True,
     yes: Annotated[bool, typer.Option("--yes", help="Run a job estimated to take over 10 minutes or 2 GB anyway.")] = False,
     out: Annotated[Optional[Path], typer.Option(help="Write the diagram (.csv long table or .npz).")] = None,
-    plot: Annotated[Optional[Path], typer.Option(help="Write a figure.")] = None,
+    plot: Annotated[Optional[Path], typer.Option(help="Write a figure: .png, .svg or .pdf.")] = None,
+    fmt: FormatOpt = None,
+    style: StyleOpt = None,
     json: JsonOpt = False,
 ):
     """Brute-force orbit diagram: iterate the stride map over a parameter grid, keep the last states."""
@@ -198,16 +231,14 @@ def orbit_cmd(
     from ..families import orbit_diagram
 
     m = _model(model)
+    param, (lo, hi) = _one_range(m, range_, param)
     p_info = _param(m, param)
     sets = parse_sets(m, set_)
     if out is not None:
         check_output(out, suffixes=(".csv", ".npz"))
     if plot is not None:
-        check_output(plot, what="--plot", suffixes=FIGURE_SUFFIXES)
-    lo = parse_number(range_[0], what="--range LO", angle_ok=p_info.angle)
-    hi = parse_number(range_[1], what="--range HI", angle_ok=p_info.angle)
-    if not lo < hi:
-        raise CliError(f"--range needs LO < HI, got {lo:g} {hi:g}", "e.g. --range 0.014 0.0195")
+        plot, fmt = figure_path(plot, fmt)
+    check_style(style)
     check_int(n, what="--n", low=2, example="100")
     check_int(keep, what="--keep", low=1, example="32")
     check_int(transient, what="--transient", low=0, example="300")
@@ -226,14 +257,23 @@ def orbit_cmd(
             follow=follow, progress=bar.count,
         )
     if out is not None:
-        write_output(out, lambda tmp: od.save(str(tmp)))
-    if plot is not None:
-        from ..plot.branch import figure, plot_orbit_diagram, save
+        from ..io.meta import provenance, sidecar_path, write_sidecar
 
-        fig, axs = figure()
-        plot_orbit_diagram(od, ax=axs[0, 0])
-        axs[0, 0].set_title(f"{m.title}: orbit diagram ({transient} strides dropped, {keep} kept)", fontsize=9)
-        write_output(plot, lambda tmp: save(fig, tmp), what="--plot")
+        write_output(out, lambda tmp: od.save(str(tmp)))
+        meta = provenance(model=m, params={**sets, param: lo}, grid={"param": param, "lo": lo, "hi": hi, "n": n},
+                          transient=transient, keep=keep, follow=follow)
+        write_output(sidecar_path(out), lambda tmp: write_sidecar(tmp, meta), what="--out sidecar")
+    if plot is not None:
+        from ..plot.branch import figure, plot_orbit_diagram
+        from ..plot.style import short_title
+
+        with drawing(style):
+            fig, axs = figure(size=(4.6, 3.4))
+            plot_orbit_diagram(od, ax=axs[0, 0], model=m)
+            axs[0, 0].set_title(f"{short_title(m)}: orbit diagram\n({transient} strides dropped, {keep} kept)")
+            write_figure(fig, plot, fmt, model=m, params={**sets, param: lo},
+                         caption=f"Orbit diagram over {param} in [{lo:g}, {hi:g}], {n} values.",
+                         grid={"param": param, "lo": lo, "hi": hi, "n": n, "transient": transient, "keep": keep})
     periods = od.periods()
     loss = od.loss_of_gait()
     if json:

@@ -9,6 +9,7 @@ import typer
 
 from .basic import JsonOpt, ModelArg, ModelFileOpt, SetOpt
 from .common import CliError, check_int, check_output, emit_json, parse_sets, parse_vector, resolve_model, write_output
+from .figures import StyleOpt, check_style
 
 MAX_DRAWN_STEPS = 500  # strides in one animation or report
 
@@ -46,7 +47,7 @@ def gait_and_walk(m, params: dict, guess, x0, steps: int, gait_name=None):
             if g0 is None:
                 raise
             start, note = g0, f"no gait from the guess ({e.reason}); drawing the walk from the guess itself"
-    walk = simulate(m.system, start, p, steps, fall_text=m.fall_text)
+    walk = simulate(m, start, p, steps)
     return gait, walk, p, note
 
 
@@ -73,7 +74,13 @@ def animate_cmd(
     frames = walk_frames(m, walk, p, fps=fps)
     if len(frames.times) > 20_000:
         raise CliError(f"the animation would have {len(frames.times)} frames", "use fewer --steps or a lower --fps")
-    write_output(out, lambda tmp: animate_gif(frames, str(tmp), title=m.title, fps=fps))
+    import json as _json
+
+    from ..io.meta import provenance
+    from ..plot.style import short_title
+
+    comment = _json.dumps(provenance(model=m, params=p, steps=steps, fps=fps), default=str)
+    write_output(out, lambda tmp: animate_gif(frames, str(tmp), title=short_title(m), fps=fps, comment=comment))
     res = {"model": m.name, "out": out, "frames": int(len(frames.times)), "steps_completed": walk.steps,
            "fell": walk.fell, "fell_at_stride": walk.fell_at, "reason": walk.reason, "note": note}
     if json:
@@ -94,6 +101,7 @@ def report_cmd(
     gait: Annotated[Optional[str], typer.Option(help="Catalogued gait (default: the model's first).")] = None,
     model_file: ModelFileOpt = None,
     prove: Annotated[bool, typer.Option("--prove", help="Add the verdict of `gaitcycle prove` on the gait (seconds more).")] = False,
+    style: StyleOpt = None,
     json: JsonOpt = False,
 ):
     """Write one self-contained HTML page: parameters, gait, multipliers, figures, animated walker."""
@@ -103,12 +111,16 @@ def report_cmd(
 
     m = resolve_model(model, model_file)
     check_output(out, suffixes=(".html", ".htm"))
+    check_style(style)
     g, walk, p, note = gait_and_walk(m, parse_sets(m, set_), guess, x0, steps, gait)
     params = {k: float(v) for k, v in p.items()}
-    figs = [("Phase portrait over the walk", figure_to_data_uri(gplot.phase_portrait(m, walk))),
-            ("Joint angles against time", figure_to_data_uri(gplot.time_series(m, walk, unit="model time")))]
-    if g is not None:
-        figs.append(("Floquet multipliers and the unit circle", figure_to_data_uri(gplot.multipliers_plot(g))))
+    from ..plot.style import context
+
+    with context(style):  # the page's figures in gaitcycle's figure style, and the user's --style
+        figs = [("Phase portrait over the walk", figure_to_data_uri(gplot.phase_portrait(m, walk))),
+                ("Coordinates against time", figure_to_data_uri(gplot.time_series(m, walk)))]
+        if g is not None:
+            figs.append(("Floquet multipliers and the unit circle", figure_to_data_uri(gplot.multipliers_plot(g))))
     tables, proof = [], None
     if prove and g is not None:
         from ..verify import prove as prove_gait
