@@ -64,7 +64,7 @@ print("stable:", gait.stable)
 
 # %%
 start = gait.state + np.array([0.002, 0.0, 0.004, 0.0])
-walk = gc.simulate(model.system, start, gait.params, 8)
+walk = gc.simulate(model, start, gait.params, 8)
 distance = np.abs(np.asarray(walk.post_impact) - gait.state).max(axis=1)
 print("max-norm distance to the gait after each strike:")
 print(np.array2string(distance, formatter={"float_kind": lambda v: f"{v:.1e}"}))
