@@ -159,7 +159,7 @@ def vector_field(batch, rounds):
     import dataclasses
     import importlib
 
-    cmod, tmod = (importlib.import_module(f"gaitcycle.models.{m}") for m in ("compass", "torso3"))
+    cmod, tmod = (importlib.import_module(f"gaitcycle.models._{m}") for m in ("compass", "torso3"))
 
     rows = []
     for name, mod, extra in (("compass", cmod, {"closed form (5)": compass_closed_form}), ("torso3", tmod, {})):

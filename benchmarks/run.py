@@ -62,6 +62,9 @@ try:  # the compiled floor; --latency runs without numba
 except ImportError as _no_numba:
     floor, _NUMBA_MISSING = None, _no_numba
 from oracles import simplest_stride  # noqa: E402
+import c_floor  # noqa: E402  (the plain C floor: generated from the model, compiled here with gcc)
+
+C_AGREE = 1e-9  # the C floor must match gaitcycle's lean strides (x+ and strike time) to this, or no timing
 
 RTOL, ATOL = 1e-10, 1e-12
 ROWS: list[tuple[str, str, str, str, str, str]] = []
@@ -128,6 +131,14 @@ class Walker:
             self.fstride, self.fbatch = floor.compass_stride, floor.compass_batch
         self.lift = jax.jit(jax.vmap(lambda z, p: self.model.section.lift(z, p), in_axes=(0, None)))
         self.x0 = np.asarray(self.model.section.lift(jnp.asarray(self.z), self.p))
+        self.cfloor, self.cparams, self.c_notice = None, c_floor.flat_params(self.model, self.p), ""
+        try:
+            t = time.perf_counter()
+            self.cfloor = c_floor.build(self.model)
+            self.c_build = time.perf_counter() - t
+        except c_floor.CompilerMissing as e:
+            self.c_notice = f"C floor skipped: {e}"
+            print(f"benchmarks/run.py: {self.c_notice}", file=sys.stderr)
 
     def states(self, n, spread=0.02, seed=0):
         rng = np.random.default_rng(seed)
@@ -162,14 +173,25 @@ def bench_walker(W: Walker, args):
         errs[k] = float(np.max(np.abs(np.asarray(res) - ref)))
         singles[k] = lambda f=f: f(x0, p).block_until_ready()
     fns = {"scipy": lambda: W.ref(x0, RTOL, ATOL), "floor": lambda: W.fstride(x0, W.fparams, RTOL, ATOL, 20.0, out), **singles}
-    t = round_robin(fns, reps, {"scipy": 5, "floor": 200, **{k: 30 for k in singles}})
+    number = {"scipy": 5, "floor": 200, "c": 200, **{k: 30 for k in singles}}
+    if W.cfloor is not None:
+        cout = np.empty(1 + 2 * x0.size)
+        err_c = float(np.max(np.abs(W.cfloor.stride(x0, W.cparams, RTOL, ATOL, 20.0, out=cout)[2] - ref)))
+        fns["c"] = lambda: W.cfloor.stride(x0, W.cparams, RTOL, ATOL, 20.0, out=cout)
+    t = round_robin(fns, reps, number)
     row(name, "single stride", "scipy solve_ivp DOP853", t["scipy"], err_scipy, "1.0x (baseline)")
     row(name, "single stride", "numba DOP853 (floor)", t["floor"], err_floor, f"{t['scipy'] / t['floor']:.0f}x scipy")
+    if W.cfloor is not None:
+        row(name, "single stride", "C DOP853 (floor)", t["c"], err_c,
+            f"{t['scipy'] / t['c']:.0f}x scipy; generated and compiled in {W.c_build:.1f} s")
+    else:
+        row(name, "single stride", "C DOP853 (floor)", "-", "", W.c_notice)
     for k in integs:
         row(name, "single stride", f"gaitcycle {k}", t[k], errs[k], f"{t['scipy'] / t[k]:.0f}x scipy")
 
     # -- batched ----------------------------------------------------------------------
     sizes = (10_000,) if args.quick else (10_000, 100_000)
+    lean_ref = {}
     for n in sizes:
         xs = W.states(n)
         xs_np = np.asarray(xs)
@@ -187,19 +209,47 @@ def bench_walker(W: Walker, args):
             else:
                 f = jax.jit(jax.vmap(lambda x, p, integ=integ: gc.stride(sys_, x, p, integrator=integ), in_axes=(0, None)))
             res, comp_b[k] = timed(lambda f=f: f(xs, p))
+            if k == "lean refill":
+                lean_ref[n] = dict(status=np.asarray(res.status), x_plus=np.asarray(res.x_plus), time=np.asarray(res.time))
             strikes[k] = float(np.mean(np.asarray(res.status) == 0))
             errs_b[k] = W.batch_error(xs_np, res)
             fns[k] = lambda f=f: jax.block_until_ready(f(xs, p).x_plus)
+        c_check = None
+        if W.cfloor is not None:  # the C floor against gaitcycle's refilled lean batch, lane by lane
+            cbuf, cst = np.empty((n, 1 + 2 * x0.size)), np.empty(n, np.int32)
+            c_t, _, c_xp, _ = W.cfloor.batch(xs_np, W.cparams, RTOL, ATOL, 20.0, threads=2, out=cbuf, status=cst)
+            g = lean_ref[n]
+            both = (cst == 0) & (g["status"] == 0)
+            c_check = dict(status=int(np.sum(cst != g["status"])), dx=float(np.max(np.abs(c_xp[both] - g["x_plus"][both]))),
+                           dt=float(np.max(np.abs(c_t[both] - g["time"][both]))), strikes=float(np.mean(cst == 0)))
+            c_check["ok"] = c_check["status"] == 0 and max(c_check["dx"], c_check["dt"]) <= C_AGREE
+            print(f"C floor vs gaitcycle lean refill, {name}, {n} strides: {c_check['status']} lanes differ in status; "
+                  f"max |x+ diff| {c_check['dx']:.1e}, max |t diff| {c_check['dt']:.1e} over {int(both.sum())} strikes "
+                  f"({'agrees' if c_check['ok'] else 'DISAGREES'}, bound {C_AGREE:g})", file=sys.stderr, flush=True)
+            if c_check["ok"]:
+                fns["c"] = lambda: W.cfloor.batch(xs_np, W.cparams, RTOL, ATOL, 20.0, threads=2, out=cbuf, status=cst)
+            sample = np.flatnonzero(cst == 0)[:6]
+            c_check["err"] = max(float(np.max(np.abs(c_xp[i] - W.ref(xs_np[i])))) for i in sample)
         fns["floor"]()
         sample = np.flatnonzero(fst == 0)[:6]
         err_fb = max(float(np.max(np.abs(W.reset_floor(fout[i]) - W.ref(xs_np[i])))) for i in sample)
         t = round_robin(fns, max(2, reps // 2))
+        best = min(t["floor"], t.get("c", math.inf))
         label = f"batched 1e{int(round(math.log10(n)))}"
         row(name, label, f"numba DOP853 (floor, {os.cpu_count()} cores)", t["floor"] / n, err_fb,
-            f"{float(np.mean(fst == 0)) * 100:.0f}% strikes")
+            f"{t['floor'] / best:.2f}x faster floor; {float(np.mean(fst == 0)) * 100:.0f}% strikes")
+        if c_check is None:
+            row(name, label, "C DOP853 (floor, 2 threads)", "-", "", W.c_notice)
+        elif not c_check["ok"]:
+            row(name, label, "C DOP853 (floor, 2 threads)", "-", c_check["err"],
+                f"not timed: disagrees with gaitcycle ({c_check['status']} statuses, |dx+| {c_check['dx']:.1e}, "
+                f"|dt| {c_check['dt']:.1e})")
+        else:
+            row(name, label, "C DOP853 (floor, 2 threads)", t["c"] / n, c_check["err"],
+                f"{t['c'] / best:.2f}x faster floor; agrees with lean refill to {max(c_check['dx'], c_check['dt']):.1e}")
         for k in which:
             row(name, label, f"gaitcycle {k}" + ("" if "refill" in k else " (vmap)"), t[k] / n, errs_b[k],
-                f"{t[k] / t['floor']:.1f}x floor; compile {comp_b[k]:.1f} s")
+                f"{t[k] / best:.2f}x faster floor; compile {comp_b[k]:.1f} s")
 
     # -- Jacobian ------------------------------------------------------------------------
     jt = {}
@@ -229,6 +279,39 @@ def bench_walker(W: Walker, args):
             f"{g.iterations} Newton steps; first call {c:.1f} s")
     for k in integs:
         row(name, "compile, single stride", f"gaitcycle {k}", compiles[k], "", "")
+
+
+def bench_field(args):
+    """ns per batched evaluation of the vector field: the compass's and torso3's by autodiff and by
+    symbolic derivation (and the compass's closed form), jit(vmap) over 1e5 states
+    (``bench_compass.vector_field``), and beside them the C floor's generated field (2 threads)
+    on the same states. Issue 17's target: the compass's field <= 60 ns."""
+    from bench_compass import vector_field
+
+    batch = 100_000
+    for name, label, ns, comp, err in vector_field(batch, max(3, args.repeats)):
+        row(name, "vector field, batched 1e5", f"gaitcycle {label}", f"{ns:.1f} ns", err,
+            f"first call {comp:.2f} s" + ("; target <= 60 ns" if name == "compass" and label == "symbolic" else ""))
+    for name in ("compass", "torso3"):
+        m = gc.get_model(name)
+        try:
+            cf = c_floor.build(m)
+        except c_floor.CompilerMissing as e:
+            row(name, "vector field, batched 1e5", "C (generated)", "-", "", f"skipped: {e}")
+            continue
+        except Exception as e:  # a model the generator cannot read: say so, keep the table
+            row(name, "vector field, batched 1e5", "C (generated)", "-", "", f"not generated: {type(e).__name__}: {e}")
+            continue
+        p = m.make_params()
+        n = len(m.system.state_names)
+        rng = np.random.default_rng(1)
+        xs = np.concatenate([0.3 * rng.standard_normal((batch, n // 2)), rng.standard_normal((batch, n - n // 2))], 1)
+        ref = np.asarray(jax.jit(jax.vmap(m.system.flow, in_axes=(0, None)))(jnp.asarray(xs), p))
+        prm, buf = c_floor.flat_params(m, p), np.empty_like(xs)
+        err = float(np.max(np.abs(cf.rhs_batch(xs, prm, out=buf) - ref)))
+        t = round_robin({"c": lambda: cf.rhs_batch(xs, prm, out=buf)}, max(3, args.repeats), 5)["c"]
+        row(name, "vector field, batched 1e5", "C (generated, 2 threads)", f"{t / batch * 1e9:.1f} ns", err,
+            "the model's own field through SymPy's C printer")
 
 
 def bench_continuation(args):
@@ -450,7 +533,18 @@ def machine_line() -> str:
     load = os.getloadavg()
     return (f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; "
             f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; Python {platform.python_version()}, "
-            f"jax {jax.__version__} ({jax.default_backend()}), numba {floor.nb.__version__ if floor else 'not installed'}")
+            f"jax {jax.__version__} ({jax.default_backend()}), numba {floor.nb.__version__ if floor else 'not installed'}, "
+            f"C floor: {_cc_version()}")
+
+
+def _cc_version() -> str:
+    import subprocess
+
+    cc = c_floor.compiler()
+    if cc is None:
+        return "no compiler (skipped)"
+    first = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.splitlines()[:1]
+    return f"{(first or [cc])[0]} {' '.join(c_floor.FLAGS[:3])}, 2 threads"
 
 
 def main():
@@ -489,6 +583,7 @@ def main():
     for name in args.walkers.split(","):
         if name != "none":
             bench_walker(Walker(name), args)
+    bench_field(args)
     if not args.quick:
         bench_continuation(args)
     bench_gpu(args)
