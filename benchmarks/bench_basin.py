@@ -27,6 +27,7 @@ import time
 
 import gaitcycle as gc
 from gaitcycle.families.basin import BasinGrid, compute_basin
+from gaitcycle.io.basin_store import ZarrBasinStorage
 
 DEFAULTS = {
     "compass": (("q1_dot", "q2_dot"), (-1.6, -1.6), (-0.7, 1.0)),
@@ -53,7 +54,7 @@ def run(model, shape, steps, chunk, workers, tmp, repeats):
         for _ in range(repeats):  # the machine is shared: keep the fastest of a few runs
             shutil.rmtree(store, ignore_errors=True)
             loads.append(os.getloadavg()[0])
-            b = compute_basin(model, grid, steps=steps, chunk=chunk, scheduler=addr, store=store)
+            b = compute_basin(model, grid, steps=steps, chunk=chunk, scheduler=addr, store=ZarrBasinStorage(store))
             times.append(b.timings["chunks"])
     finally:
         cluster.close()
@@ -103,8 +104,9 @@ def main():
                   f"gaits {r['timings_s'].get('gaits', 0):.1f} s, scout {r['timings_s'].get('scout', 0):.1f} s", flush=True)
     best = max(rows, key=lambda r: r["points_per_s"])
     proj = 1e6 / best["points_per_s"]
-    print(f"projected 10^6-point {args.model} basin on this machine ({best['workers']} workers, "
-          f"same region and stride budget): {proj:.0f} s = {proj / 3600:.2f} h")
+    print(f"extrapolated (not measured) 10^6-point {args.model} basin on this machine, linear in the points from "
+          f"{best['points']} measured ({best['workers']} workers, same region and stride budget {args.steps}): "
+          f"{proj:.0f} s = {proj / 60:.1f} min")
     out = {
         "model": args.model, "shape": list(shape), "steps": args.steps, "chunk": args.chunk, "results": rows,
         "projected_1e6_s": proj, "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),

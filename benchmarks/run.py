@@ -4,6 +4,7 @@
     .venv/bin/python benchmarks/run.py --latency [--skip-reproduce]
     .venv/bin/python benchmarks/run.py --sensitivity [--walkers simplest,compass]
     .venv/bin/python benchmarks/run.py --domains
+    .venv/bin/python benchmarks/run.py --integrators [--walkers simplest,compass,torso3]
 
 For the simplest walker (slope 0.009, long gait) and the compass gait (slope 2.87 deg,
 stable gait), at rtol 1e-10, atol 1e-12, it times one stride (single, batched over 1e4
@@ -314,6 +315,52 @@ def bench_field(args):
             "the model's own field through SymPy's C printer")
 
 
+def bench_integrators(args):
+    """``gc.Integrator()`` (diffrax Dopri8) against ``gc.LeanDOP853()`` per model, for issue 17's
+    choice of the default integrator: a stride from the default gait's state, its Jacobian, and
+    ``find_gait`` from the catalogued guess, each jit-compiled once (first call reported apart),
+    then timed round-robin; and how far the two gaits lie apart (state, multipliers), with each
+    gait's own fixed-point residual |P(x*) - x*| measured by a third integrator, diffrax at
+    rtol 1e-12, atol 1e-14 (independent of both step sequences)."""
+    tight = gc.Integrator(rtol=1e-12, atol=1e-14)
+    for name in args.walkers.split(","):
+        if name == "none":
+            continue
+        m = gc.get_model(name)
+        sys_, p = m.system, m.make_params()
+        integs = {"diffrax": gc.Integrator(), "lean": gc.LeanDOP853()}
+        fns, first, gaits = {}, {}, {}
+        for k, integ in integs.items():
+            g, first[f"find {k}"] = timed(lambda integ=integ: gc.find_gait(m, integrator=integ))
+            gaits[k] = g
+        x0 = np.asarray(gaits["diffrax"].state)
+        for k, integ in integs.items():
+            fs = jax.jit(lambda x, p, integ=integ: gc.stride(sys_, x, p, integrator=integ).x_plus)
+            fj = jax.jit(lambda x, p, integ=integ: gc.stride_jacobian(sys_, x, p, integrator=integ)[1])
+            _, first[f"stride {k}"] = timed(lambda f=fs: f(x0, p))
+            _, first[f"jac {k}"] = timed(lambda f=fj: f(x0, p))
+            fns[f"stride {k}"] = lambda f=fs: f(x0, p).block_until_ready()
+            fns[f"jac {k}"] = lambda f=fj: f(x0, p).block_until_ready()
+            fns[f"find {k}"] = lambda integ=integ: gc.find_gait(m, integrator=integ)
+        number = {k: (1 if k.startswith("find") else 10) for k in fns}
+        t = round_robin(fns, max(3, args.repeats), number)
+        ftight = jax.jit(lambda x, p: gc.stride(sys_, x, p, integrator=tight).x_plus)
+        resid = {k: float(np.max(np.abs(np.asarray(ftight(jnp.asarray(g.state), p)) - g.state))) for k, g in gaits.items()}
+        dz = float(np.max(np.abs(gaits["lean"].state - gaits["diffrax"].state)))
+        mults = {k: np.sort_complex(np.asarray(g.multipliers)) for k, g in gaits.items()}
+        dmu = float(np.max(np.abs(mults["lean"] - mults["diffrax"]))) if mults["lean"].shape == mults["diffrax"].shape else math.nan
+        for k in integs:
+            row(name, "stride (integrator choice)", f"gaitcycle {k}", t[f"stride {k}"], "",
+                f"{t[f'stride {k}'] / t['stride diffrax']:.2f}x diffrax; first call {first[f'stride {k}']:.1f} s")
+            row(name, "Jacobian (integrator choice)", f"gaitcycle {k}", t[f"jac {k}"], "",
+                f"{t[f'jac {k}'] / t[f'stride {k}']:.2f} strides; {t[f'jac {k}'] / t['jac diffrax']:.2f}x diffrax; "
+                f"first call {first[f'jac {k}']:.1f} s")
+            row(name, "find_gait (integrator choice)", f"gaitcycle {k}", t[f"find {k}"], f"{resid[k]:.1e}",
+                f"{t[f'find {k}'] / t['find diffrax']:.2f}x diffrax; first call {first[f'find {k}']:.1f} s; "
+                f"{gaits[k].iterations} Newton steps; error = |P(x*) - x*| at rtol 1e-12")
+        row(name, "gait agreement", "lean vs diffrax", "", f"{dz:.1e}", f"max |x*_lean - x*_diffrax|; multipliers differ by {dmu:.1e}")
+
+
 def bench_continuation(args):
     from gaitcycle.families import ContinuationOptions, GaitProblem, PseudoArclength, continuation
 
@@ -560,6 +607,8 @@ def main():
     ap.add_argument("--timeout", type=float, default=1800.0, help="with --latency: seconds allowed per call")
     ap.add_argument("--sensitivity", action="store_true",
                     help="only the sensitivity rows (a full table against one find_gait, per walker)")
+    ap.add_argument("--integrators", action="store_true",
+                    help="only gc.Integrator() against gc.LeanDOP853() per model: stride, Jacobian, find_gait, gait agreement")
     ap.add_argument("--domains", action="store_true",
                     help="only the multi-domain rows (a stride against the sum of its domains' flows; issue 16)")
     args = ap.parse_args()
@@ -576,6 +625,10 @@ def main():
         return
     if args.domains:
         bench_domains(args)
+        _print_table(t0, args)
+        return
+    if args.integrators:
+        bench_integrators(args)
         _print_table(t0, args)
         return
     if floor is None:
