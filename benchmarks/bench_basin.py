@@ -1,7 +1,8 @@
 """Basin throughput: points/s and strides/s on 1 and 2 Dask workers, and the projected 10^6-point compass basin.
 
 Run:  .venv/bin/python benchmarks/bench_basin.py [--model compass] [--shape 40,40] [--steps 100]
-                                                 [--chunk 256] [--workers 1,2] [--out results.json]
+                                                 [--chunk 256] [--workers 1,2] [--integrator lean]
+                                                 [--out results.json]
 
 For each worker count a local cluster of single-threaded worker processes is started
 and warmed up (each worker compiles the chunk kernel once, on a throw-away grid of
@@ -35,7 +36,16 @@ DEFAULTS = {
 }
 
 
-def run(model, shape, steps, chunk, workers, tmp, repeats):
+def integrator(name):
+    """The basin's own default (diffrax at rtol 1e-8, atol 1e-10), or LeanDOP853 at the same tolerances."""
+    if name == "lean":
+        return gc.LeanDOP853(rtol=1e-8, atol=1e-10)
+    from gaitcycle.families.basin.driver import default_integrator
+
+    return default_integrator()
+
+
+def run(model, shape, steps, chunk, workers, tmp, repeats, integ=None):
     from dask.distributed import LocalCluster
 
     axes, lo, hi = DEFAULTS[model.name]
@@ -46,7 +56,7 @@ def run(model, shape, steps, chunk, workers, tmp, repeats):
         # each (the stride budget is traced, so this is the kernel the timed run uses)
         warm = BasinGrid(axes, lo, hi, (2 * workers, chunk))
         t = time.perf_counter()
-        compute_basin(model, warm, steps=1, chunk=chunk, scheduler=addr, discover_new=False)
+        compute_basin(model, warm, steps=1, chunk=chunk, scheduler=addr, discover_new=False, integrator=integ)
         warm_s = time.perf_counter() - t
         grid = BasinGrid(axes, lo, hi, shape)
         store = os.path.join(tmp, f"{model.name}-{workers}.zarr")
@@ -54,7 +64,8 @@ def run(model, shape, steps, chunk, workers, tmp, repeats):
         for _ in range(repeats):  # the machine is shared: keep the fastest of a few runs
             shutil.rmtree(store, ignore_errors=True)
             loads.append(os.getloadavg()[0])
-            b = compute_basin(model, grid, steps=steps, chunk=chunk, scheduler=addr, store=ZarrBasinStorage(store))
+            b = compute_basin(model, grid, steps=steps, chunk=chunk, scheduler=addr, store=ZarrBasinStorage(store),
+                              integrator=integ)
             times.append(b.timings["chunks"])
     finally:
         cluster.close()
@@ -84,6 +95,8 @@ def main():
     ap.add_argument("--chunk", type=int, default=256)
     ap.add_argument("--workers", default="1,2")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per worker count (the fastest is reported)")
+    ap.add_argument("--integrator", default="default", choices=("default", "lean"),
+                    help="default: the basin's own (diffrax Dopri8, rtol 1e-8); lean: LeanDOP853 at the same tolerances")
     ap.add_argument("--out", default=None, help="write the results as JSON")
     ap.add_argument("--keep", default=None, help="keep the Zarr stores in this directory")
     args = ap.parse_args()
@@ -95,9 +108,9 @@ def main():
             os.makedirs(args.keep, exist_ok=True)
             tmp = args.keep
         for w in (int(s) for s in args.workers.split(",")):
-            r = run(model, shape, args.steps, args.chunk, w, tmp, args.repeats)
+            r = run(model, shape, args.steps, args.chunk, w, tmp, args.repeats, integrator(args.integrator))
             rows.append(r)
-            print(f"{args.model}: {w} worker(s): {r['points']} points in {r['chunk_phase_s']:.1f} s "
+            print(f"{args.model} ({args.integrator} integrator): {w} worker(s): {r['points']} points in {r['chunk_phase_s']:.1f} s "
                   f"-> {r['points_per_s']:.1f} points/s, {r['strides_per_s']:.1f} strides/s "
                   f"({r['mean_strides_per_point']:.2f} strides/point; runs {', '.join(f'{t:.1f}' for t in r['chunk_phase_all_s'])} s "
                   f"at load {', '.join(f'{v:.1f}' for v in r['load_avg_1min'])}); warm-up {r['warmup_s']:.1f} s; "
@@ -108,7 +121,7 @@ def main():
           f"{best['points']} measured ({best['workers']} workers, same region and stride budget {args.steps}): "
           f"{proj:.0f} s = {proj / 60:.1f} min")
     out = {
-        "model": args.model, "shape": list(shape), "steps": args.steps, "chunk": args.chunk, "results": rows,
+        "model": args.model, "integrator": args.integrator, "shape": list(shape), "steps": args.steps, "chunk": args.chunk, "results": rows,
         "projected_1e6_s": proj, "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                                              "load_avg_1min": os.getloadavg()[0]},
     }
