@@ -614,10 +614,14 @@ class CStride:
         work = Path(workdir or tempfile.mkdtemp(prefix="c-floor-"))
         src, lib = work / f"{model.name}_{tag}.c", work / f"{model.name}_{tag}.so"
         src.write_text(self.source)
-        r = subprocess.run([cc, *FLAGS, *extra_flags, str(src), "-o", str(lib), "-lm"], capture_output=True, text=True)
-        if r.returncode != 0:
-            raise RuntimeError(f"c_floor: {cc} failed on {src.name}:\n{r.stderr[-2000:]}")
-        self.lib = ctypes.CDLL(str(lib))
+        try:
+            r = subprocess.run([cc, *FLAGS, *extra_flags, str(src), "-o", str(lib), "-lm"], capture_output=True, text=True)
+            if r.returncode != 0:
+                raise RuntimeError(f"c_floor: {cc} failed on {src.name}:\n{r.stderr[-2000:]}")
+            self.lib = ctypes.CDLL(str(lib))  # loaded: the file may go
+        finally:
+            if workdir is None:
+                shutil.rmtree(work, ignore_errors=True)
         dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
         self.lib.c_stride.argtypes = [dp, dp, ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_int, dp]
         self.lib.c_stride.restype = ctypes.c_int
