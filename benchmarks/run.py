@@ -15,6 +15,12 @@ perturbed guess, a 200-point continuation (simplest walker), a full sensitivity 
 - scipy ``solve_ivp(method="DOP853")`` with events (what users run without gaitcycle);
 - the compiled floor: a hand-written numba DOP853 with dense-output events
   (benchmarks/numba_dop853.py; the batch is spread over all cores with ``prange``);
+- the plain C floor (benchmarks/c_floor.py): the model's own flow, guards, fall and reset
+  through SymPy's C printer, the lean path's step control and event rule, compiled here with
+  ``gcc -O3 -march=native -fopenmp`` (2 threads); skipped with a notice without a compiler.
+  Its batch is checked lane by lane against gaitcycle's refilled lean batch (statuses equal,
+  x+ and strike time within 1e-9) before it is timed; batched rows give their ratio to the
+  faster of the two floors;
 - gaitcycle's diffrax path (``Integrator()``, diffrax Dopri8), also at rtol 1e-11,
   where it reaches the accuracy the DOP853 codes reach at 1e-10;
 - gaitcycle's lean path (``LeanDOP853()``, hybrid/lean.py), batched both as
