@@ -139,5 +139,8 @@ def test_cli_files_record_provenance(tmp_path):
         warnings.simplefilter("ignore")
         ds = xr.open_zarr(store)
     assert ds.attrs["gaitcycle"] == package_version()
+    from gaitcycle.families.basin import Basin
+
+    assert Basin.from_dataset(ds).to_dataset().attrs["gaitcycle"] == package_version()  # in memory too
     inner = json.loads(ds.attrs["gaitcycle_basin"])
     assert inner["model"] == "simplest" and inner["params"] == {"slope": SLOPE} and inner["integrator"]

@@ -91,3 +91,14 @@ def test_wheel_in_a_fresh_venv_reproduces_makarenkov(wheel, tmp_path):
     assert len(verdicts) > 20 and verdicts.count("matches to printed digits") > 20
     assert any((work / "figures").glob("makarenkov_*.svg"))
     assert version
+
+
+def test_one_version():
+    """pyproject.toml's version is ``gaitcycle.__version__``, which every written file records."""
+    import tomllib
+
+    import gaitcycle
+    from gaitcycle.io.meta import package_version
+
+    version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    assert version == gaitcycle.__version__ == package_version()

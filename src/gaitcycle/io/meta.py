@@ -18,13 +18,10 @@ __all__ = ["integrator_settings", "package_version", "provenance", "sidecar_path
 
 
 def package_version() -> str:
-    """The installed gaitcycle's version ("unknown" in a source tree that is not installed)."""
-    try:
-        from importlib.metadata import version
+    """gaitcycle's version, ``gaitcycle.__version__`` (the one pyproject.toml states; tested)."""
+    from .. import __version__
 
-        return version("gaitcycle")
-    except Exception:
-        return "unknown"
+    return __version__
 
 
 def _plain(v):

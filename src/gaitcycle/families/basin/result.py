@@ -257,4 +257,7 @@ def _metadata(model, params, grid, section_names, base_state, gaits, n_steps, to
         "gaits": [g.to_dict() for g in gaits],
     }
     legend = {str(i): g.label for i, g in enumerate(gaits)}
-    return {"gaitcycle_basin": json.dumps(meta, sort_keys=True), "model": model, "legend": json.dumps(legend)}
+    from ... import __version__
+
+    return {"gaitcycle_basin": json.dumps(meta, sort_keys=True), "model": model, "legend": json.dumps(legend),
+            "gaitcycle": __version__}
