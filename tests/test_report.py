@@ -77,6 +77,11 @@ def test_report_is_self_contained(report):
     assert "<table" in page and "multipliers" in page and "<svg id='walker'" in page
     assert not re.search(r"(src|href)=['\"]https?://", page)  # nothing fetched from the network
     assert page.count("data:image/png;base64,") >= 3
+    # how it was made: the package version, the model, its full parameters, the integrator
+    made = json.loads(re.search(r"<script id='provenance' type='application/json'>(.*?)</script>", page, re.S).group(1))
+    assert made["gaitcycle"] == gc.__version__ and made["model"] == "simplest"
+    assert made["params"] == {"slope": 0.009} and made["integrator"]["type"] == "Integrator"
+    assert f"<meta name='generator' content='gaitcycle {gc.__version__}'>" in page
 
 
 def _dom(url, budget_ms, user_dir):

@@ -33,6 +33,11 @@ def _table(header, rows, cls="") -> str:
     return f'<table class="{cls}"><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>'
 
 
+def _json_in_script(obj) -> str:
+    """JSON safe inside a <script> element (no '</' to close it early)."""
+    return json.dumps(obj, sort_keys=True).replace("</", "<\\/")
+
+
 def _frames_json(frames) -> str:
     lines = {k: np.round(v, 4).tolist() for k, v in frames.lines.items()}
     return json.dumps(
@@ -101,11 +106,19 @@ svg#walker{width:100%;height:320px;background:#fafafa;border:1px solid #ddd}
 """
 
 
-def render_report(*, title, model, params, gait, frames, figures, tables=(), notes="") -> str:
-    """``figures``: list of (caption, data URI); ``tables``: list of (heading, header, rows)."""
+def render_report(*, title, model, params, gait, frames, figures, tables=(), notes="", integrator=None) -> str:
+    """``figures``: list of (caption, data URI); ``tables``: list of (heading, header, rows).
+
+    The page records how it was made (``io.meta.provenance``: package version, model,
+    parameters, integrator settings) in a ``<meta name='generator'>`` tag, a line at its
+    foot and a JSON block ``<script id='provenance'>``."""
+    from ..io.meta import provenance
+
+    made = provenance(model=model, params=params, integrator=integrator)
     param_rows = [(p.name, f"{params[p.name]:.10g}", p.unit, p.doc, p.range_text) for p in model.params]
     parts = [
         f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
+        f"<meta name='generator' content='gaitcycle {html.escape(made['gaitcycle'])}'>",
         f"<style>{_STYLE}</style></head><body>",
         f"<h1>{html.escape(title)}</h1><p>{html.escape(model.citation)}</p>",
         "<h2>Parameters</h2>",
@@ -139,6 +152,10 @@ def render_report(*, title, model, params, gait, frames, figures, tables=(), not
         parts.append(f"<p>{html.escape(notes)}</p>")
     parts += [
         "<pre id='errors' style='color:#b00020'></pre>",
+        f"<p><small>Made with gaitcycle {html.escape(made['gaitcycle'])}, integrator "
+        f"{html.escape(made['integrator']['type'])} (rtol {made['integrator'].get('rtol', '')}, "
+        f"atol {made['integrator'].get('atol', '')}).</small></p>",
+        f"<script id='provenance' type='application/json'>{_json_in_script(made)}</script>",
         f"<script id='frames' type='application/json'>{_frames_json(frames)}</script>",
         f"<script>{_SCRIPT}</script></body></html>",
     ]
