@@ -143,3 +143,11 @@ def test_new_period_two_attractor_is_found_confirmed_and_labelled():
     assert not b.gaits[[g.name for g in b.gaits].index("long")].stable
     assert "undecided" not in b.counts() or b.counts()["undecided"] < (b.labels == i).sum()
     assert UNDECIDED == -2
+
+
+def test_docstring_example():
+    """The package docstring's 8×8 basin: its counts are what compute_basin gives (it was a skipped example)."""
+    import doctest
+    import importlib
+
+    assert doctest.testmod(importlib.import_module("gaitcycle.families.basin")).failed == 0

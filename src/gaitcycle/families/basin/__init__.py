@@ -48,8 +48,8 @@ and gives the same store; a store made with other arguments is refused.
     >>> from gaitcycle.families.basin import BasinGrid, compute_basin
     >>> grid = BasinGrid(("theta", "theta_dot"), (0.15, -0.30), (0.25, -0.15), (8, 8))
     >>> b = compute_basin(gc.models.simplest, grid, params={"slope": 0.009}, steps=40, workers=0)
-    >>> sorted(b.counts().items())                                       # doctest: +SKIP
-    [('fell', 37), ('long (period 1)', 27)]
+    >>> sorted(b.counts().items())  # this corner of the plane mostly falls (tests/test_basin.py runs it)
+    [('fell', 62), ('long (period 1)', 2)]
 """
 
 from .discovery import MAX_NEWTON, catalogue_gaits, discover  # noqa: F401  (the former module's names)
