@@ -108,8 +108,6 @@ class Gait:
 
         names = None
         try:
-            from ..models import as_model
-
             names = as_model(model if model is not None else self.model).state_names
         except ValueError:
             pass
@@ -127,7 +125,7 @@ class Gait:
 
 
 def multipliers(J_z, J_full):
-    """(nontrivial, trivial): eig(J_z) by decreasing modulus; the n − m smallest of eig(J_full)."""
+    """(nontrivial, trivial): eig(J_z) by decreasing modulus; the rest of eig(J_full), by increasing modulus."""
     J_z, J_full = np.asarray(J_z), np.asarray(J_full)
     if not (np.all(np.isfinite(J_z)) and np.all(np.isfinite(J_full))):
         n, m = J_full.shape[0], J_z.shape[0]
