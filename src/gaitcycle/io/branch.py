@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .meta import sidecar_path
+from .meta import sidecar_path, write_sidecar
 
 __all__ = ["branch_to_frame", "load_branch", "save_branch", "save_branch_meta", "sidecar_path"]
 
@@ -110,9 +110,7 @@ def _kind(path: Path) -> str:
 
 def save_branch_meta(br, path, *, integrator=None) -> None:
     """Write the JSON sidecar of ``br`` (model, parameters, special points, provenance) to ``path``."""
-    with open(path, "w") as f:
-        json.dump(_meta(br, integrator), f, indent=1)
-        f.write("\n")
+    write_sidecar(path, _meta(br, integrator))
 
 
 def save_branch(br, path, *, integrator=None, sidecar: bool = True) -> None:
