@@ -391,8 +391,8 @@ def test_ctrl_c_during_basin_prints_one_line_and_the_store_resumes(tmp_path, wor
 
     store = tmp_path / "b.zarr"
     script = shutil.which("gaitcycle", path=os.path.dirname(sys.executable))  # the installed script, as a user runs it
-    args = [script, "basin", "simplest", "--axes", "theta,theta_dot",
-            "--range", "0.15,0.25,-0.25,-0.15", "--shape", "60,60", "--steps", "60", "--chunk", "16",
+    args = [script, "basin", "simplest",
+            "--range", "theta=0.15:0.25", "--range", "theta_dot=-0.25:-0.15", "--shape", "60,60", "--steps", "60", "--chunk", "16",
             "--workers", workers, "--store", str(store), "--no-discover"]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.time() + 240

@@ -294,7 +294,8 @@ def test_cli_hzd_invariance_json():
         (["vhc", "compass", "--set", "slope=-2deg"], "downhill"),
         (["vhc", "compass", "--set", "slope=abc"], "not a number"),
         (["vhc", "compass", "--set", "mass=3"], "no parameter"),
-        (["hzd-invariance", "compass", "--plot", "fig.pdf"], "PNG"),
+        (["hzd-invariance", "compass", "--plot", "fig.txt"], ".png, .svg, .pdf"),  # PDF and SVG are figures now
+        (["hzd-invariance", "compass", "--plot", "fig.pdf", "--format", "svg"], "--format is svg"),
     ],
 )
 def test_cli_bad_input(args, needle):

@@ -153,7 +153,7 @@ def get_model(name: str) -> "Model":
     raise ValueError(f"unknown model {name!r}; known models: {', '.join(_names())} (see `gaitcycle models`)")
 
 
-def as_model(model, *, what: str = "model") -> "Model":
+def as_model(model: "Model | str", *, what: str = "model") -> "Model":
     """``model`` itself when it is a ``Model``, the registered model when it is a name.
 
     Every public entry point that takes a model takes either (``find_gait("simplest")``).
