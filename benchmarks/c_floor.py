@@ -21,7 +21,7 @@ side are generated, and the C code solves the system at run time by Gaussian eli
 with partial pivoting (the LU that JAX's solve uses). The primitives that the library's
 reader has no rule for because energies never need them (``abs`` of the fall surface; the
 ``split``/``unstack``/``pad``/``rev``/``add_any`` of an autodiff-derived field; the LU factors
-that feed the solve) get rules here, installed only while the model is read.
+that feed the solve) get rules here, passed to the reader for this reading only (its `rules`).
 
 ``build`` raises ``CompilerMissing`` where no C compiler is found; callers print a notice
 and skip the C rows.
@@ -29,7 +29,6 @@ and skip the C rows.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import hashlib
 import os
@@ -103,7 +102,7 @@ def _extra_rules(solves):
         cols = []
         for j in range(n):
             e = np.array([sp.Integer(int(i == j)) for i in range(n)], dtype=object)
-            cols.append(_sym._eval_jaxpr(mv.jaxpr, mv.consts, [*consts, e])[0])
+            cols.append(_sym._eval_jaxpr(mv.jaxpr, mv.consts, [*consts, e], rules)[0])
         A = np.stack(cols, axis=1)
         k = len(solves)
         xs = np.array([sp.Symbol(f"sol{k}_{i}", real=True) for i in range(n)], dtype=object)
@@ -113,22 +112,9 @@ def _extra_rules(solves):
     def _rev(x, *, dimensions, **_):
         return [np.flip(x, axis=tuple(int(d) for d in dimensions))]
 
-    return {"abs": _abs, "add_any": _add, "rev": _rev, "split": _split, "unstack": _unstack, "pad": _pad, "lu": _lu,
-            "custom_linear_solve": _linear_solve, "stop_gradient": lambda x, **_: [x]}
-
-
-@contextlib.contextmanager
-def _reading(solves):
-    """The extra rules installed in the reader's table, and the table restored afterwards."""
-    if not _sym._RULE_TABLE:
-        _sym._RULE_TABLE.update(_sym._rules())
-    saved = dict(_sym._RULE_TABLE)
-    _sym._RULE_TABLE.update(_extra_rules(solves))
-    try:
-        yield
-    finally:
-        _sym._RULE_TABLE.clear()
-        _sym._RULE_TABLE.update(saved)
+    rules = {"abs": _abs, "add_any": _add, "rev": _rev, "split": _split, "unstack": _unstack, "pad": _pad, "lu": _lu,
+             "custom_linear_solve": _linear_solve, "stop_gradient": lambda x, **_: [x]}
+    return rules  # _linear_solve reads its matvec with them too
 
 
 def flat_params(model, p=None):
@@ -160,10 +146,10 @@ def read_model(model):
     closed = {k: _sym._trace(fn, (x0, p)) for k, fn in fns.items() if fn is not None}
     solves: list = []
     out = {}
-    with _reading(solves):
-        for k, cj in closed.items():
-            e = _sym._read(cj, (xsym, p_syms))[0]
-            out[k] = [sp.sympify(v) for v in np.ravel(e)]
+    rules = _extra_rules(solves)  # beside the library's own, for this reading only
+    for k, cj in closed.items():
+        e = _sym._read(cj, (xsym, p_syms), rules)[0]
+        out[k] = [sp.sympify(v) for v in np.ravel(e)]
     dirs = [int(c.direction) for c in s.guard.phases]
     return dict(exprs=out, solves=solves, n=n, n_params=len(leaves), dirs=dirs, xsym=list(xsym), psym=psym)
 

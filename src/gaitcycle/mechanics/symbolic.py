@@ -254,11 +254,15 @@ _CALLS = {"pjit": "jaxpr", "jit": "jaxpr", "closed_call": "call_jaxpr", "core_ca
           "custom_jvp_call": "call_jaxpr", "remat": "jaxpr", "checkpoint": "jaxpr"}
 
 
-def _eval_jaxpr(jaxpr, consts, args):
+def _eval_jaxpr(jaxpr, consts, args, rules=None):
+    """Read ``jaxpr`` on SymPy object arrays ``args``. ``rules``: primitive rules beside the
+    library's own (a caller reading for another purpose, e.g. ``abs`` on a fall surface that is
+    evaluated on balls and never differentiated); they apply inside nested calls too."""
     import jax.extend.core as jc
 
     if not _RULE_TABLE:
         _RULE_TABLE.update(_rules())
+    table = {**_RULE_TABLE, **rules} if rules else _RULE_TABLE
     env = {}
 
     def read(v):
@@ -276,9 +280,9 @@ def _eval_jaxpr(jaxpr, consts, args):
         if name in _CALLS:
             inner = eqn.params[_CALLS[name]]
             inner_jaxpr = getattr(inner, "jaxpr", inner)
-            outs = _eval_jaxpr(inner_jaxpr, getattr(inner, "consts", ()), invals)
-        elif name in _RULE_TABLE:
-            outs = _RULE_TABLE[name](*invals, **eqn.params)
+            outs = _eval_jaxpr(inner_jaxpr, getattr(inner, "consts", ()), invals, rules)
+        elif name in table:
+            outs = table[name](*invals, **eqn.params)
         elif invals and all(_is_number(x) for x in invals):
             outs = _fold(eqn, invals)
         else:
@@ -316,9 +320,9 @@ def _trace(fn, args):
     return jax.make_jaxpr(fn)(*specs)
 
 
-def _read(closed, symbols):
+def _read(closed, symbols, rules=None):
     flat_syms = [_obj(s) for s in jax.tree.leaves(symbols, is_leaf=lambda s: isinstance(s, np.ndarray))]
-    return _eval_jaxpr(closed.jaxpr, closed.consts, flat_syms)
+    return _eval_jaxpr(closed.jaxpr, closed.consts, flat_syms, rules)
 
 
 # -- generated code on disk --------------------------------------------------------------

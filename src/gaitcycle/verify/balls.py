@@ -214,17 +214,7 @@ def _read_with_abs(symbolic, closed, symbols):
     on balls, never differentiated or emitted as code)."""
     import sympy as sp
 
-    with symbolic._LOCK:
-        if not symbolic._RULE_TABLE:
-            symbolic._RULE_TABLE.update(symbolic._rules())
-        had = "abs" in symbolic._RULE_TABLE
-        if not had:
-            symbolic._RULE_TABLE["abs"] = symbolic._elementwise(sp.Abs)
-        try:
-            return symbolic._read(closed, symbols)
-        finally:
-            if not had:
-                del symbolic._RULE_TABLE["abs"]
+    return symbolic._read(closed, symbols, rules={"abs": symbolic._elementwise(sp.Abs)})
 
 
 class _AbsProgram(Program):
