@@ -17,9 +17,9 @@ from typing import Annotated, Optional
 
 import typer
 
+from ..plot.style import FORMATS as FIGURE_FORMATS  # the style module's own list (no matplotlib at import)
 from .common import CliError, check_output, write_output
 
-FIGURE_FORMATS = ("png", "svg", "pdf")
 FIGURE_SUFFIXES = tuple(f".{f}" for f in FIGURE_FORMATS)
 
 FormatOpt = Annotated[Optional[str], typer.Option(

@@ -9,7 +9,7 @@ import typer
 
 from .basic import JsonOpt, ModelArg, ModelFileOpt, SetOpt
 from .common import CliError, check_int, check_output, emit_json, parse_sets, parse_vector, resolve_model, write_output
-from .figures import StyleOpt, check_style
+from .figures import StyleOpt, check_style, drawing
 
 MAX_DRAWN_STEPS = 500  # strides in one animation or report
 
@@ -114,9 +114,7 @@ def report_cmd(
     check_style(style)
     g, walk, p, note = gait_and_walk(m, parse_sets(m, set_), guess, x0, steps, gait)
     params = {k: float(v) for k, v in p.items()}
-    from ..plot.style import context
-
-    with context(style):  # the page's figures in gaitcycle's figure style, and the user's --style
+    with drawing(style):  # the page's figures in gaitcycle's figure style, and the user's --style
         figs = [("Phase portrait over the walk", figure_to_data_uri(gplot.phase_portrait(m, walk))),
                 ("Coordinates against time", figure_to_data_uri(gplot.time_series(m, walk)))]
         if g is not None:
