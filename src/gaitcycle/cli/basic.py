@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from .common import (CliError, check_int, check_job, check_output, emit_json, parse_sets, parse_vector, resolve_model,
-                     write_output)
+                     write_output, write_with_sidecar)
 
 MAX_PERIOD = 1000  # strides in one period: --k beyond this is refused
 MAX_ITER = 10_000
@@ -293,12 +293,11 @@ def simulate_cmd(
                 for t, i, j, x in zip(walk.t, walk.stride_index, walk.domain, walk.x):
                     w.writerow([f"{t:.12g}", int(i), doms[j].name, *(f"{v:.12g}" for v in x[: doms[j].dim])])
 
-        from ..io.meta import provenance, sidecar_path, write_sidecar
+        from ..io.meta import provenance, write_sidecar
 
-        write_output(out, write)
         meta = provenance(model=m, params=p, samples_per_phase=60, steps=steps, start=[float(v) for v in start],
                           columns={"t": m.info.unit("time"), **{n: m.info.unit(n) for n in m.state_names}})  # "1": dimensionless
-        write_output(sidecar_path(out), lambda tmp: write_sidecar(tmp, meta), what="--out sidecar")
+        write_with_sidecar(out, write, lambda tmp: write_sidecar(tmp, meta))
     result = {
         "model": m.name,
         "params": {k: float(v) for k, v in p.items()},

@@ -548,6 +548,15 @@ def write_output(path, write: Callable[[Path], object], *, what: str = "--out") 
         raise ComputationError(f"cannot write {what} {path}: {e.strerror or e}", "check the path and the free disk space") from None
 
 
+def write_with_sidecar(path, write: Callable[[Path], object], write_meta: Callable[[Path], object]) -> None:
+    """A data file, then its JSON sidecar ``NAME.ext.json`` (``io.meta.sidecar_path``), each written
+    atomically by ``write_output``: the metadata a CSV cannot carry."""
+    from ..io.meta import sidecar_path
+
+    write_output(path, write)
+    write_output(sidecar_path(path), write_meta, what="--out sidecar")
+
+
 # --------------------------------------------------------------------------- jobs too large
 
 

@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from .common import (CliError, check_int, check_job, check_output, console, deprecated, emit_json, parse_axis_ranges,
-                     parse_number, parse_sets, parse_vector, write_output)
+                     parse_number, parse_sets, parse_vector, write_output, write_with_sidecar)
 
 BRANCH_SUFFIXES = (".csv", ".parquet", ".pq")
 SECONDS_PER_POINT = 0.05  # one continuation point (predictor, Newton corrector, multipliers), period 1 (an upper estimate)
@@ -98,7 +98,7 @@ def continue_cmd(
     from ..families import ContinuationOptions, GaitProblem, Natural, PseudoArclength
     from ..families import cascade as run_cascade
     from ..families import continuation
-    from ..io.branch import save_branch, save_branch_meta, sidecar_path
+    from ..io.branch import save_branch, save_branch_meta
 
     m = _model(model)
     p_info = _param(m, param)
@@ -154,9 +154,11 @@ def continue_cmd(
     if out is not None:
         for level, br in enumerate(branches):
             path = _out_path(out, br.k, level)
-            write_output(path, lambda tmp: save_branch(br, tmp, integrator=prob.integrator, sidecar=False))
             if path.suffix.lower() == ".csv":  # its metadata: NAME.csv.json beside it
-                write_output(sidecar_path(path), lambda tmp: save_branch_meta(br, tmp, integrator=prob.integrator))
+                write_with_sidecar(path, lambda tmp: save_branch(br, tmp, integrator=prob.integrator, sidecar=False),
+                                   lambda tmp: save_branch_meta(br, tmp, integrator=prob.integrator))
+            else:  # Parquet keeps its metadata in the file
+                write_output(path, lambda tmp: save_branch(br, tmp, integrator=prob.integrator))
     if plot is not None:
         _plot_branches(branches, plot, m, fmt=fmt, style=style, params=sets, integrator=prob.integrator)
     if json:
@@ -257,12 +259,11 @@ def orbit_cmd(
             follow=follow, progress=bar.count,
         )
     if out is not None:
-        from ..io.meta import provenance, sidecar_path, write_sidecar
+        from ..io.meta import provenance, write_sidecar
 
-        write_output(out, lambda tmp: od.save(str(tmp)))
         meta = provenance(model=m, params={**sets, param: lo}, grid={"param": param, "lo": lo, "hi": hi, "n": n},
                           transient=transient, keep=keep, follow=follow)
-        write_output(sidecar_path(out), lambda tmp: write_sidecar(tmp, meta), what="--out sidecar")
+        write_with_sidecar(out, lambda tmp: od.save(str(tmp)), lambda tmp: write_sidecar(tmp, meta))
     if plot is not None:
         from ..plot.branch import figure, plot_orbit_diagram
         from ..plot.style import short_title
