@@ -486,6 +486,10 @@ class LeanDOP853(AbstractIntegrator):
 
         return diffrax.Dopri8()
 
+    def settings(self) -> dict:
+        """The base settings and ``unroll`` (None: chosen by the size of the vector field)."""
+        return {**super().settings(), "unroll": self.unroll}
+
     def flow_to_guard(self, system: HybridSystem, x0, p, dense: int = 0):
         """Same contract as ``gaitcycle.hybrid.integrate.flow_to_guard``."""
         check_dense(dense, "LeanDOP853")

@@ -11,7 +11,6 @@ stores in the Zarr attributes, figures in their own metadata (``plot.style.save_
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 __all__ = ["integrator_settings", "package_version", "provenance", "sidecar_path", "write_sidecar"]
@@ -37,18 +36,13 @@ def _plain(v):
 
 
 def integrator_settings(integrator=None) -> dict:
-    """The integrator's type and its settings (solver by class name, tolerances, limits); the
-    default ``Integrator()`` when None."""
+    """The integrator's type and its ``settings()`` (solver, tolerances, limits); the default
+    ``Integrator()`` when None."""
     if integrator is None:
         from ..hybrid.integrate import Integrator
 
         integrator = Integrator()
-    out = {"type": type(integrator).__name__}
-    fields = dataclasses.fields(integrator) if dataclasses.is_dataclass(integrator) else ()
-    for f in fields:
-        v = getattr(integrator, f.name, None)
-        out[f.name] = _plain(v) if not hasattr(v, "__dict__") or isinstance(v, (int, float)) else type(v).__name__
-    return out
+    return {"type": type(integrator).__name__, **integrator.settings()}
 
 
 def provenance(*, model=None, params=None, integrator=None, **more) -> dict:
