@@ -171,21 +171,20 @@ def continue_cmd(
         print(_branch_text(br))
 
 
-def _plot_branches(branches, path: Path, model, od=None, *, fmt=None, style=None, params=None, integrator=None) -> None:
-    from ..plot.branch import figure, plot_branch, plot_multipliers, plot_orbit_diagram
+def _plot_branches(branches, path: Path, model, *, fmt: str, style=None, params=None, integrator=None) -> None:
+    """The continue command's figure; ``path`` and ``fmt`` as ``figure_path`` checked them."""
+    from ..plot.branch import figure, plot_branch, plot_multipliers
     from ..plot.style import legend_outside, short_title
 
     with drawing(style):
         fig, axs = figure(ncols=2, size=(4.0, 3.4))
-        if od is not None:
-            plot_orbit_diagram(od, coord=0, ax=axs[0, 0], model=model)
         plot_branch(list(branches), coord=0, ax=axs[0, 0], model=model)
         axs[0, 0].set_title(f"{short_title(model)}\nsolid: stable, dashed: unstable")
         plot_multipliers(branches[0], ax=axs[0, 1])
         axs[0, 1].set_title(f"multipliers along the period-{branches[0].k} branch")
         legend_outside(axs[0, 1])
         fig.legend(*axs[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=4)  # off the data
-        write_figure(fig, path, fmt or path.suffix.lstrip("."), model=model, params=params, integrator=integrator,
+        write_figure(fig, path, fmt, model=model, params=params, integrator=integrator,
                      caption=f"Continuation of the period-{branches[0].k} gait in {branches[0].param_name}.")
 
 
