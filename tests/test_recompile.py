@@ -131,3 +131,55 @@ def test_a_changed_value_does_not_recompile(case):
         assert _counts(ev) == {"traces": 0, "compiles": 0}, (
             f"{' '.join(args)} traced or compiled again: {sorted(set(ev))}"
         )
+
+
+def _find(integ):
+    import gaitcycle as gc
+
+    g = gc.find_gait("simplest", integrator=integ)
+    assert g.converged
+    return tuple(g.multipliers.tolist())
+
+
+def _batch(integ):
+    import gaitcycle as gc
+
+    m = gc.models.as_model("simplest")
+    xs = jnp.tile(jnp.asarray(gc.find_gait(m).state), (6, 1)) * jnp.linspace(0.97, 1.03, 6)[:, None]
+    return tuple(jnp.ravel(gc.stride_batch(m.system, xs, m.make_params({}), integrator=integ).x_plus).tolist())
+
+
+def _walk(integ):
+    import gaitcycle as gc
+
+    w = gc.simulate("simplest", gc.find_gait("simplest").state, steps=2, integrator=integ)
+    return tuple(w.strike_times)
+
+
+def _integrators(kind):
+    import gaitcycle as gc
+
+    cls = {"diffrax": gc.Integrator, "lean": gc.LeanDOP853}[kind]
+    return [cls(rtol=r, atol=r * 1e-2, t_max=t) for r, t in ((1e-10, 20.0), (1e-8, 19.0), (3e-11, 21.0))]
+
+
+LIBRARY = {
+    f"{name}, {kind} tolerances and time limit": (call, kind)
+    for name, call in (("find_gait", _find), ("stride_batch", _batch), ("simulate", _walk))
+    for kind in ("diffrax", "lean")
+}
+
+
+@pytest.mark.parametrize("case", list(LIBRARY))
+def test_a_changed_integrator_tolerance_does_not_recompile(case):
+    """An integrator's rtol, atol and t_max are runtime values (issue 17): the library's
+    entry points run three tolerances on one set of kernels, and the tolerance reaches them
+    (the three results differ)."""
+    call, kind = LIBRARY[case]
+    results = []
+    for i, integ in enumerate(_integrators(kind)):
+        with counting() as ev:
+            results.append(call(integ))
+        if i:
+            assert _counts(ev) == {"traces": 0, "compiles": 0}, f"{case}: {integ} traced or compiled again: {sorted(set(ev))}"
+    assert len(set(results)) == 3, f"{case}: the tolerance did not reach the kernel: {results}"

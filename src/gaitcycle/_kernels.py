@@ -6,6 +6,10 @@ solve with events take seconds by themselves. ``disk_jit`` exports the lowered k
 the argument shapes, the source of every module involved and the versions of JAX and of the libraries
 that shape a kernel (diffrax, equinox, SymPy, ...), and
 reloads it in later processes. Any failure falls back to ordinary ``jax.jit``.
+
+A static argument that is an equinox Module keeps its static fields in the key, while its
+pytree leaves (an integrator's ``rtol``, ``atol`` and ``t_max``) are passed to the kernel as
+runtime values: one compiled kernel serves every tolerance (issue 17).
 """
 
 from __future__ import annotations
@@ -97,10 +101,23 @@ _WARNED: set[str] = set()
 @dataclasses.dataclass(frozen=True)
 class Deferred:
     """A static argument built only when the kernel is traced; ``key`` stands for it in the
-    disk key. Lets a warm process skip imports (diffrax) that only tracing needs."""
+    disk key. Lets a warm process skip imports (diffrax) that only tracing needs.
+
+    ``leaves``: the built object's pytree leaves, known without building it (an equinox
+    Module's defaults, :meth:`module`); they are runtime values, as a Module's are (``_lift``),
+    so the deferred default and the same object passed explicitly run the same program."""
 
     key: str
     build: Callable
+    leaves: tuple = ()
+
+    @classmethod
+    def module(cls, module_cls: type) -> Deferred:
+        """``module_cls()`` deferred, with the defaults of its leaf (non-static) fields as leaves."""
+        fields = [f for f in dataclasses.fields(module_cls) if not f.metadata.get("static", False)]
+        if any(f.default is dataclasses.MISSING for f in fields):
+            raise TypeError(f"Deferred.module: {module_cls.__qualname__} has a leaf field without a plain default")
+        return cls(f"{module_cls.__module__}.{module_cls.__qualname__}()", module_cls, tuple(f.default for f in fields))
 
 
 def _built(static: tuple) -> tuple:
@@ -221,6 +238,44 @@ def keeps_on_disk(static: tuple, args: tuple) -> bool:
                for a in jax.tree.leaves(args))
 
 
+def _lift(static: tuple) -> tuple[tuple, list]:
+    """``static`` with each equinox Module's pytree leaves taken out, and those leaves.
+
+    The Module's skeleton (its leaves replaced by None; its static fields kept) stays static
+    and in the key; the leaves become kernel arguments, so their values never recompile."""
+    import equinox as eqx
+
+    skeletons, lifted = [], []
+    for s in static:
+        if isinstance(s, Deferred) and s.leaves:
+            skeletons.append(s)
+            lifted.append(tuple(s.leaves))
+        elif isinstance(s, eqx.Module) and jax.tree.leaves(s):
+            leaves, skel = eqx.partition(s, lambda _: True)
+            skeletons.append(skel)
+            lifted.append(leaves)
+        else:
+            skeletons.append(s)
+            lifted.append(None)
+    return tuple(skeletons), lifted
+
+
+def _combined(skeletons: tuple, lifted: list) -> tuple:
+    """The static arguments (Deferreds already built) rebuilt with their (traced) leaves:
+    ``_lift``'s inverse."""
+    import equinox as eqx
+
+    out = []
+    for sk, lv in zip(skeletons, lifted):
+        if lv is None:
+            out.append(sk)
+        elif isinstance(lv, tuple):  # a Deferred's leaves, into the object it built
+            out.append(jax.tree.unflatten(jax.tree.structure(sk), lv))
+        else:
+            out.append(eqx.combine(lv, sk))
+    return tuple(out)
+
+
 def _spec(a) -> jax.ShapeDtypeStruct:
     """Shape and dtype of a kernel argument. Arrays (numpy or JAX) are read as they are:
     ``jnp.asarray`` on a numpy array would run a small program of its own per shape."""
@@ -232,9 +287,11 @@ def _spec(a) -> jax.ShapeDtypeStruct:
 def disk_jit(fn: Callable, static: tuple, args: tuple):
     """``fn(*static, *args)`` compiled once per static key; ``args`` are pytrees of arrays.
 
-    ``fn`` must return a flat tuple of arrays.
+    ``fn`` must return a flat tuple of arrays. The leaves of a static equinox Module (an
+    integrator's tolerances) are runtime values (``_lift``).
     """
-    flat, tree = jax.tree.flatten(args)
+    static, lifted = _lift(tuple(static))
+    flat, tree = jax.tree.flatten((lifted, tuple(args)))
     specs = [_spec(a) for a in flat]
     skey = _static_key(static, fn)
     key = None
@@ -249,17 +306,20 @@ def disk_jit(fn: Callable, static: tuple, args: tuple):
         key_local = (fn, static, tree, tuple(map(str, specs)))
         call = _local.get(key_local)
         if call is None:
-            call = _local[key_local] = jax.jit(
-                lambda *leaves: tuple(fn(*_built(static), *jax.tree.unflatten(tree, leaves)))
-            )
+            call = _local[key_local] = jax.jit(functools.partial(_flat_call, fn, static, tree))
         return call(*flat)
 
-    def flat_fn(*leaves):
-        return tuple(fn(*_built(static), *jax.tree.unflatten(tree, leaves)))
+    flat_fn = functools.partial(_flat_call, fn, static, tree)
 
     call = _load_or_export(key, flat_fn, specs) or jax.jit(flat_fn)
     _memory[key] = call
     return call(*flat)
+
+
+def _flat_call(fn, static, tree, *leaves):
+    """``fn`` on the static arguments (rebuilt with their lifted leaves) and the arguments."""
+    lifted, args = jax.tree.unflatten(tree, leaves)
+    return tuple(fn(*_combined(_built(static), lifted), *args))
 
 
 def _load_or_export(key, flat_fn, specs):

@@ -142,8 +142,8 @@ def multipliers(J_z, J_full):
 
 
 # The default integrator as a static kernel argument: built (importing diffrax) only when
-# the kernel is traced; its defaults are in the source hash of the disk key.
-_DEFAULT_INTEGRATOR = Deferred("gaitcycle.hybrid.integrate.Integrator()", Integrator)
+# the kernel is traced; its tolerances are runtime values, as an explicit Integrator()'s.
+_DEFAULT_INTEGRATOR = Deferred.module(Integrator)
 
 
 def _flat_kernel(system, section, k, integ, start, p, limits):

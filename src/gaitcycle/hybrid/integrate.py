@@ -82,6 +82,11 @@ class AbstractIntegrator(eqx.Module):
       xs (N, n). The default is ``vmap`` of ``flow_to_guard``; a stepper with a better batch
       (``LeanDOP853``: lanes refilled as strides end) overrides it.
 
+    ``rtol``, ``atol`` and ``t_max`` are the Module's pytree leaves, runtime values: a kernel
+    compiled for one tolerance serves every other (``disk_jit`` and ``stride_batch`` pass them
+    as arguments). ``max_steps``, the solver and the stepper's options are static fields: a
+    change of them is a new kernel.
+
     As diffrax's ``AbstractSolver``: abstract or final, nothing asks ``hasattr``.
     """
 
@@ -138,9 +143,9 @@ class Integrator(AbstractIntegrator):
     """
 
     solver: diffrax.AbstractSolver = eqx.field(static=True, default_factory=_dopri8)
-    rtol: float = eqx.field(static=True, default=1e-10)
-    atol: float = eqx.field(static=True, default=1e-12)
-    t_max: float = eqx.field(static=True, default=20.0)
+    rtol: float = 1e-10
+    atol: float = 1e-12
+    t_max: float = 20.0
     max_steps: int = eqx.field(static=True, default=4096)
 
     @property

@@ -469,9 +469,9 @@ class LeanDOP853(AbstractIntegrator):
     Tolerances, time limit and step budget are checked by ``AbstractIntegrator``.
     """
 
-    rtol: float = eqx.field(static=True, default=1e-10)
-    atol: float = eqx.field(static=True, default=1e-12)
-    t_max: float = eqx.field(static=True, default=20.0)
+    rtol: float = 1e-10
+    atol: float = 1e-12
+    t_max: float = 20.0
     max_steps: int = eqx.field(static=True, default=4096)
     unroll: bool | None = eqx.field(static=True, default=None)
 

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -184,7 +185,9 @@ def simulate_system(
     p = _params(p, "simulate")
     if not bool(jnp.all(jnp.isfinite(x))):
         raise UsageError(f"simulate: the start state must be finite, got {np.asarray(x).tolist()}", "pass a finite post-impact state")
-    integ = check_integrator(integrator, "simulate")
+    # the tolerances as arrays, which filter_jit traces (a float leaf would be static): one
+    # program for every tolerance
+    integ = jax.tree.map(jnp.asarray, check_integrator(integrator, "simulate"))
     doms = system.domains
     dims = tuple(d.dim or x.shape[0] for d in doms)  # a domain without state names: domain 0's size
     width = max(dims)

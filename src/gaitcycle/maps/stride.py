@@ -180,10 +180,10 @@ def stride_batch(system: HybridSystem, xs, p, *, integrator=None, lanes: int = 1
     return jax.tree.map(lambda a: a[:N], out) if pad else out
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+@functools.partial(jax.jit, static_argnums=(0, 2))
 def _batch(system, integ, lanes, xs, p):
     # Same inputs, same bits. One compiled program per (N, lanes) whether or not the
-    # caller jits, with the parameters always traced: XLA folds constants at compile time
+    # caller jits, with the parameters and the integrator's tolerances always traced: XLA folds constants at compile time
     # (captured parameters would be folded, arguments not), and its CPU backend lets LLVM
     # contract a*b + c into one FMA inside a fusion, so two programs that fuse differently
     # round differently. Every lane runs the same vmapped loop body (lanes only widen it),
