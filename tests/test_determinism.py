@@ -15,6 +15,12 @@ where the two programs fuse differently they round differently, by an ulp or so 
 step. Such an ulp can tip a step-size decision, which moves later steps by far less
 than the tolerance: measured at most 1e-16 in x and 9e-16 in t on the simplest walker
 (1.1e-14 in x on the compass gait); bounded here at 1e-12.
+
+Inside one batch program the same contraction once broke the contract: on an AVX2 machine
+XLA's vectorized loop (16 lanes or more) contracted where its scalar remainder did not, so
+43 of 64 compass strides differed between 12 lanes and 1024. gaitcycle therefore builds
+XLA's CPU code for AVX at most on x86-64 (``gaitcycle._config``; no FMA instructions), which
+the last two tests check.
 """
 
 import json
@@ -198,3 +204,48 @@ def test_two_devices_return_on_the_batch_that_deadlocked_a_shard_map():
     assert r.returncode == 0, r.stderr[-3000:]
     devices, same, strikes = r.stdout.split()
     assert devices == "2" and same == "True" and 0 < int(strikes) <= 2000
+
+
+def _flags_in_child(**env):
+    code = "import os, gaitcycle; print(os.environ.get('XLA_FLAGS', ''))"
+    full = {k: v for k, v in os.environ.items() if k not in ("GAITCYCLE_CPU_ISA",)}
+    full.update(env)
+    out = subprocess.run([sys.executable, "-c", code], env=full, capture_output=True, text=True, check=True)
+    return out.stdout.strip().split()
+
+
+def test_xla_cpu_isa_is_pinned_on_x86_64_and_can_be_lifted():
+    """The import asks XLA for AVX code at most on x86-64 (one flag, not repeated in a child,
+    which inherits it); GAITCYCLE_CPU_ISA=native lifts it in that child; a user's own
+    --xla_cpu_max_isa is kept as it is."""
+    import platform
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        assert "--xla_cpu_max_isa=AVX" not in _flags_in_child()
+        return
+    assert os.environ["XLA_FLAGS"].split().count("--xla_cpu_max_isa=AVX") == 1  # this process imported gaitcycle
+    assert _flags_in_child().count("--xla_cpu_max_isa=AVX") == 1
+    assert "--xla_cpu_max_isa=AVX" not in _flags_in_child(GAITCYCLE_CPU_ISA="native")
+    assert _flags_in_child(XLA_FLAGS="--xla_cpu_max_isa=SSE4_2", GAITCYCLE_ADDED_XLA_FLAG="") == ["--xla_cpu_max_isa=SSE4_2"]
+
+
+def test_compass_strides_same_bits_for_any_lane_count():
+    """The compass gait's strides (a derived vector field) have the same bits on 1024, 16, 12
+    and 1 lanes: the case where XLA's vectorized loop and its scalar remainder once rounded
+    differently (see the module docstring). 64 seeded starts near the gait."""
+    import jax
+    import jax.numpy as jnp
+
+    import gaitcycle as gc
+
+    M = gc.models.as_model("compass")
+    P = M.make_params({})
+    x0 = jnp.asarray(gc.find_gait(M).state)
+    xs = x0 * (1 + 0.02 * jax.random.normal(jax.random.PRNGKey(1), (64, 4)))
+    lean = gc.LeanDOP853()
+    ref = gc.stride_batch(M.system, xs, P, integrator=lean, devices=1)
+    assert int(np.sum(np.asarray(ref.status) == gc.StrideStatus.STRIKE)) > 40  # mostly real strides
+    for lanes in (16, 12, 1):
+        other = gc.stride_batch(M.system, xs, P, integrator=lean, lanes=lanes, devices=1)
+        for f in ("x_plus", "time", "status"):
+            np.testing.assert_array_equal(np.asarray(getattr(other, f)), np.asarray(getattr(ref, f)), err_msg=f"{f}, lanes={lanes}")

@@ -18,9 +18,22 @@ which names them, so that a child that imports gaitcycle recomputes them from it
   JAX already ran something.
 - The cache directory is ``$GAITCYCLE_CACHE`` or ``~/.cache/gaitcycle/jax``; set
   ``GAITCYCLE_CACHE=off`` to disable it (then the JAX variables are left as they are).
+- On x86-64, XLA's CPU code is built for the AVX instruction set at most
+  (``XLA_FLAGS=--xla_cpu_max_isa=AVX``, added to the user's flags): same inputs, same bits
+  in any batch size and on any x86-64 machine. With FMA instructions (AVX2 and later),
+  LLVM contracts ``a*b + c`` in a fusion's vectorized loop but not in its scalar remainder,
+  so a state's last bits depended on how many lanes ran beside it (the compass gait on an
+  AVX2 machine: 43 of 64 strides differed by up to 1e-14 between 12 lanes and 1024) and on
+  the machine. The cost, measured on a 2-core AVX2 machine: 5 % (simplest walker) and 12 %
+  (compass gait) per batched stride. ``GAITCYCLE_CPU_ISA=native`` leaves XLA's choice (the
+  machine's newest), any other value is passed as ``--xla_cpu_max_isa``; a
+  ``--xla_cpu_max_isa`` already in ``XLA_FLAGS`` is the user's and is kept. XLA reads its
+  flags when JAX first starts a computation: a process that computed with JAX before
+  importing gaitcycle keeps its own.
 """
 
 import os
+import platform
 import sys
 from pathlib import Path
 
@@ -44,6 +57,42 @@ def _cpu_devices() -> int | None:
     except ValueError:
         n = 1
     return n if n > 1 else None
+
+
+_ISA_DEFAULT = "AVX"
+# the XLA flag this package added to XLA_FLAGS; a child process inherits both, and takes the
+# flag out before choosing again from its own GAITCYCLE_CPU_ISA
+_ISA_MARK = "GAITCYCLE_ADDED_XLA_FLAG"
+
+
+def cpu_isa() -> str | None:
+    """The ``--xla_cpu_max_isa`` value gaitcycle asks for, or None to leave XLA's choice
+    (not an x86-64 machine, ``GAITCYCLE_CPU_ISA=native``, or the user's own flag)."""
+    if "xla_cpu_max_isa" in os.environ.get("XLA_FLAGS", ""):
+        return None
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return None
+    isa = os.environ.get("GAITCYCLE_CPU_ISA", _ISA_DEFAULT).strip()
+    return None if isa.lower() == "native" or not isa else isa
+
+
+def _forget_inherited_flag() -> None:
+    added = os.environ.pop(_ISA_MARK, "")
+    if added:
+        flags = os.environ.get("XLA_FLAGS", "").split()
+        kept = [f for f in flags if f != added]
+        if kept:
+            os.environ["XLA_FLAGS"] = " ".join(kept)
+        else:
+            os.environ.pop("XLA_FLAGS", None)
+
+
+def _add_isa_flag() -> None:
+    isa = cpu_isa()
+    if isa is not None:
+        flag = f"--xla_cpu_max_isa={isa}"
+        os.environ["XLA_FLAGS"] = " ".join([*os.environ.get("XLA_FLAGS", "").split(), flag])
+        os.environ[_ISA_MARK] = flag
 
 
 def _cache_settings() -> dict[str, object]:
@@ -114,6 +163,8 @@ def _to_running_jax(values: dict[str, object], inherited: set[str]) -> None:
 
 
 def _apply() -> None:
+    _forget_inherited_flag()
+    _add_isa_flag()
     inherited = _forget_inherited()
     values = settings()
     if "jax" in sys.modules:
