@@ -183,10 +183,11 @@ def stride_batch(system: HybridSystem, xs, p, *, integrator=None, lanes: int = 1
 @functools.partial(jax.jit, static_argnums=(0, 2))
 def _batch(system, integ, lanes, xs, p):
     # Same inputs, same bits. One compiled program per (N, lanes) whether or not the
-    # caller jits, with the parameters and the integrator's tolerances always traced: XLA folds constants at compile time
-    # (captured parameters would be folded, arguments not), and its CPU backend lets LLVM
-    # contract a*b + c into one FMA inside a fusion, so two programs that fuse differently
-    # round differently. Every lane runs the same vmapped loop body (lanes only widen it),
+    # caller jits, with the parameters and the integrator's tolerances always traced: XLA
+    # folds constants at compile time (captured parameters would be folded, arguments not),
+    # and where XLA's CPU code may use FMA instructions (gaitcycle._config builds it for AVX,
+    # which has none, on x86-64) LLVM contracts a*b + c inside a fusion, so two programs that
+    # fuse differently, or a vectorized loop and its scalar remainder, round differently. Every lane runs the same vmapped loop body (lanes only widen it),
     # and the lean stepper has no reduction whose order depends on the batch's shape (for
     # states of up to 32 components; its looped stages, for large vector fields, do a dot per
     # stage, and a model's own reductions are the model's), so a state's bits do not depend
