@@ -136,11 +136,15 @@ def test_work_per_step_scales_as_step_length_to_the_fourth():
 def test_quantity_sensitivities_against_central_differences():
     g = _gait(0.05, 1.0)
     s = gc.sensitivity(g, wrt=("push_off", "hip_stiffness"), functions=Q)
+    # the differenced gaits at rtol 1e-13: at the default 1e-10 the integration error over
+    # 2h = 2e-5 is ~1e-5 in the quotient, the size of the bound (measured: speed by push_off
+    # 1.6192091 at the default, 1.6192409 tight, against 1.6192409 from the sensitivity)
+    tight = gc.Integrator(rtol=1e-13, atol=1e-15)
     for j, (name, h) in enumerate((("push_off", 1e-5), ("hip_stiffness", 1e-4))):
         vals = []
         for sgn in (1, -1):
             pp = {**g.params, name: g.params[name] + sgn * h}
-            vals.append(_quantities(gc.find_gait(M, g.state, params=pp)))
+            vals.append(_quantities(gc.find_gait(M, g.state, params=pp, integrator=tight)))
         for q in ("speed", "step_length", "work_per_distance", "collision_work"):
             fd = (vals[0][q] - vals[1][q]) / (2 * h)
             assert abs(float(s.functions[q][j]) - fd) < 1e-5 * (1 + abs(fd)), (q, name, s.functions[q][j], fd)

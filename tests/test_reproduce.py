@@ -89,8 +89,18 @@ def _same_at_printed_digits(printed: str, old: str, new: str) -> bool:
         return a == b
     units = [last_unit(v) for v in printed.strip().strip("[]").split(",")]
     units = units if len(units) == len(a) else [min(units)] * len(a)
-    # the same at the paper's digits, and within a unit of the 7th significant digit we print
-    return all(abs(x - y) <= min(0.5 * u, 2e-6 * max(abs(x), 1e-300) + 1e-12) for x, y, u in zip(a, b, units))
+    # the same at the paper's digits, and within a unit of the 7th significant digit we print;
+    # both are rounded there, so a hair's change in the value can flip that digit by one: one
+    # unit of it is always allowed (a change of rounding, e.g. FMA on or off, did exactly that)
+    return all(abs(x - y) <= max(min(0.5 * u, 2e-6 * max(abs(x), 1e-300) + 1e-12), _seventh_digit(x)) * (1 + 1e-9)
+               for x, y, u in zip(a, b, units))
+
+
+def _seventh_digit(x: float) -> float:
+    """One unit in the 7th significant digit of x (0 for x = 0)."""
+    import math
+
+    return 0.0 if x == 0 else 10.0 ** (math.floor(math.log10(abs(x))) - 6)
 
 
 @pytest.mark.slow
@@ -121,6 +131,9 @@ def test_snapshot_comparison_rule():
     assert _same_at_printed_digits("0.2310", "0.231", "0.2310001")
     assert not _same_at_printed_digits("0.2310", "0.231", "0.23105")  # half a printed unit off
     assert not _same_at_printed_digits("3.14159", "3.141593", "3.141603")  # beyond the 7th digit
+    # the paper printed as finely as our 7th digit: a flip of that digit by one passes, by two fails
+    assert _same_at_printed_digits("-3.99563", "21.97754", "21.97753")
+    assert not _same_at_printed_digits("-3.99563", "21.97754", "21.97752")
     assert _same_at_printed_digits("[1.0, 2.0]", "[1.000001, 2]", "[1.000001, 2.000001]")
     assert not _same_at_printed_digits("[1.0, 2.0]", "[1, 2]", "[1, 2, 3]")
     assert _same_at_printed_digits("0.84", "none", "none") and not _same_at_printed_digits("0.84", "none", "0.84")
