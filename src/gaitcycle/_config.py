@@ -20,11 +20,12 @@ which names them, so that a child that imports gaitcycle recomputes them from it
   ``GAITCYCLE_CACHE=off`` to disable it (then the JAX variables are left as they are).
 - On x86-64, XLA's CPU code is built for the AVX instruction set at most
   (``XLA_FLAGS=--xla_cpu_max_isa=AVX``, added to the user's flags): same inputs, same bits
-  in any batch size and on any x86-64 machine. With FMA instructions (AVX2 and later),
+  in any batch size (tested); with no FMA left, other x86-64 machines should agree too (not
+  checked on a second machine). With FMA instructions (AVX2 and later),
   LLVM contracts ``a*b + c`` in a fusion's vectorized loop but not in its scalar remainder,
   so a state's last bits depended on how many lanes ran beside it (the compass gait on an
   AVX2 machine: 43 of 64 strides differed by up to 1e-14 between 12 lanes and 1024) and on
-  the machine. The cost, measured on a 2-core AVX2 machine: 5 % (simplest walker) and 12 %
+  the machine. The cost, measured on a 2-core AVX2 machine: 5 % (simplest walker) and 8-12 %
   (compass gait) per batched stride. ``GAITCYCLE_CPU_ISA=native`` leaves XLA's choice (the
   machine's newest), any other value is passed as ``--xla_cpu_max_isa``; a
   ``--xla_cpu_max_isa`` already in ``XLA_FLAGS`` is the user's and is kept. XLA reads its
