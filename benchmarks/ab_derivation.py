@@ -1,4 +1,4 @@
-"""A/B: the compass gait's equations by autodiff (the default) against the symbolic derivation.
+"""A/B: the compass gait's equations by autodiff against the symbolic derivation (the model's default).
 
     .venv/bin/python benchmarks/ab_derivation.py [--n 10000] [--repeats 7] [--unroll]
 
@@ -6,11 +6,12 @@ Both systems are built from the same ``Walker`` of ``gaitcycle.models._compass``
 ``derivation`` differs) with the model's guard and fall; on the same 2%-perturbed states of
 the stable gait they run ``gc.stride_batch`` with ``LeanDOP853`` (one device), a single
 stride and its Jacobian, timed round-robin in one process (medians), beside the numba floor.
-The symbolic system's strides are compared with the default's (max |x+ diff|, |t diff|,
+The symbolic system's strides are compared with the autodiff one's (max |x+ diff|, |t diff|,
 statuses), so that the speed-up is measured at equal answers. Issue 17's lever "smaller
-graphs"; the library default is not changed here. ``--unroll`` adds both systems with
-``LeanDOP853(unroll=True)`` (the 12 stages written out; the default, None, decides by the
-traced field's size), and the scipy single stride for the single-stride ratio.
+graphs", taken for the compass model (its ``Walker(derivation="symbolic")``). ``--unroll``
+adds both systems with ``LeanDOP853(unroll=True)`` (the 12 stages written out; the default,
+None, decides by the traced field's size), and the scipy single stride for the single-stride
+ratio.
 """
 
 from __future__ import annotations
@@ -43,10 +44,11 @@ def main():
     cm = importlib.import_module("gaitcycle.models._compass")
     m = gc.get_model("compass")
     p = m.make_params()
-    sym = dataclasses.replace(cm.walker, derivation="symbolic").system(cm.guard, fall=cm.fall)
-    systems = {"autodiff": (m.system, gc.LeanDOP853()), "symbolic": (sym, gc.LeanDOP853())}
+    sym, ad = (dataclasses.replace(cm.walker, derivation=d).system(cm.guard, fall=cm.fall)
+               for d in ("symbolic", "autodiff"))
+    systems = {"autodiff": (ad, gc.LeanDOP853()), "symbolic": (sym, gc.LeanDOP853())}
     if args.unroll:
-        systems.update({"autodiff unroll": (m.system, gc.LeanDOP853(unroll=True)),
+        systems.update({"autodiff unroll": (ad, gc.LeanDOP853(unroll=True)),
                         "symbolic unroll": (sym, gc.LeanDOP853(unroll=True))})
     z = np.asarray(gc.find_gait(m, gait="stable").section_state)
     rng = np.random.default_rng(0)

@@ -188,7 +188,7 @@ def test_plastic_impact_solves_fridman_5_6():
 def test_torque_impulse_enters_the_impact():
     """A hip torque impulse w (B = (-1, 1)) changes the post-impact velocities; w = 0 is the passive map."""
     w = Walker(C.kinetic, C.potential, C.swing_foot, C.relabel, ("q1", "q2"),
-               input_matrix=lambda q, p: jnp.array([[-1.0], [1.0]]))
+               input_matrix=lambda q, p: jnp.array([[-1.0], [1.0]]), derivation=C.walker.derivation)
     p = gc.get_model("compass").make_params()
     x = jnp.array([-0.3, 0.2, -1.4, -1.7])
     passive = np.asarray(C.system.reset(x, p))

@@ -117,9 +117,13 @@ def test_two_domain_jacobian_against_differences_and_saltation_product():
     x = jnp.asarray(g.state)
     _, J = gc.stride_jacobian(SPLIT.system, x, P)
     S = gc.saltation_jacobian(SPLIT.system, x, P)  # the product of the two domains' saltation Jacobians
-    np.testing.assert_allclose(np.asarray(J), np.asarray(S), rtol=0, atol=1e-7)
-    h = 1e-5  # central differences at tight tolerances (their noise ~ tol / h)
     _, J_tight = gc.stride_jacobian(SPLIT.system, x, P, integrator=TIGHT)
+    # the product against the Jacobian through the solver at tight tolerances; at the default
+    # ones that Jacobian itself is off by 0.9e-7 (autodiff field) to 2.1e-7 (symbolic) while the
+    # product is within 8e-10 of the tight one (measured), so the default pair gets its own bound
+    np.testing.assert_allclose(np.asarray(J_tight), np.asarray(S), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(J), np.asarray(S), rtol=0, atol=1e-6)
+    h = 1e-5  # central differences at tight tolerances (their noise ~ tol / h)
     fd = np.stack([(np.asarray(gc.stride(SPLIT.system, x + h * e, P, integrator=TIGHT).x_plus)
                     - np.asarray(gc.stride(SPLIT.system, x - h * e, P, integrator=TIGHT).x_plus)) / (2 * h)
                    for e in jnp.eye(4)], axis=1)

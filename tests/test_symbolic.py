@@ -23,7 +23,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import gaitcycle as gc
-from gaitcycle.mechanics import Lagrangian, point_masses, symbolic
+from gaitcycle.mechanics import Lagrangian, Walker, point_masses, symbolic
 from gaitcycle.mechanics.symbolic import Declined, SymbolicFallbackWarning
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -51,15 +51,15 @@ def _compass_by(C, derivation):
                                system=dataclasses.replace(C.model.system, flow=w.flow(), reset=w.reset()))
 
 
-def test_the_default_derivation_is_autodiff():
-    """The built-in models run on the autodiff equations. The symbolic ones are faster to evaluate
-    (compass field about 6x), but XLA on CPU compiled their larger expressions differently for
-    different batch sizes, so that ``stride_batch`` gave a state different last bits in a batch
-    of 1 and of 1024 (tests/test_determinism.py); autodiff keeps them bit-identical. Opt in
-    with ``derivation="symbolic"``."""
-    for name in ("compass", "torso3"):
-        walker, _ = _case(name)
-        assert walker.derivation == "autodiff"
+def test_the_compass_runs_on_the_symbolic_equations_and_the_others_on_autodiff():
+    """The compass model opts in to the symbolic equations (its cold first call is much shorter,
+    benchmarks/RESULTS.md); the torso biped stays on autodiff (little gained), and so does a
+    ``Walker`` by default. Its batch bits no longer depend on the batch size: that came from FMA
+    contraction, off since ``gaitcycle._config``'s ISA pin (tests/test_determinism.py runs the
+    compass batch at 1024, 16, 12 and 1 lanes)."""
+    assert _case("compass")[0].derivation == "symbolic"
+    assert _case("torso3")[0].derivation == "autodiff"
+    assert {f.name: f.default for f in dataclasses.fields(Walker)}["derivation"] == "autodiff"
 
 
 @pytest.fixture(scope="module", params=["compass", "torso3", "user_walker"])

@@ -22,10 +22,13 @@ Two derivations of the same M, c, G, chosen by ``derivation``:
   JAX code, common subexpressions eliminated (``mechanics.symbolic``): for the compass gait
   about the size of its closed form, and its field about 6x faster to evaluate. Where that
   declines (an operation it cannot read), it warns (``SymbolicFallbackWarning``) and the
-  autodiff derivation is used. It is not the default because XLA on CPU compiles its larger
-  fused expressions differently for different batch shapes: ``stride_batch`` then gives a
-  state different last bits in a batch of 1 and of 1024, which breaks the same-bits
-  guarantee of tests/test_determinism.py (the autodiff equations keep it).
+  autodiff derivation is used. The compass model opts in. It is not the library's default
+  because what it gains depends on the walker, against the SymPy time it costs at the first
+  build (then cached on disk): measured on one 2-core machine, a cold ``find_gait`` took
+  22.9 s by autodiff and 14.8 s symbolic for the compass, 32.2 s and 28.5 s for the torso
+  biped, and 44 s and 57 s for the kneed walker (benchmarks/RESULTS.md, session 5). Its
+  different last bits in batches of different sizes (once the reason it was off) came from
+  FMA contraction, which ``gaitcycle._config`` now turns off for every derivation.
 """
 
 from __future__ import annotations

@@ -14,9 +14,12 @@ the same way, so that with the stance foot at (x₀, y₀)
 Nothing below is written in closed form: the kinetic energy Σ ½ mᵢ|ṙᵢ|² and the
 potential g Σ mᵢ yᵢ of these points are handed to ``gaitcycle.mechanics``, which
 derives the paper's M(q) (p1, p2, p3), V(q) (p4, p5, up to a constant), the
-Euler–Lagrange equations (5) and the impact map (3)–(4) (p6, p7) by autodiff, the
-latter through extended coordinates (Fridman et al. (5)–(6)). The closed forms live
-in the tests, as the oracle.
+Euler–Lagrange equations (5) and the impact map (3)–(4) (p6, p7), the latter through
+extended coordinates (Fridman et al. (5)–(6)). The derivation is symbolic
+(``Walker(derivation="symbolic")``: the energies read into SymPy once, common
+subexpressions eliminated, emitted as JAX code), so the flow is about the size of its
+closed form; the autodiff derivation of the same energies and the closed forms live in
+the tests, as the oracles.
 
 **Guard rule.** The swing foot's height above the slope is
 
@@ -93,7 +96,9 @@ def gravity(p):
 
 
 kinetic, potential = point_masses(positions, masses, gravity)
-walker = Walker(kinetic, potential, swing_foot, relabel, NAMES)
+# symbolic (SymPy, generated JAX code): the same M, c, G and impact as autodiff, which tests/test_symbolic.py
+# keeps as the oracle; its smaller program halves the cold first call (benchmarks/RESULTS.md, session 5)
+walker = Walker(kinetic, potential, swing_foot, relabel, NAMES, derivation="symbolic")
 
 
 def legs_cross(x, p):
