@@ -156,8 +156,8 @@ def handle(exc: BaseException) -> int:
             print(json.dumps({"error": "interrupted", "hint": None, "kind": "interrupted"}), flush=True)
         return EXIT_INTERRUPTED
     if isinstance(exc, clicks):
-        if type(exc).__name__ == "NoArgsIsHelpError":  # `gaitcycle` or a group with no arguments: the help
-            exc.show()
+        if type(exc).__name__ == "NoArgsIsHelpError":  # `gaitcycle` or a group with no arguments: the help,
+            print(exc.ctx.get_help())  # on stdout as for --help (click's own show() writes it to stderr)
             return exc.exit_code
         sub = f" {STATE.command}" if STATE.command else ""
         _report(exc.format_message(), f"run `gaitcycle{sub} --help` for the options", "usage")

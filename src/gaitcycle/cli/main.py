@@ -83,6 +83,9 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=True,
     pretty_exceptions_enable=False,
+    # click's plain help, not typer's rich panels: rendering through rich (and importing its
+    # markdown reader) was about half of `gaitcycle --help` (benchmarks/RESULTS.md, session 5)
+    rich_markup_mode=None,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
