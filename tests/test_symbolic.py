@@ -52,7 +52,7 @@ def _compass_by(C, derivation):
 
 
 def test_the_compass_runs_on_the_symbolic_equations_and_the_others_on_autodiff():
-    """The compass model opts in to the symbolic equations (its cold first call is much shorter,
+    """The compass model opts in to the symbolic equations (a cold find_gait 22.9 -> 14.8 s,
     benchmarks/RESULTS.md); the torso biped stays on autodiff (little gained), and so does a
     ``Walker`` by default. Its batch bits no longer depend on the batch size: that came from FMA
     contraction, off since ``gaitcycle._config``'s ISA pin (tests/test_determinism.py runs the

@@ -97,7 +97,7 @@ def gravity(p):
 
 kinetic, potential = point_masses(positions, masses, gravity)
 # symbolic (SymPy, generated JAX code): the same M, c, G and impact as autodiff, which tests/test_symbolic.py
-# keeps as the oracle; its smaller program halves the cold first call (benchmarks/RESULTS.md, session 5)
+# keeps as the oracle; its smaller program took a cold find_gait from 22.9 to 14.8 s (benchmarks/RESULTS.md, session 5)
 walker = Walker(kinetic, potential, swing_foot, relabel, NAMES, derivation="symbolic")
 
 
