@@ -127,9 +127,25 @@ def stride(system: HybridSystem, x, p, *, integrator: AbstractIntegrator | None 
     x = _states(system, x, 1, "stride")
     p = _params(p, "stride")
     try:
-        return Stride(*around(system, x, p, lambda d, y: integ.flow_to_guard(d, y, p)[:3], lambda d, y: d.jump(y, p)))
+        if not _traced((x, p)):  # called eagerly: one compiled kernel for every state, parameter and tolerance
+            return _single(system, integ, x, p)
+        return _stride(system, integ, x, p)
     except KeyError as e:
         raise _missing_key(e, "stride") from None
+
+
+def _traced(tree) -> bool:
+    return any(isinstance(a, jax.core.Tracer) for a in jax.tree.leaves(tree))
+
+
+def _stride(system, integ, x, p):
+    return Stride(*around(system, x, p, lambda d, y: integ.flow_to_guard(d, y, p)[:3], lambda d, y: d.jump(y, p)))
+
+
+# An eager stride runs through this kernel, the state, the parameters and the integrator's
+# tolerances as arguments: run op by op, diffrax's loop would be compiled with the parameters
+# as constants, again for every new value (2.6-4.1 s per domain for the SLIP runner).
+_single = jax.jit(_stride, static_argnums=(0,))
 
 
 @_keyword_only(3, "integrator", "lanes", "devices")
@@ -248,6 +264,12 @@ def iterate(system: HybridSystem, x, p, *, k, integrator=None, kmax: int | None 
         kmax = k
     if not (isinstance(kmax, int) and not isinstance(kmax, bool) and kmax >= 1):
         raise UsageError(f"iterate: kmax must be an int >= 1, got {kmax!r}", "e.g. kmax=8")
+    if isinstance(k, int) and not _traced((x, p)):  # called eagerly: one kernel for every state and value
+        return _iterate_kernel(system, integ, k, kmax, jnp.asarray(x), p)
+    return _iterate_body(system, integ, k, kmax, x, p)
+
+
+def _iterate_body(system, integ, k, kmax, x, p):
     x = jnp.asarray(x)
     n = x.shape[0]
     states0 = jnp.full((kmax, n), jnp.nan, x.dtype).at[0].set(x)
@@ -271,6 +293,9 @@ def iterate(system: HybridSystem, x, p, *, k, integrator=None, kmax: int | None 
     return Iterates(*jax.lax.fori_loop(0, k, body, init))
 
 
+_iterate_kernel = jax.jit(_iterate_body, static_argnums=(0, 2, 3))
+
+
 def _iterate(system, x, p, k, integrator):
     """Deprecated alias of ``iterate``, with its former return value (x_k, times, status)."""
     it = iterate(system, x, p, k=k, integrator=integrator)
@@ -281,12 +306,23 @@ def _iterate(system, x, p, k, integrator):
 def stride_jacobian(system: HybridSystem, x, p, *, integrator=None, k: int = 1):
     """(Pᵏ(x), DPᵏ(x)) with DP from jacfwd through the integrator and the event time."""
 
+    integ = check_integrator(integrator, "stride_jacobian")
+    x = jnp.asarray(x, dtype=float)
+    if isinstance(k, int) and not _traced((x, p)):  # called eagerly: one kernel for every state and value
+        return _jacobian_kernel(system, integ, k, x, p)
+    return _jacobian(system, integ, k, x, p)
+
+
+def _jacobian(system, integ, k, x, p):
     def f(x):
-        x_end = iterate(system, x, p, k=k, integrator=integrator).x
+        x_end = iterate(system, x, p, k=k, integrator=integ).x
         return x_end, x_end
 
-    jac, value = jax.jacfwd(f, has_aux=True)(jnp.asarray(x, dtype=float))
+    jac, value = jax.jacfwd(f, has_aux=True)(x)
     return value, jac
+
+
+_jacobian_kernel = jax.jit(_jacobian, static_argnums=(0, 2))
 
 
 @_keyword_only(4, "integrator")
