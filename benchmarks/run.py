@@ -1,7 +1,7 @@
 """The benchmark suite: one command, one table.
 
     .venv/bin/python benchmarks/run.py [--quick] [--repeats 5] [--cli]
-    .venv/bin/python benchmarks/run.py --latency [--skip-reproduce]
+    .venv/bin/python benchmarks/run.py --latency [--skip-reproduce] [--serve]
     .venv/bin/python benchmarks/run.py --sensitivity [--walkers simplest,compass]
     .venv/bin/python benchmarks/run.py --domains
     .venv/bin/python benchmarks/run.py --integrators [--walkers simplest,compass,torso3]
@@ -38,7 +38,9 @@ that the load of a shared machine falls on all of them alike; compare the ratios
 ``--latency`` instead times the CLI as a user meets it (issue 17): each call of the
 issue's table in a fresh process, once with an empty kernel cache (cold: a new
 ``GAITCYCLE_CACHE`` directory) and once more with the cache that first run left (warm),
-printed beside the issue's targets with met / not met.
+printed beside the issue's targets with met / not met. With ``--serve``, each call is then
+run twice more from fresh processes, handed to a ``gaitcycle serve`` started on that warm cache
+(the first loads the call's kernels into the server; the second is what a session of calls meets).
 """
 
 from __future__ import annotations
@@ -542,8 +544,38 @@ def _time_call(args, cache, workdir, timeout) -> tuple[float, int]:
     return time.perf_counter() - t, rc
 
 
+def _time_served(args_, cache, workdir, timeout) -> tuple[float, float, int]:
+    """The call handed to a `gaitcycle serve` on the same cache: its first and second time (the
+    first loads its kernels into the server), and the second's exit code (-2: not served)."""
+    import signal
+    import subprocess
+
+    env = {**os.environ, "GAITCYCLE_CACHE": str(cache)}
+    env.pop("GAITCYCLE_SERVE", None)
+    log = Path(workdir) / "serve.log"
+    server = subprocess.Popen(_cli() + ["serve", "--idle", "10"], env=env, stdout=subprocess.DEVNULL,
+                              stderr=open(log, "wb"))
+    try:
+        deadline = time.monotonic() + 300
+        while "ready" not in log.read_text(errors="replace"):
+            if server.poll() is not None or time.monotonic() > deadline:
+                return float("nan"), float("nan"), -2
+            time.sleep(0.1)
+        first, _ = _time_call(args_, cache, workdir, timeout)
+        second, rc = _time_call(args_, cache, workdir, timeout)
+        served = log.read_text(errors="replace").count(f"`gaitcycle {' '.join(args_)}` exit")
+        return first, second, rc if served == 2 else -2
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            server.kill()
+
+
 def bench_latency(args) -> None:
-    """Each call in fresh processes: cold (empty cache), then warm (the cache it left)."""
+    """Each call in fresh processes: cold (empty cache), then warm (the cache it left), then
+    handed to a `gaitcycle serve` on that cache (``--serve``)."""
     import shutil
     import tempfile
 
@@ -560,22 +592,37 @@ def bench_latency(args) -> None:
                 _time_call(before, cache, work, args.timeout)
             cold, rc_c = _time_call(call, cache, work, args.timeout)
             warm, rc_w = _time_call(call, cache, work, args.timeout)
+            served = _time_served(call, cache, work, args.timeout) if args.serve else None
         finally:
             shutil.rmtree(root, ignore_errors=True)
-        rows.append((label, cold, rc_c, t_cold, warm, rc_w, t_warm))
-        print(f"  {label}: cold {cold:.2f} s (exit {rc_c}), warm {warm:.2f} s (exit {rc_w})", file=sys.stderr, flush=True)
+        rows.append((label, cold, rc_c, t_cold, warm, rc_w, t_warm, served))
+        more = "" if served is None else f", served {served[0]:.2f} s then {served[1]:.2f} s (exit {served[2]})"
+        print(f"  {label}: cold {cold:.2f} s (exit {rc_c}), warm {warm:.2f} s (exit {rc_w}){more}", file=sys.stderr,
+              flush=True)
 
     def cell(t, rc, target):
         verdict = "met" if rc == 0 and t <= target else "not met"
-        note = "" if rc == 0 else (f", timed out after {args.timeout:.0f} s" if rc == -1 else f", exit {rc}")
+        note = "" if rc == 0 else {-1: f", timed out after {args.timeout:.0f} s", -2: ", not served"}.get(rc, f", exit {rc}")
         return f"{t:.2f} s", f"≤ {target:g} s: {verdict}{note}"
 
-    head = ("call", "cold", "target (cold)", "warm", "target (warm)")
-    table = [(label, *cell(c, rc_c, tc), *cell(w, rc_w, tw)) for label, c, rc_c, tc, w, rc_w, tw in rows]
+    head = ("call", "cold", "target (cold)", "warm", "target (warm)") + (("served: 1st / 2nd", "target (2nd)")
+                                                                         if args.serve else ())
+
+    def served_cells(sv, tw):
+        if sv is None:
+            return ()
+        first, second, rc = sv
+        t, verdict = cell(second, rc, tw)
+        return (f"{first:.2f} / {t}", verdict)
+
+    table = [(label, *cell(c, rc_c, tc), *cell(w, rc_w, tw), *served_cells(sv, tw))
+             for label, c, rc_c, tc, w, rc_w, tw, sv in rows]
     widths = [max(len(r[i]) for r in [head, *table]) for i in range(len(head))]
     line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"  # noqa: E731
     print("cold: a fresh process with an empty GAITCYCLE_CACHE; warm: the same call again with the cache it left "
-          "(the --max-iter row: after `cycle simplest --json` filled the cache); wall time end to end")
+          "(the --max-iter row: after `cycle simplest --json` filled the cache); wall time end to end"
+          + ("; served: the call twice more, from fresh processes, handed to a `gaitcycle serve` started on that "
+             "cache (the 1st loads its kernels into the server)" if args.serve else ""))
     print(line(head))
     print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
     for r in table:
@@ -610,6 +657,8 @@ def main():
     ap.add_argument("--latency", action="store_true",
                     help="only the start-up and compile latency of CLI calls, cold and warm, in fresh processes (issue 17)")
     ap.add_argument("--skip-reproduce", action="store_true", help="with --latency: leave out `reproduce all` (minutes)")
+    ap.add_argument("--serve", action="store_true",
+                    help="with --latency: also time each call handed to a `gaitcycle serve` on its warm cache")
     ap.add_argument("--timeout", type=float, default=1800.0, help="with --latency: seconds allowed per call")
     ap.add_argument("--sensitivity", action="store_true",
                     help="only the sensitivity rows (a full table against one find_gait, per walker)")

@@ -7,12 +7,14 @@ earns its mark in its docstring: it says what it checks and what it checks that 
 table). A slow test whose docstring cannot say that is covered by a fast one.
 """
 
-import gc as _gc
 import os
 
 import pytest
 
 os.environ.setdefault("GAITCYCLE_CACHE", os.path.join(os.path.dirname(__file__), "..", ".cache", "jax"))
+# the suite's `gaitcycle` subprocesses run their commands themselves, never in a developer's
+# running `gaitcycle serve` (tests/test_serve.py starts its own)
+os.environ["GAITCYCLE_SERVE"] = "off"
 
 import gaitcycle  # noqa: E402,F401  (float64 before any test builds arrays)
 
@@ -24,11 +26,6 @@ def _fresh_compiled_programs():
     CPU runtime aborted while serializing one of them for the persistent cache, in
     tests/test_vhc.py, after 25 minutes, on two fresh machines; the module alone passes."""
     yield
-    import jax
-
     from gaitcycle import _kernels
 
-    _kernels._memory.clear()
-    _kernels._local.clear()
-    jax.clear_caches()
-    _gc.collect()
+    _kernels.forget()

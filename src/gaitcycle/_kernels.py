@@ -20,14 +20,14 @@ import hashlib
 import inspect
 import sys
 import warnings
-from pathlib import Path
 from collections.abc import Callable
 
 import jax
 
 from ._config import cache_dir
+from ._fingerprint import dependency_versions, engine_hash
 
-__all__ = ["Deferred", "KernelCacheWarning", "disk_jit", "keeps_on_disk"]
+__all__ = ["Deferred", "KernelCacheWarning", "disk_jit", "forget", "held", "keeps_on_disk"]
 
 _UNSTABLE_OK = tuple(
     "lapack_" + n + "_ffi"
@@ -47,44 +47,6 @@ def _module_hash(mod_name: str) -> str:
             text = ""
         _source_hashes[mod_name] = hashlib.sha256(text.encode()).hexdigest() if text else ""
     return _source_hashes[mod_name]
-
-
-_ENGINE: list[str] = []
-
-
-def _engine_hash() -> str:
-    """Hash of every source file of the package, loaded or not, so that processes that
-    imported different modules (CLI, tests, Dask workers) share their exported kernels."""
-    if not _ENGINE:
-        root = Path(__file__).resolve().parent
-        h = hashlib.sha256()
-        for f in sorted(root.rglob("*.py")):
-            h.update(str(f.relative_to(root)).encode())
-            h.update(f.read_bytes())
-        _ENGINE.append(h.hexdigest())
-    return _ENGINE[0]
-
-
-_DEPENDENCIES = ("jaxlib", "diffrax", "equinox", "optimistix", "lineax", "sympy")
-_VERSIONS: list[str] = []
-
-
-def _dependency_versions() -> str:
-    """The installed versions of the libraries that shape a kernel besides JAX: the
-    integrators' (diffrax, equinox, ...) and SymPy's, whose printed code is the walkers'
-    equations of motion (``mechanics.symbolic``). Read from the package metadata, so SymPy
-    is not imported."""
-    if not _VERSIONS:
-        from importlib.metadata import PackageNotFoundError, version
-
-        def one(name):
-            try:
-                return f"{name}={version(name)}"
-            except PackageNotFoundError:
-                return f"{name}=none"
-
-        _VERSIONS.append(",".join(one(n) for n in _DEPENDENCIES))
-    return _VERSIONS[0]
 
 
 class _NoKey(Exception):
@@ -297,7 +259,7 @@ def disk_jit(fn: Callable, static: tuple, args: tuple):
     key = None
     if skey is not None:
         raw = "\n".join(
-            [f"{fn.__module__}.{fn.__qualname__}", skey, str(tree), str(specs), jax.__version__, _dependency_versions(), _engine_hash()]
+            [f"{fn.__module__}.{fn.__qualname__}", skey, str(tree), str(specs), jax.__version__, dependency_versions(), engine_hash()]
         )
         key = hashlib.sha256(raw.encode()).hexdigest()[:32]
     if key is not None and key in _memory:
@@ -314,6 +276,24 @@ def disk_jit(fn: Callable, static: tuple, args: tuple):
     call = _load_or_export(key, flat_fn, specs) or jax.jit(flat_fn)
     _memory[key] = call
     return call(*flat)
+
+
+def forget() -> None:
+    """Drop every compiled program this process holds (kernels come back from the disk caches).
+    A process that runs for long (the test suite, ``gaitcycle serve``) calls it now and then:
+    the whole suite in one process once held thousands of executables, and XLA's CPU runtime
+    aborted while serializing one of them for the persistent cache."""
+    import gc
+
+    _memory.clear()
+    _local.clear()
+    jax.clear_caches()
+    gc.collect()
+
+
+def held() -> int:
+    """How many kernels ``disk_jit`` holds in memory."""
+    return len(_memory) + len(_local)
 
 
 def _flat_call(fn, static, tree, *leaves):
