@@ -28,6 +28,13 @@ def _env(cache, **extra) -> dict:
     return env
 
 
+def _socket(cache) -> Path:
+    """Where a client with this cache looks for its server (computed as a client computes it)."""
+    code = "from gaitcycle.cli._client import socket_path; print(socket_path())"
+    r = subprocess.run([sys.executable, "-c", code], env=_env(cache), capture_output=True, text=True, check=True)
+    return Path(r.stdout.strip())
+
+
 def _call(argv, cache, cwd, **extra) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", ENTRY, *argv], cwd=cwd, env=_env(cache, **extra),
                           capture_output=True, timeout=600)
@@ -62,9 +69,10 @@ def server(tmp_path_factory):
     cache = root / "cache"
     s = _Server(cache, root / "server.log")
     s.cache = cache
+    assert _socket(cache).exists()
     yield s
     assert s.stop() == 0, s.text()
-    assert not list((cache / "serve").glob("*.sock")), "the server left its socket behind"
+    assert not _socket(cache).exists(), "the server left its socket behind"
 
 
 CASES = [
@@ -155,6 +163,6 @@ def test_the_server_stops_when_idle_and_removes_its_socket(tmp_path):
     s = _Server(cache, tmp_path / "server.log", "--idle", "0.02")
     assert s.proc.wait(timeout=120) == 0
     assert "idle for 0.02 min, stopped after 0 commands" in s.text()
-    assert not list((cache / "serve").glob("*.sock"))
+    assert not _socket(cache).exists()
     r = _call(["--version"], cache, tmp_path)  # no server: the caller runs it
     assert r.returncode == 0 and r.stdout.startswith(b"gaitcycle ")

@@ -62,7 +62,7 @@ def socket_path() -> Path | None:
         return None
     name = f"{server_key()[:24]}.sock"
     path = root / "serve" / name
-    if len(os.fsencode(path)) < 100:
+    if len(os.fsencode(path)) < 90:  # a socket's path has at most 107 bytes; the server binds a longer name first
         return path
     import tempfile
 
@@ -152,8 +152,8 @@ def forward(argv: list[str]) -> int | None:
 
 def _relay(sock: socket.socket) -> int:
     """Write the server's output as it comes; Ctrl-C is passed on (the command stops as it would
-    here, with its own message), a second Ctrl-C leaves at once."""
-    interrupted = False
+    here, with its own message); a third Ctrl-C leaves at once."""
+    interrupted = 0
     while True:
         try:
             try:
@@ -178,10 +178,10 @@ def _relay(sock: socket.socket) -> int:
                 except OSError:
                     pass
                 return 0
-        except KeyboardInterrupt:
-            if interrupted:
+        except KeyboardInterrupt:  # passed on; a third Ctrl-C leaves without waiting for the command to stop
+            if interrupted >= 2:
                 return EXIT_INTERRUPTED
-            interrupted = True
+            interrupted += 1
             try:
                 send(sock, b"I")
             except OSError:

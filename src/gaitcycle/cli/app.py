@@ -31,6 +31,7 @@ class _Group(TyperGroup):
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         args = common.legacy_range_args(list(sys.argv[1:] if args is None else args))
         common.STATE.debug, common.STATE.command, common.STATE.interrupt_note = False, "", ""
+        common.STATE.interrupted = False
         common.STATE.json = "--json" in args
         clicks, exits, aborts = common.click_classes()
         try:

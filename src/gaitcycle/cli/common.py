@@ -73,6 +73,7 @@ class _State:
     json = False
     command = ""
     interrupt_note = ""  # what Ctrl-C leaves behind, when a command knows better than the default
+    interrupted = False  # Ctrl-C reached the boundary (``gaitcycle serve`` stops passing it on)
     deprecations: list[str] = []  # notices of old spellings, printed after the command's own output
 
 
@@ -149,6 +150,7 @@ def handle(exc: BaseException) -> int:
             pass
         return 0
     if isinstance(exc, KeyboardInterrupt):
+        STATE.interrupted = True
         note = STATE.interrupt_note or "no partial output was written"
         fresh = "\n" if sys.stderr.isatty() else ""  # past the terminal's "^C"
         print(f"{fresh}interrupted: `{_cmd()}` stopped by Ctrl-C; {note}", file=sys.stderr)

@@ -24,6 +24,7 @@ import os
 import socket
 import sys
 import threading
+import time
 import warnings
 from typing import Annotated
 
@@ -75,7 +76,14 @@ class _Stream(io.TextIOBase):
 
 
 class _Request:
-    """One command's connection: Ctrl-C (an ``I`` frame) or the caller leaving interrupts it."""
+    """One command's connection: Ctrl-C (an ``I`` frame) or the caller leaving interrupts it.
+
+    The interrupt is SIGINT in the server's main thread (``_thread.interrupt_main``), so the
+    command stops as Ctrl-C stops it in its own process. Python raises the KeyboardInterrupt
+    wherever the main thread is, and one raised inside a finalizer is only printed and
+    dropped; so while Ctrl-C means KeyboardInterrupt (no command's own handler is set) it is
+    raised again each second until the CLI's boundary has taken it (``STATE.interrupted``).
+    A command with its own handler (``basin`` stops at a chunk boundary) gets one per Ctrl-C."""
 
     def __init__(self, conn: socket.socket):
         self.conn, self.lock, self.running = conn, threading.Lock(), True
@@ -84,20 +92,37 @@ class _Request:
     def start(self) -> None:
         self._watcher.start()
 
-    def _watch(self) -> None:
+    def _interrupt(self) -> None:
         import _thread
 
+        with self.lock:
+            if self.running and not STATE.interrupted:
+                _thread.interrupt_main()
+
+    def _watch(self) -> None:
+        import select
+        import signal
+
+        stop = False  # asked for, or the caller is gone
+        gone = False
         while True:
-            try:
-                frame = _client.receive(self.conn)
-            except OSError:
-                frame = None
-            if frame is not None and frame[0] != b"I":
-                continue
             with self.lock:
-                if self.running:  # the caller's Ctrl-C, or the caller is gone: as SIGINT here
-                    _thread.interrupt_main()
-            return
+                if not self.running:
+                    return
+            if gone:
+                time.sleep(1.0)
+            elif select.select([self.conn], [], [], 1.0)[0]:
+                try:
+                    frame = _client.receive(self.conn)
+                except OSError:
+                    frame = None
+                gone = frame is None
+                if gone or frame[0] == b"I":
+                    stop = True
+                    self._interrupt()
+                continue
+            if stop and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+                self._interrupt()
 
     def finish(self, code: int) -> None:
         with self.lock:
@@ -116,26 +141,33 @@ class _Request:
 
 def _run(app, request: dict, conn: socket.socket) -> int:
     """``gaitcycle *argv`` in this process, as the caller would have run it in its own."""
+    import signal
+
     lock = threading.Lock()
-    saved = sys.stdout, sys.stderr, sys.argv, os.getcwd()
+    saved = sys.stdout, sys.stderr, sys.argv, os.getcwd(), signal.getsignal(signal.SIGINT)
     terminal = {k: os.environ.get(k) for k in ("COLUMNS", "LINES", "TERM", "NO_COLOR", "FORCE_COLOR")}
     state = dict(vars(STATE))
     try:
-        os.chdir(request["cwd"])
+        sys.stdout = _Stream(conn, b"O", bool(request["tty"][0]), lock)
+        sys.stderr = _Stream(conn, b"E", bool(request["tty"][1]), lock)
+        try:
+            os.chdir(request["cwd"])
+        except OSError as e:  # the caller's directory is gone, or not readable by the server
+            print(f"error: cannot run in the directory {request['cwd']!r}: {e.strerror or e}", file=sys.stderr)
+            print("hint: run it again from an existing directory, or with GAITCYCLE_SERVE=off", file=sys.stderr)
+            return _client.EXIT_FAILED
         for k in terminal:
             os.environ.pop(k, None)
         os.environ.update({k: str(v) for k, v in request.get("terminal", {}).items() if k in terminal})
-        sys.stdout = _Stream(conn, b"O", bool(request["tty"][0]), lock)
-        sys.stderr = _Stream(conn, b"E", bool(request["tty"][1]), lock)
         sys.argv = ["gaitcycle", *request["argv"]]
+        STATE.interrupted = False
         with warnings.catch_warnings():  # entering it also re-arms every "shown once" warning
             return app(args=list(request["argv"]), prog_name="gaitcycle", standalone_mode=False)
-    except OSError as e:  # the caller's directory is gone, or unreadable here
-        print(f"error: cannot run in {request.get('cwd')!r}: {e.strerror or e}", file=sys.stderr)
-        return _client.EXIT_FAILED
     finally:
         sys.stdout, sys.stderr, sys.argv = saved[:3]
         os.chdir(saved[3])
+        if saved[4] is not None:
+            signal.signal(signal.SIGINT, saved[4])  # a command's own Ctrl-C handler (basin's) ends with it
         for k, v in terminal.items():
             if v is None:
                 os.environ.pop(k, None)
@@ -192,7 +224,7 @@ def _listen(path) -> socket.socket:
     return sock
 
 
-def serve(idle_s: float, *, announce=print) -> int:
+def serve(idle_s: float) -> int:
     """Run commands handed over by ``gaitcycle`` calls until idle for ``idle_s`` or Ctrl-C."""
     from .app import app
 
@@ -200,13 +232,18 @@ def serve(idle_s: float, *, announce=print) -> int:
     if path is None:
         raise CliError("serve needs the kernel cache and a platform with Unix sockets",
                        "unset GAITCYCLE_CACHE=off")
+    import signal
+
+    # a caller's Ctrl-C arrives as SIGINT (``_Request``); a server started in the background of a
+    # script inherits SIGINT ignored, and would then never stop a command
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     sock = _listen(path)
     ino = path.stat().st_ino
     key = _client.server_key()
     err = sys.stderr
     try:
         _warm_up()
-        announce(f"gaitcycle serve: ready; `gaitcycle` calls of this installation and settings run here "
+        print(f"gaitcycle serve: ready; `gaitcycle` calls of this installation and settings run here "
                  f"(stops after {idle_s / 60:g} min idle, or Ctrl-C)", file=err, flush=True)
         sock.settimeout(idle_s)
         served = 0
@@ -214,15 +251,15 @@ def serve(idle_s: float, *, announce=print) -> int:
             try:
                 conn, _ = sock.accept()
             except TimeoutError:
-                announce(f"gaitcycle serve: idle for {idle_s / 60:g} min, stopped after {served} commands", file=err)
+                print(f"gaitcycle serve: idle for {idle_s / 60:g} min, stopped after {served} commands", file=err)
                 return 0
             code, argv = _serve_one(app, conn, key)
             _bounded_memory()
             if argv is not None:
                 served += 1
-                announce(f"gaitcycle serve: `gaitcycle {' '.join(argv)}` exit {code}", file=err, flush=True)
+                print(f"gaitcycle serve: `gaitcycle {' '.join(argv)}` exit {code}", file=err, flush=True)
     except KeyboardInterrupt:
-        announce("gaitcycle serve: stopped by Ctrl-C", file=err)
+        print("gaitcycle serve: stopped by Ctrl-C", file=err)
         return 0
     finally:
         sock.close()
@@ -263,6 +300,9 @@ def _serve_one(app, conn: socket.socket, key: str) -> tuple[int, list[str] | Non
         code = _client.EXIT_INTERRUPTED
     except SystemExit as e:
         code = e.code if isinstance(e.code, int) else _client.EXIT_FAILED
+    except Exception as e:  # past the command's own boundary (its caller gone mid-report): the server goes on
+        print(f"gaitcycle serve: `gaitcycle {' '.join(request['argv'])}` failed outside the command: "
+              f"{type(e).__name__}: {e}", file=sys.stderr, flush=True)
     finally:
         try:
             req.finish(code)
