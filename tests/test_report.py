@@ -51,6 +51,24 @@ def test_animate_writes_a_gif(tmp_path):
     assert not np.array_equal(first, last)  # the walker moved
 
 
+@pytest.mark.parametrize("model, x0", [("compass", None), ("simplest", [0.2, 0.3, 0.4, 0.0])])
+def test_blitted_frames_are_the_full_draws_pixel_for_pixel(model, x0, tmp_path):
+    """Each frame draws only the walker and its label over the still background drawn once;
+    the GIF is the one that drawing every frame in full writes, byte for byte (a walk, and a fall)."""
+    from gaitcycle.plot.animate import animate_gif
+
+    m = gc.models.as_model(model)
+    p = m.make_params()
+    start = gc.find_gait(m).state if x0 is None else np.asarray(x0)
+    walk = gc.simulate(m, start, p, 2)
+    fr = walk_frames(m, walk, p, fps=8)
+    fast = animate_gif(fr, str(tmp_path / "blit.gif"), title=m.name, blit=True)
+    full = animate_gif(fr, str(tmp_path / "full.gif"), title=m.name, blit=False)
+    data = open(fast, "rb").read()
+    assert data == open(full, "rb").read()
+    assert len(data) > 1000
+
+
 def test_animate_draws_a_fall(tmp_path):
     out = tmp_path / "fall.gif"
     r = runner.invoke(app, ["animate", "simplest", "--x0", "0.2,0.3,0.4,0.0", "--steps", "3", "--fps", "5",

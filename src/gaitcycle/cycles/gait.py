@@ -20,10 +20,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import ComputationError, UsageError
-from ..hybrid.integrate import Integrator, StrideStatus
+from ..hybrid.integrate import DEFAULT_INTEGRATOR, Integrator, StrideStatus
 from ..models import as_model
 from ..models.base import Model
-from .._kernels import Deferred, disk_jit, keeps_on_disk
+from .._kernels import disk_jit, keeps_on_disk
 from .floquet import order_multipliers
 from .natural import march
 from .newton import Newton, NewtonStatus, newton_kernel
@@ -139,11 +139,6 @@ def multipliers(J_z, J_full):
         full.pop(int(np.argmin(np.abs(np.asarray(full) - mu))))
     trivial = np.asarray(full)
     return nontrivial, trivial[np.argsort(np.abs(trivial), kind="stable")]
-
-
-# The default integrator as a static kernel argument: built (importing diffrax) only when
-# the kernel is traced; its tolerances are runtime values, as an explicit Integrator()'s.
-_DEFAULT_INTEGRATOR = Deferred.module(Integrator)
 
 
 def _flat_kernel(system, section, k, integ, start, p, limits):
@@ -357,7 +352,7 @@ def find_gait(
     if k is not None and not (isinstance(k, (int, np.integer)) and not isinstance(k, bool) and 1 <= k <= MAX_PERIOD):
         raise UsageError(f"find_gait: period k must be an integer in 1..{MAX_PERIOD}, got {k!r}", "e.g. k=2")
     p = model.make_params(params)
-    integ = integrator or _DEFAULT_INTEGRATOR
+    integ = integrator or DEFAULT_INTEGRATOR
     opts = newton or Newton()
     entry = name = None
     if guess is None:

@@ -19,6 +19,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .._kernels import Deferred
 from ..errors import UsageError
 from .status import Status
 from .system import UP, HybridSystem
@@ -26,7 +27,7 @@ from .system import UP, HybridSystem
 if TYPE_CHECKING:  # for the annotation only: diffrax is imported where a solve is traced
     import diffrax
 
-__all__ = ["AbstractIntegrator", "Integrator", "StrideStatus", "around", "fell_on_entry", "flow_to_guard"]
+__all__ = ["DEFAULT_INTEGRATOR", "AbstractIntegrator", "Integrator", "StrideStatus", "around", "fell_on_entry", "flow_to_guard"]
 
 
 class StrideStatus(Status):
@@ -387,3 +388,9 @@ def flow_to_guard(system: HybridSystem, x0, p, integ: AbstractIntegrator, dense:
     ``integ.flow_to_guard(system, x0, p, dense)``, for any ``AbstractIntegrator``.
     """
     return check_integrator(integ, "flow_to_guard").flow_to_guard(system, x0, p, dense)
+
+
+# The default integrator as a kernel's static argument (``disk_jit``): ``Integrator()`` built only
+# when the kernel is traced, so a warm process, its kernels on disk, never imports diffrax; its
+# tolerances are runtime values, as an explicit Integrator()'s.
+DEFAULT_INTEGRATOR = Deferred.module(Integrator)

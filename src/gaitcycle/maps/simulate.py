@@ -5,13 +5,12 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._kernels import disk_jit
 from ..errors import ComputationError, UsageError
-from ..hybrid.integrate import AbstractIntegrator, StrideStatus, check_integrator, fell_on_entry
+from ..hybrid.integrate import DEFAULT_INTEGRATOR, AbstractIntegrator, StrideStatus, check_integrator, fell_on_entry
 from ..hybrid.system import HybridSystem, MultiDomainSystem
 
 __all__ = ["Walk", "simulate", "simulate_system"]
@@ -103,18 +102,29 @@ class Walk:
         return len(self.strike_times)
 
 
-@eqx.filter_jit
-def _dense_stride(system, x0, p, integ, n):
-    """One stride with n dense samples per phase: ``(t, x_minus, x_plus, status, samples)`` of
-    each domain in turn (a domain after a failed one starts from NaN and means nothing)."""
+_PART = 7  # leaves of one domain's part: t, x_minus, x_plus, status, sample times, samples, valid
+
+
+def _dense_kernel(system, integ, n, x0, p):
+    """One stride with n dense samples per phase, flat for ``disk_jit``: for each domain in turn,
+    ``t, x_minus, x_plus, status, sample times, samples, valid`` (a domain after a failed one
+    starts from NaN and means nothing)."""
     out, x = [], x0
     for d in system.domains:
         t, x_minus, status, (ts, xs, valid) = integ.flow_to_guard(d, x, p, n)
         t, x_minus, status, fallen = fell_on_entry(d, x, p, t, x_minus, status)  # the rule of ``around``
         x_next = d.jump(x_minus, p)
-        out.append((t, x_minus, x_next, status, (ts, xs, valid & ~fallen)))
+        out += [t, x_minus, x_next, status, ts, xs, valid & ~fallen]
         x = jnp.where(status == StrideStatus.STRIKE, x_next, jnp.nan)
-    return out
+    return tuple(out)
+
+
+def _dense_stride(system, x0, p, integ, n):
+    """``_dense_kernel`` compiled once per system, integrator kind and n (kept on disk: a warm
+    process neither traces nor compiles it), as ``(t, x_minus, x_plus, status, (ts, xs, valid))``
+    per domain."""
+    flat = disk_jit(_dense_kernel, (system, integ, n), (x0, p))
+    return [(*flat[i:i + 4], tuple(flat[i + 4:i + _PART])) for i in range(0, len(flat), _PART)]
 
 
 def simulate(
@@ -185,9 +195,8 @@ def simulate_system(
     p = _params(p, "simulate")
     if not bool(jnp.all(jnp.isfinite(x))):
         raise UsageError(f"simulate: the start state must be finite, got {np.asarray(x).tolist()}", "pass a finite post-impact state")
-    # the tolerances as arrays, which filter_jit traces (a float leaf would be static): one
-    # program for every tolerance
-    integ = jax.tree.map(jnp.asarray, check_integrator(integrator, "simulate"))
+    # an integrator's tolerances are runtime values of the kernel (``disk_jit``): one program for every tolerance
+    integ = DEFAULT_INTEGRATOR if integrator is None else check_integrator(integrator, "simulate")
     doms = system.domains
     dims = tuple(d.dim or x.shape[0] for d in doms)  # a domain without state names: domain 0's size
     width = max(dims)

@@ -7,9 +7,15 @@ from .frames import Frames
 __all__ = ["animate_gif"]
 
 
-def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25, comment: str = "") -> str:
+def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25, comment: str = "", *,
+                blit: bool = True) -> str:
     """Draw ``frames`` with matplotlib and write them as a looping GIF at ``fps`` frames per second;
     ``comment`` (e.g. the provenance as JSON) goes into the GIF's comment extension.
+
+    With ``blit`` (the default) the still part of the picture (the ground, the limits) is drawn
+    once and each frame draws only the walker and its label over a copy of it: the same pixels
+    as drawing every frame in full (``blit=False``; tested), in a fraction of the time, since a
+    full draw spent most of its time laying out text.
 
     Every frame is mapped onto one palette, taken once from the first frame (the stick
     figure's few colours and their anti-aliased blends with the background), without
@@ -39,13 +45,25 @@ def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25, comme
         else:
             (artists[k],) = ax.plot([], [], lw=3, color="C0" if "stance" in k or "spoke" in k else "C3")
     label = ax.text(0.01, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
+    moving = [*artists.values(), label]
+    background = None
+    if blit:
+        for a in moving:
+            a.set_animated(True)  # left out of a full draw: that draw is the still background
+        fig.canvas.draw()
+        background = fig.canvas.copy_from_bbox(fig.bbox)
 
     def draw(i) -> Image.Image:
         for k, a in artists.items():
             a.set_data(frames.lines[k][i, :, 0], frames.lines[k][i, :, 1])
         fell = frames.fell_at is not None and frames.stride[i] == frames.fell_at
         label.set_text(f"{title}  t = {frames.times[i]:.2f}  step {frames.stride[i] + 1}" + ("  (falling)" if fell else ""))
-        fig.canvas.draw()
+        if background is None:
+            fig.canvas.draw()
+        else:
+            fig.canvas.restore_region(background)
+            for a in moving:  # in the order a full draw takes them (z-order, then order added)
+                ax.draw_artist(a)
         return Image.frombuffer("RGBA", fig.canvas.get_width_height(), fig.canvas.buffer_rgba()).convert("RGB")
 
     try:
