@@ -44,7 +44,11 @@ def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25, comme
             (artists[k],) = ax.plot([], [], "o", ms=8 if k == "hip" else 3, color="k" if k == "hip" else "C1")
         else:
             (artists[k],) = ax.plot([], [], lw=3, color="C0" if "stance" in k or "spoke" in k else "C3")
-    label = ax.text(0.01, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
+    # the title is still (drawn once with the background), the clock below it changes every frame:
+    # laying out and rasterising a frame's text was most of a frame's time
+    ax.text(0.01, 0.97, title, transform=ax.transAxes, va="top", fontsize=9)
+    label = ax.annotate("", xy=(0.01, 0.97), xycoords="axes fraction", xytext=(0, -12), textcoords="offset points",
+                        va="top", fontsize=9)
     moving = [*artists.values(), label]
     background = None
     if blit:
@@ -57,7 +61,7 @@ def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25, comme
         for k, a in artists.items():
             a.set_data(frames.lines[k][i, :, 0], frames.lines[k][i, :, 1])
         fell = frames.fell_at is not None and frames.stride[i] == frames.fell_at
-        label.set_text(f"{title}  t = {frames.times[i]:.2f}  step {frames.stride[i] + 1}" + ("  (falling)" if fell else ""))
+        label.set_text(f"t = {frames.times[i]:.2f}  step {frames.stride[i] + 1}" + ("  (falling)" if fell else ""))
         if background is None:
             fig.canvas.draw()
         else:
