@@ -583,6 +583,8 @@ def bench_latency(args) -> None:
     for label, call, t_cold, t_warm, before in LATENCY_CALLS:
         if args.skip_reproduce and call[0] == "reproduce":
             continue
+        if args.only and not any(o in label for o in args.only.split(",")):
+            continue
         root = Path(tempfile.mkdtemp(prefix="gaitcycle-latency-"))
         cache, work = root / "cache", root / "work"
         cache.mkdir()
@@ -657,6 +659,7 @@ def main():
     ap.add_argument("--latency", action="store_true",
                     help="only the start-up and compile latency of CLI calls, cold and warm, in fresh processes (issue 17)")
     ap.add_argument("--skip-reproduce", action="store_true", help="with --latency: leave out `reproduce all` (minutes)")
+    ap.add_argument("--only", default="", help="with --latency: only the rows whose label contains one of these (comma-separated)")
     ap.add_argument("--serve", action="store_true",
                     help="with --latency: also time each call handed to a `gaitcycle serve` on its warm cache")
     ap.add_argument("--timeout", type=float, default=1800.0, help="with --latency: seconds allowed per call")

@@ -138,7 +138,16 @@ def _traced(tree) -> bool:
     return any(isinstance(a, jax.core.Tracer) for a in jax.tree.leaves(tree))
 
 
+def _runtime(p):
+    """The parameters as runtime values, even when a caller's ``jit`` closed over them: XLA would
+    otherwise fold them into the program as constants and compile different arithmetic (a
+    split-domain compass stride moved by 5e-11), so the same inputs would give different bits
+    eagerly (``_single``, where they are arguments) and under a caller's ``jit`` or ``vmap``."""
+    return jax.lax.optimization_barrier(jax.tree.map(jnp.asarray, p))
+
+
 def _stride(system, integ, x, p):
+    p = _runtime(p)
     return Stride(*around(system, x, p, lambda d, y: integ.flow_to_guard(d, y, p)[:3], lambda d, y: d.jump(y, p)))
 
 
@@ -270,6 +279,7 @@ def iterate(system: HybridSystem, x, p, *, k, integrator=None, kmax: int | None 
 
 
 def _iterate_body(system, integ, k, kmax, x, p):
+    p = _runtime(p)
     x = jnp.asarray(x)
     n = x.shape[0]
     states0 = jnp.full((kmax, n), jnp.nan, x.dtype).at[0].set(x)
