@@ -53,20 +53,34 @@ def server_key() -> str:
     return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
 
 
-def socket_path() -> Path | None:
-    """Where the server for this identity listens: a Unix socket in the kernel cache, or, when
-    that path is too long for a socket, in a directory of this user's own under the temporary
-    directory. None when the cache is off or the platform has no Unix sockets."""
+def _socket_dirs() -> tuple[Path, Path] | None:
+    """The two places a server's socket may be: the kernel cache's ``serve`` directory, and one of
+    this user's own under the temporary directory (for a cache path too long for a socket)."""
     root = cache_dir()
     if root is None or not hasattr(socket, "AF_UNIX"):
         return None
+    tmp = os.environ.get("TMPDIR") or "/tmp"  # not ``tempfile``: importing it costs a call 30 ms
+    return root / "serve", Path(tmp) / f"gaitcycle-{os.getuid()}"
+
+
+def socket_path() -> Path | None:
+    """Where the server for this identity listens (``_socket_dirs``); None when the cache is off
+    or the platform has no Unix sockets."""
+    dirs = _socket_dirs()
+    if dirs is None:
+        return None
     name = f"{server_key()[:24]}.sock"
-    path = root / "serve" / name
+    path = dirs[0] / name
     if len(os.fsencode(path)) < 90:  # a socket's path has at most 107 bytes; the server binds a longer name first
         return path
-    import tempfile
+    return dirs[1] / name
 
-    return Path(tempfile.gettempdir()) / f"gaitcycle-{os.getuid()}" / name
+
+def _any_server() -> bool:
+    """Whether any server's socket exists: cheap, and checked first, so that a call with no
+    server running never hashes the package's sources (``server_key``: about 70 ms)."""
+    dirs = _socket_dirs()
+    return dirs is not None and any(next(d.glob("*.sock"), None) is not None for d in dirs if d.is_dir())
 
 
 def private_dir(path: Path) -> bool:
@@ -123,6 +137,8 @@ def forward(argv: list[str]) -> int | None:
     """Run ``gaitcycle argv`` in a running server; its exit code, or None when no server of this
     identity takes it (the caller then runs the command itself)."""
     if os.environ.get("GAITCYCLE_SERVE", "").strip().lower() in ("off", "0", "no", "false") or _serve_command(argv):
+        return None
+    if not _any_server():
         return None
     path = socket_path()
     if path is None or not path.exists() or not private_dir(path.parent):

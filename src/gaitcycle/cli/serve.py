@@ -139,12 +139,21 @@ class _Request:
         self.conn.close()
 
 
+def _unraisable(u) -> None:
+    """A caller's Ctrl-C that landed in a finalizer or a gc callback (XLA's) is dropped there by
+    Python; ``_Request`` raises it again, so its "Exception ignored" report is noise. Any other
+    unraisable exception is reported as usual."""
+    if isinstance(u.exc_value, KeyboardInterrupt):
+        return
+    sys.__unraisablehook__(u)
+
+
 def _run(app, request: dict, conn: socket.socket) -> int:
     """``gaitcycle *argv`` in this process, as the caller would have run it in its own."""
     import signal
 
     lock = threading.Lock()
-    saved = sys.stdout, sys.stderr, sys.argv, os.getcwd(), signal.getsignal(signal.SIGINT)
+    saved = sys.stdout, sys.stderr, sys.argv, os.getcwd(), signal.getsignal(signal.SIGINT), sys.unraisablehook
     terminal = {k: os.environ.get(k) for k in ("COLUMNS", "LINES", "TERM", "NO_COLOR", "FORCE_COLOR")}
     state = dict(vars(STATE))
     try:
@@ -160,11 +169,13 @@ def _run(app, request: dict, conn: socket.socket) -> int:
             os.environ.pop(k, None)
         os.environ.update({k: str(v) for k, v in request.get("terminal", {}).items() if k in terminal})
         sys.argv = ["gaitcycle", *request["argv"]]
+        sys.unraisablehook = _unraisable
         STATE.interrupted = False
         with warnings.catch_warnings():  # entering it also re-arms every "shown once" warning
             return app(args=list(request["argv"]), prog_name="gaitcycle", standalone_mode=False)
     finally:
         sys.stdout, sys.stderr, sys.argv = saved[:3]
+        sys.unraisablehook = saved[5]
         os.chdir(saved[3])
         if saved[4] is not None:
             signal.signal(signal.SIGINT, saved[4])  # a command's own Ctrl-C handler (basin's) ends with it
