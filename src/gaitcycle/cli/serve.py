@@ -264,11 +264,9 @@ def serve(idle_s: float) -> int:
             except TimeoutError:
                 print(f"gaitcycle serve: idle for {idle_s / 60:g} min, stopped after {served} commands", file=err)
                 return 0
-            code, argv = _serve_one(app, conn, key)
+            _, argv = _serve_one(app, conn, key)
             _bounded_memory()
-            if argv is not None:
-                served += 1
-                print(f"gaitcycle serve: `gaitcycle {' '.join(argv)}` exit {code}", file=err, flush=True)
+            served += argv is not None
     except KeyboardInterrupt:
         print("gaitcycle serve: stopped by Ctrl-C", file=err)
         return 0
@@ -315,10 +313,11 @@ def _serve_one(app, conn: socket.socket, key: str) -> tuple[int, list[str] | Non
         print(f"gaitcycle serve: `gaitcycle {' '.join(request['argv'])}` failed outside the command: "
               f"{type(e).__name__}: {e}", file=sys.stderr, flush=True)
     finally:
-        try:
+        try:  # logged before the caller has its exit code: whoever reads the log after the call finds it
+            print(f"gaitcycle serve: `gaitcycle {' '.join(request['argv'])}` exit {code}", file=sys.stderr, flush=True)
             req.finish(code)
         except KeyboardInterrupt:
-            pass
+            req.finish(code)
     return code, list(request["argv"])
 
 
