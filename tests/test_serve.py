@@ -146,6 +146,26 @@ def test_ctrl_c_stops_a_served_command_with_its_own_message_and_the_server_goes_
     assert after.returncode == 0 and after.stdout.startswith(b"gaitcycle ")
 
 
+def test_a_caller_that_finds_the_server_busy_runs_its_command_itself_and_only_there(server, tmp_path):
+    """While the server runs a long command, a second call runs in its own process; its request,
+    left in the server's queue, is never run there afterwards (it would run twice)."""
+    long = ["orbit-diagram", "simplest", "--param", "slope", "--range", "0.009", "0.05", "--n", "300",
+            "--transient", "300", "--keep", "8"]
+    p = subprocess.Popen([sys.executable, "-c", ENTRY, *long], cwd=tmp_path, env=_env(server.cache),
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while f"running `gaitcycle {' '.join(long)}`" not in server.text():
+        assert p.poll() is None and time.monotonic() < deadline, "the long command did not reach the server"
+        time.sleep(0.2)
+    argv = ["cycle", "simplest", "--json", "--set", "slope=0.0101"]
+    r = _call(argv, server.cache, tmp_path)
+    assert r.returncode == 0 and b'"slope": 0.0101' in r.stdout, r.stderr
+    p.send_signal(signal.SIGINT)
+    p.communicate(timeout=300)
+    time.sleep(3.0)  # time for the server to take its queue after the long command
+    assert server.ran(argv) == 0, server.text()
+
+
 def test_a_second_server_of_the_same_identity_is_refused(server, tmp_path):
     r = _call(["serve"], server.cache, tmp_path)
     assert r.returncode == 2

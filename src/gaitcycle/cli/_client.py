@@ -17,8 +17,10 @@ command (it answers within ``READY_S``) or when ``GAITCYCLE_SERVE=off``.
 This module imports neither Typer nor JAX: it is what a served call costs besides the command.
 
 Frames, both ways: one tag byte, a 4-byte big-endian length, the payload. Client to server:
-``R`` the request (JSON), ``I`` Ctrl-C. Server to client: ``K`` accepted, ``O`` and ``E``
-bytes for stdout and stderr, ``X`` the exit code (JSON).
+``R`` the request (JSON), ``G`` go (sent only if ``K`` came within ``READY_S``: a command is
+never run both by a server that answered late and by the client that gave up on it), ``I``
+Ctrl-C. Server to client: ``K`` accepted, ``O`` and ``E`` bytes for stdout and stderr, ``X``
+the exit code (JSON).
 """
 
 from __future__ import annotations
@@ -156,6 +158,7 @@ def forward(argv: list[str]) -> int | None:
         if frame is None or frame[0] != b"K":  # another identity, or shutting down
             sock.close()
             return None
+        send(sock, b"G")  # taken in time: the server runs it (one that answers too late finds us gone, and does not)
     except (OSError, ValueError):  # no server (a stale socket), busy, or too slow to answer: run it here
         sock.close()
         return None

@@ -295,6 +295,10 @@ def _serve_one(app, conn: socket.socket, key: str) -> tuple[int, list[str] | Non
             conn.close()
             return 0, None
         _client.send(conn, b"K")
+        go = _client.receive(conn)
+        if go is None or go[0] != b"G":  # the caller gave up waiting and runs the command itself
+            conn.close()
+            return 0, None
     except (OSError, ValueError):  # the caller gave up waiting (it runs the command itself)
         conn.close()
         return 0, None
