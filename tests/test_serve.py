@@ -35,6 +35,12 @@ def _socket(cache) -> Path:
     return Path(r.stdout.strip())
 
 
+def _as_from_a_terminal() -> None:
+    """SIGINT at its default in the child, as a terminal starts a command: a CI that runs the
+    suite as a background job hands its children SIGINT ignored, and Ctrl-C would not reach them."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _call(argv, cache, cwd, **extra) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", ENTRY, *argv], cwd=cwd, env=_env(cache, **extra),
                           capture_output=True, timeout=600)
@@ -129,7 +135,7 @@ def test_ctrl_c_stops_a_served_command_with_its_own_message_and_the_server_goes_
     argv = ["orbit-diagram", "simplest", "--param", "slope", "--range", "0.009", "0.05", "--n", "400",
             "--transient", "400", "--keep", "16"]
     p = subprocess.Popen([sys.executable, "-c", ENTRY, *argv], cwd=tmp_path, env=_env(server.cache),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_as_from_a_terminal)
     deadline = time.monotonic() + 120
     while f"running `gaitcycle {' '.join(argv)}`" not in server.text():
         assert p.poll() is None and time.monotonic() < deadline, "the command did not reach the server"
@@ -152,7 +158,7 @@ def test_a_caller_that_finds_the_server_busy_runs_its_command_itself_and_only_th
     long = ["orbit-diagram", "simplest", "--param", "slope", "--range", "0.009", "0.05", "--n", "300",
             "--transient", "300", "--keep", "8"]
     p = subprocess.Popen([sys.executable, "-c", ENTRY, *long], cwd=tmp_path, env=_env(server.cache),
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=_as_from_a_terminal)
     deadline = time.monotonic() + 120
     while f"running `gaitcycle {' '.join(long)}`" not in server.text():
         assert p.poll() is None and time.monotonic() < deadline, "the long command did not reach the server"
