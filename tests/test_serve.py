@@ -131,15 +131,23 @@ def test_a_caller_with_other_settings_runs_its_command_itself(server, tmp_path):
     assert r.returncode == 0 and server.ran(argv) == 1
 
 
-def test_ctrl_c_stops_a_served_command_with_its_own_message_and_the_server_goes_on(server, tmp_path):
-    argv = ["orbit-diagram", "simplest", "--param", "slope", "--range", "0.009", "0.05", "--n", "400",
-            "--transient", "400", "--keep", "16"]
-    p = subprocess.Popen([sys.executable, "-c", ENTRY, *argv], cwd=tmp_path, env=_env(server.cache),
+LONG = ["orbit-diagram", "simplest", "--param", "slope", "--range", "0.009", "0.05", "--n", "400", "--transient", "400"]
+
+
+def _start_served(server, argv, cwd) -> subprocess.Popen:
+    """A caller of ``argv`` started, once the server is running its command (seconds of work)."""
+    p = subprocess.Popen([sys.executable, "-c", ENTRY, *argv], cwd=cwd, env=_env(server.cache),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_as_from_a_terminal)
     deadline = time.monotonic() + 120
     while f"running `gaitcycle {' '.join(argv)}`" not in server.text():
         assert p.poll() is None and time.monotonic() < deadline, "the command did not reach the server"
         time.sleep(0.2)
+    return p
+
+
+def test_ctrl_c_stops_a_served_command_with_its_own_message_and_the_server_goes_on(server, tmp_path):
+    argv = LONG + ["--keep", "16"]
+    p = _start_served(server, argv, tmp_path)
     time.sleep(2.0)  # under way there
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=300)
@@ -155,14 +163,7 @@ def test_ctrl_c_stops_a_served_command_with_its_own_message_and_the_server_goes_
 def test_a_caller_that_finds_the_server_busy_runs_its_command_itself_and_only_there(server, tmp_path):
     """While the server runs a long command, a second call runs in its own process; its request,
     left in the server's queue, is never run there afterwards (it would run twice)."""
-    long = ["orbit-diagram", "simplest", "--param", "slope", "--range", "0.009", "0.05", "--n", "300",
-            "--transient", "300", "--keep", "8"]
-    p = subprocess.Popen([sys.executable, "-c", ENTRY, *long], cwd=tmp_path, env=_env(server.cache),
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=_as_from_a_terminal)
-    deadline = time.monotonic() + 120
-    while f"running `gaitcycle {' '.join(long)}`" not in server.text():
-        assert p.poll() is None and time.monotonic() < deadline, "the long command did not reach the server"
-        time.sleep(0.2)
+    p = _start_served(server, LONG + ["--keep", "8"], tmp_path)
     argv = ["cycle", "simplest", "--json", "--set", "slope=0.0101"]
     r = _call(argv, server.cache, tmp_path)
     assert r.returncode == 0 and b'"slope": 0.0101' in r.stdout, r.stderr
