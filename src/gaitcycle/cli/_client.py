@@ -39,7 +39,8 @@ from .._fingerprint import dependency_versions, engine_hash
 READY_S = 0.5  # how long a client waits for the server to take its command before running it itself
 _SETTINGS = ("GAITCYCLE_", "JAX_", "XLA_", "EQX_", "PYTHON", "OMP_", "MKL_", "OPENBLAS_", "TF_")
 _HEADER = struct.Struct(">cI")
-EXIT_FAILED, EXIT_INTERRUPTED = 1, 130
+EXIT_FAILED, EXIT_INTERRUPTED = 1, 130  # common.EXIT_*: this module does not import Typer
+TERMINAL = ("COLUMNS", "LINES", "TERM", "NO_COLOR", "FORCE_COLOR")  # the caller's, set for its command
 
 
 def _settings() -> dict[str, str]:
@@ -150,8 +151,7 @@ def forward(argv: list[str]) -> int | None:
         sock.settimeout(READY_S)
         sock.connect(os.fspath(path))
         request = {"argv": list(argv), "cwd": os.getcwd(), "tty": [_isatty(sys.stdout), _isatty(sys.stderr)],
-                   "terminal": {k: os.environ[k] for k in ("COLUMNS", "LINES", "TERM", "NO_COLOR", "FORCE_COLOR")
-                                if k in os.environ},
+                   "terminal": {k: os.environ[k] for k in TERMINAL if k in os.environ},
                    "key": server_key()}
         send(sock, b"R", json.dumps(request).encode())
         frame = receive(sock)

@@ -154,7 +154,7 @@ def _run(app, request: dict, conn: socket.socket) -> int:
 
     lock = threading.Lock()
     saved = sys.stdout, sys.stderr, sys.argv, os.getcwd(), signal.getsignal(signal.SIGINT), sys.unraisablehook
-    terminal = {k: os.environ.get(k) for k in ("COLUMNS", "LINES", "TERM", "NO_COLOR", "FORCE_COLOR")}
+    terminal = {k: os.environ.get(k) for k in _client.TERMINAL}
     state = dict(vars(STATE))
     try:
         sys.stdout = _Stream(conn, b"O", bool(request["tty"][0]), lock)
