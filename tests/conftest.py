@@ -17,6 +17,11 @@ os.environ.setdefault("GAITCYCLE_CACHE", os.path.join(os.path.dirname(__file__),
 os.environ["GAITCYCLE_SERVE"] = "off"
 
 import gaitcycle  # noqa: E402,F401  (float64 before any test builds arrays)
+from gaitcycle._config import relax_gc  # noqa: E402
+
+# the suite is a gaitcycle process: tracing allocates, and the default collector spent 12 % of a
+# test file rescanning the heap (gaitcycle._config.relax_gc)
+relax_gc()
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -50,6 +50,21 @@ def test_import_gaitcycle_loads_no_engine():
     assert r.stdout.strip() == "[]"
 
 
+def test_the_collector_is_relaxed_in_a_command_and_left_alone_on_import():
+    """``relax_gc`` (issue 17): the CLI's process collects less often; ``import gaitcycle`` leaves
+    its host's collector as it was."""
+    r = _run("import gc\nbefore = gc.get_threshold()\nimport gaitcycle\nprint(before == gc.get_threshold())")
+    assert r.returncode == 0 and r.stdout.strip() == "True", r.stderr
+    probe = ("import atexit, gc, sys\n"
+             "atexit.register(lambda: print(list(gc.get_threshold()), file=sys.stderr))\n"
+             "sys.argv = ['gaitcycle', 'models']\n"
+             "from gaitcycle.cli.main import main\n"
+             "main()\n")
+    r = _run(probe, env={"GAITCYCLE_SERVE": "off"})
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stderr.strip().splitlines()[-1]) == [50_000, 20, 100]
+
+
 @pytest.mark.parametrize("argv, code, expect", [
     (["--help"], 0, "Usage"),
     (["--version"], 0, "gaitcycle "),

@@ -43,6 +43,26 @@ from pathlib import Path
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 
+def relax_gc() -> None:
+    """Collect cyclic garbage less often, in a process that is gaitcycle's own: a CLI command
+    (``gaitcycle.cli.main``, ``gaitcycle serve`` included), a Dask worker of ``basin``, the test
+    suite. Never applied on import: a library does not choose its host's collector.
+
+    Tracing and lowering a kernel allocate millions of short-lived objects. With Python's
+    default thresholds (700, 10, 10) the collector then runs a full collection over the
+    whole heap (JAX's, jaxlib's and equinox's objects: hundreds of MB in a test worker) every
+    few hundred thousand allocations. Thresholds (50 000, 20, 100) still collect young cycles
+    every 50 000 allocations, and make full collections rare; ``_kernels.forget`` collects
+    in full when it drops the compiled programs. Measured on a 2-core machine (issue 17):
+    the collector took 4.8 s of the 39 s of ``tests/test_stride.py``'s fast tier with the
+    defaults and 0.45 s of 33 s with these; 0.18 s of a 2.2 s warm ``cycle simplest``,
+    0.31 s of a cold one, and 0.07 s with these; peak memory the same within 2 %.
+    """
+    import gc
+
+    gc.set_threshold(50_000, 20, 100)
+
+
 def cache_dir() -> Path | None:
     """Where compiled and exported kernels are kept (None when disabled)."""
     where = os.environ.get("GAITCYCLE_CACHE", str(Path.home() / ".cache" / "gaitcycle" / "jax"))

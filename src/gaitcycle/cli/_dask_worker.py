@@ -12,6 +12,9 @@ import signal
 
 
 def dask_setup(worker) -> None:
+    from .._config import relax_gc
+
+    relax_gc()  # the worker traces and compiles the basin's kernels
     # a worker's warnings while the CLI closes the cluster (cancelled tasks, a slow event loop) are noise;
     # a task's own errors still reach the CLI as exceptions
     logging.getLogger("distributed").setLevel(logging.ERROR)

@@ -61,6 +61,9 @@ def main() -> None:
     code = forward(sys.argv[1:])
     if code is not None:  # a running `gaitcycle serve` ran it
         sys.exit(code)
+    from .._config import relax_gc
+
+    relax_gc()  # this process is the command's: tracing allocates, the default collector rescans the heap
     from .app import app
 
     try:
