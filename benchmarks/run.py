@@ -531,10 +531,19 @@ def _cli() -> list[str]:
     return [str(script)] if script.exists() else [sys.executable, "-m", "gaitcycle"]
 
 
+def _user_env(cache) -> dict:
+    """This process's environment as a user's shell has it, on the given kernel cache: without
+    ``PYTHONDONTWRITEBYTECODE``, which some sandboxes set and users do not (with it, every call
+    compiles gaitcycle's modules from source again: 50-90 ms of each call on a 2-core machine)."""
+    env = {**os.environ, "GAITCYCLE_CACHE": str(cache)}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
 def _time_call(args, cache, workdir, timeout) -> tuple[float, int]:
     import subprocess
 
-    env = {**os.environ, "GAITCYCLE_CACHE": str(cache)}
+    env = _user_env(cache)
     t = time.perf_counter()
     try:
         rc = subprocess.run(_cli() + args, cwd=workdir, env=env, stdout=subprocess.DEVNULL,
@@ -550,7 +559,7 @@ def _time_served(args_, cache, workdir, timeout) -> tuple[float, float, int]:
     import signal
     import subprocess
 
-    env = {**os.environ, "GAITCYCLE_CACHE": str(cache)}
+    env = _user_env(cache)
     env.pop("GAITCYCLE_SERVE", None)
     log = Path(workdir) / "serve.log"
     server = subprocess.Popen(_cli() + ["serve", "--idle", "10"], env=env, stdout=subprocess.DEVNULL,
@@ -622,7 +631,8 @@ def bench_latency(args) -> None:
     widths = [max(len(r[i]) for r in [head, *table]) for i in range(len(head))]
     line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"  # noqa: E731
     print("cold: a fresh process with an empty GAITCYCLE_CACHE; warm: the same call again with the cache it left "
-          "(the --max-iter row: after `cycle simplest --json` filled the cache); wall time end to end"
+          "(the --max-iter row: after `cycle simplest --json` filled the cache); wall time end to end, with Python's "
+          "bytecode cache on as in a user's shell (PYTHONDONTWRITEBYTECODE dropped)"
           + ("; served: the call twice more, from fresh processes, handed to a `gaitcycle serve` started on that "
              "cache (the 1st loads its kernels into the server)" if args.serve else ""))
     print(line(head))

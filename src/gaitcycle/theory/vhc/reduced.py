@@ -132,14 +132,19 @@ def energy_roots(prob: VHCProblem, a, b, p):
 
 
 def coefficients(prob: VHCProblem, theta, phi, dphi, ddphi, p):
-    """(13)–(14): α = M ν, β = M (0, φ'') + C(q, ν) ν, γ = G at q = (θ, φ), ν = (1, φ')."""
+    """(13)–(14): α = M ν, β = M (0, φ'') + C(q, ν) ν, γ = G at q = (θ, φ), ν = (1, φ').
+
+    M and C(q, ν) ν + G come from the stance Lagrangian's own derivation
+    (``Lagrangian.mass_and_forces``: the generated closed form of a symbolic walker such
+    as the compass, whose autodiff second derivatives took most of this module's tracing
+    time), and C(q, ν) ν is that sum less G = ∂V/∂q."""
     w = prob.walker
     q = jnp.stack([theta, phi])
     nu = jnp.stack([jnp.ones_like(dphi), dphi])
-    M = w.mass_matrix(q, p)
-    alpha = M @ nu
-    beta = M @ jnp.stack([jnp.zeros_like(ddphi), ddphi]) + w.coriolis(q, nu, p)
+    M, forces = w.stance.mass_and_forces(q, nu, p)
     gamma = w.gravity(q, p)
+    alpha = M @ nu
+    beta = M @ jnp.stack([jnp.zeros_like(ddphi), ddphi]) + (forces - gamma)
     return alpha, beta, gamma
 
 
@@ -148,7 +153,8 @@ def _theta_dot_sq(prob: VHCProblem, theta, phi, dphi, E0, p):
     w = prob.walker
     q = jnp.stack([theta, phi])
     nu = jnp.stack([jnp.ones_like(dphi), dphi])
-    return (E0 - w.stance.potential(q, p)) / (0.5 * nu @ w.mass_matrix(q, p) @ nu)
+    M = w.stance.mass_and_forces(q, nu, p)[0]
+    return (E0 - w.stance.potential(q, p)) / (0.5 * nu @ M @ nu)
 
 
 def constraint_ode(prob: VHCProblem, theta, phi, dphi, E0, p):
