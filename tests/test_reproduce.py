@@ -137,3 +137,64 @@ def test_snapshot_comparison_rule():
     assert _same_at_printed_digits("[1.0, 2.0]", "[1.000001, 2]", "[1.000001, 2.000001]")
     assert not _same_at_printed_digits("[1.0, 2.0]", "[1, 2]", "[1, 2, 3]")
     assert _same_at_printed_digits("0.84", "none", "none") and not _same_at_printed_digits("0.84", "none", "0.84")
+
+
+def test_errors_cross_a_process_with_their_reason_hint_and_attributes():
+    """A paper of ``reproduce all`` runs in a process of its own, and its error is raised in the caller
+    (``reproduce_papers``): pickled, each error keeps its reason and hint (the CLI prints both) and what
+    a subclass adds, not only the joined message."""
+    import pickle
+
+    from gaitcycle.cli.common import CliError
+    from gaitcycle.cycles.gait import GaitNotFound
+    from gaitcycle.errors import ComputationError, RefusedResult, UsageError
+
+    for cls in (UsageError, ComputationError, RefusedResult, CliError):
+        e = pickle.loads(pickle.dumps(cls("the reason", "the hint")))
+        assert type(e) is cls and (e.reason, e.hint, str(e)) == ("the reason", "the hint", "the reason. the hint")
+    e = pickle.loads(pickle.dumps(GaitNotFound("no gait", "try a guess", result="kept")))
+    assert (e.reason, e.hint, e.result) == ("no gait", "try a guess", "kept")
+
+
+def test_ctrl_c_during_reproduce_all_stops_its_paper_processes(tmp_path):
+    """``reproduce all`` runs its papers in processes of their own (spawned; issue 17): a real SIGINT to
+    the command's process alone, as ``gaitcycle serve`` passes one on, gives exit 130 and the one-line
+    message, and leaves no paper process running (a few seconds: it stops as the papers start)."""
+    import os
+    import shutil
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    script = shutil.which("gaitcycle", path=os.path.dirname(sys.executable))
+    p = subprocess.Popen([script, "reproduce", "all", "--out", str(tmp_path / "figures")], cwd=tmp_path,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    me = psutil.Process(p.pid)
+    deadline = time.monotonic() + 180
+    papers = []
+    while time.monotonic() < deadline and len(papers) < 2:
+        time.sleep(0.5)
+        # the paper processes run gaitcycle's engine: they have imported JAX (the resource tracker has not)
+        papers = [c for c in me.children(recursive=True) if c.is_running() and "jax" in " ".join(
+            m.path for m in _maps(c))]
+    assert len(papers) == 2, "the two paper processes did not start"
+    os.kill(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("interrupted: `gaitcycle reproduce") and "run it again" in lines[0], err
+    gone, alive = psutil.wait_procs(papers, timeout=30)
+    assert not alive, [c.pid for c in alive]
+
+
+def _maps(proc):
+    import psutil
+
+    try:
+        return proc.memory_maps()
+    except (psutil.Error, OSError):
+        return []

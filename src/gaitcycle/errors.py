@@ -32,6 +32,11 @@ class GaitcycleError(Exception):
         super().__init__(f"{reason}. {hint}" if hint else reason)
         self.reason, self.hint = reason, hint
 
+    def __reduce__(self):
+        # rebuilt from reason and hint (and any attribute a subclass adds) when it crosses a
+        # process (a paper of `reproduce all`, a Dask task), not from the joined message
+        return type(self), (self.reason, self.hint), self.__dict__
+
 
 class UsageError(GaitcycleError, ValueError):
     """The input is wrong: bad option, bad value, unknown model or parameter (CLI exit 2)."""

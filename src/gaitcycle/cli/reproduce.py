@@ -12,12 +12,6 @@ from .common import CliError, emit_json
 from .figures import FIGURE_FORMATS, StyleOpt, check_style
 
 
-def figure_context(style, formats):
-    from ..plot.style import context
-
-    return context(style, formats=formats)
-
-
 def reproduce_cmd(
     paper: Annotated[str, typer.Argument(help="makarenkov, freidovich, fridman or all.")] = "all",
     out: Annotated[str, typer.Option("--out", help="Directory for the figures (PNG and SVG unless --format says).")] = "reproduction",
@@ -32,7 +26,7 @@ def reproduce_cmd(
     from rich.markup import escape
     from rich.table import Table
 
-    from ..report.reproduce import PAPERS, UNEXPLAINED
+    from ..report.reproduce import PAPERS, UNEXPLAINED, reproduce_papers
 
     names = list(PAPERS) if paper == "all" else [paper]
     for n in names:
@@ -50,14 +44,14 @@ def reproduce_cmd(
         outdir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise CliError(f"cannot create {out}: {e.strerror}", "check the path") from None
-    tables = []
+    from . import common
+
+    common.STATE.interrupt_note = (f"the figures of a paper that had finished are in {out}; "
+                                   "the tables are printed once every paper is done: run it again")
     with Progress(console=Console(stderr=True), transient=True, disable=json) as bar:
-        task = bar.add_task("reproducing", total=len(names))
-        for n in names:
-            bar.update(task, description=f"reproducing {n}")
-            with figure_context(style, formats=formats):
-                tables.append(PAPERS[n](not full, outdir))
-            bar.advance(task)
+        task = bar.add_task(f"reproducing {', '.join(names)}", total=len(names))
+        tables = reproduce_papers(names, not full, outdir, style=style, formats=formats,
+                                  done=lambda n: bar.advance(task))
     if json:
         emit_json({t.paper: {"title": t.title, "doc": t.doc, "figures": t.figures, "unexplained": t.unexplained,
                              "columns": t.columns, "default": t.default, "rows": [r.__dict__ for r in t.rows]}

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Row", "PaperTable", "PAPERS", "reproduce", "last_unit", "make_reading_row", "verdict"]
+__all__ = ["Row", "PaperTable", "PAPERS", "reproduce", "reproduce_papers", "last_unit", "make_reading_row", "verdict"]
 
 MATCH = "matches to printed digits"
 EXPLAINED = "differs (explained: see docs)"
@@ -300,9 +300,80 @@ PAPERS: dict[str, Callable[..., PaperTable]] = {"makarenkov": _makarenkov, "frei
                                                 "fridman": _fridman}
 
 
-def reproduce(which: str = "all", quick: bool = True, outdir=None) -> list[PaperTable]:
+def reproduce(which: str = "all", quick: bool = True, outdir=None, *, processes: int | None = None) -> list[PaperTable]:
+    """The tables of one paper or of ``"all"`` (``reproduce_papers``, in processes of their own)."""
     names = list(PAPERS) if which == "all" else [which]
     for n in names:
         if n not in PAPERS:
             raise ValueError(f"unknown paper {n!r}; choose from: {', '.join(PAPERS)} or all")
-    return [PAPERS[n](quick, outdir) for n in names]
+    return reproduce_papers(names, quick, outdir, processes=processes)
+
+
+# the papers by their cold time, longest first, so that the last one to start is the shortest
+# (measured on a 2-core machine with an empty kernel cache: fridman, freidovich, makarenkov)
+_LONGEST_FIRST = ("fridman", "freidovich", "makarenkov")
+
+
+def _paper(name: str, quick: bool, outdir, style, formats) -> PaperTable:
+    from ..plot.style import context
+
+    with context(style, formats=formats):
+        return PAPERS[name](quick, outdir)
+
+
+def _worker_ignores_ctrl_c() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the caller stops the run (and its workers) on Ctrl-C
+
+
+def reproduce_papers(names, quick: bool = True, outdir=None, *, style=None, formats=None,
+                     processes: int | None = None, done: Callable[[str], None] | None = None) -> list[PaperTable]:
+    """The tables of the papers ``names``, in that order, with figures in ``style``/``formats``.
+
+    Several papers run side by side, each in a process of its own (spawned, so with this
+    process's settings: CPU devices, instruction set, kernel cache), at most ``processes`` at
+    once (default: one per core); one paper, or ``processes=1``, runs in this process. The
+    papers share only the kernel cache on disk, and a paper's numbers are the same wherever
+    it runs (the same programs on the same inputs; ``tests/test_reproduce.py`` compares
+    ``reproduce all`` with its snapshot). Why: a cold ``reproduce all`` is mostly XLA
+    compiling the papers' kernels, one at a time on one core, so a second core was idle
+    (issue 17). ``done(name)`` is called as each table is ready, in the order of ``names``.
+    A paper's error is raised here; on any exception (Ctrl-C too) the workers are stopped.
+    """
+    import os
+
+    names = list(names)
+    n = len(names) if processes is None else int(processes)
+    n = max(1, min(n, len(names), os.cpu_count() or 1))
+    if n == 1:
+        tables = []
+        for name in names:
+            tables.append(_paper(name, quick, outdir, style, formats))
+            if done is not None:
+                done(name)
+        return tables
+
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_ignores_ctrl_c)
+    try:
+        order = sorted(names, key=lambda m: _LONGEST_FIRST.index(m) if m in _LONGEST_FIRST else -1)
+        futures = {m: pool.submit(_paper, m, quick, outdir, style, formats) for m in order}
+        tables = []
+        for name in names:
+            tables.append(futures[name].result())
+            if done is not None:
+                done(name)
+    except BaseException:
+        stop = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+        if stop is not None:
+            stop()
+        else:
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+    return tables
