@@ -310,7 +310,7 @@ def reproduce(which: str = "all", quick: bool = True, outdir=None, *, processes:
 
 
 # the papers by their cold time, longest first, so that the last one to start is the shortest
-# (measured on a 2-core machine with an empty kernel cache: fridman, freidovich, makarenkov)
+# (each alone, empty kernel cache, 2-core machine: fridman 120 s, freidovich 56 s, makarenkov 48 s)
 _LONGEST_FIRST = ("fridman", "freidovich", "makarenkov")
 
 
