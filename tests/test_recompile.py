@@ -219,3 +219,56 @@ def test_eager_engine_calls_do_not_recompile_for_new_values(verb):
         if i:
             assert _counts(ev) == {"traces": 0, "compiles": 0}, f"{verb}: {sorted(set(ev))}"
     assert len(set(results)) == 3
+
+
+_CLOSURE_MODULE = '''
+import jax
+import jax.numpy as jnp
+
+
+def factory(scale, coefficients):
+    def control(x, p):
+        n = x.shape[0] // 2
+        q, qd = x[:n], x[n:]
+        a = coefficients(p)
+        ref, dref = (jax.vmap(jnp.polyval, (0, None))(c, q[0]) for c in (a, a))
+        return scale * (-p["kp"] * (q[1:] - ref) - p["kd"] * (qd[1:] - dref))
+
+    return control
+
+
+def coefficients(p):
+    return p["a"]
+'''
+
+
+def test_a_closure_has_one_kernel_key_from_source_and_from_the_bytecode_cache(tmp_path):
+    """A kernel keyed on a closure (the torso biped's controller) has the same disk key in a process
+    that compiled its module from source and in one that loaded the ``.pyc``. ``marshal.dumps`` of
+    the closure's code, the key's former digest, differs between those two (its reference flags
+    follow reference counts), and the first call after the bytecode cache was written traced and
+    exported the kernel again. Both digests are computed in each process, so the case is shown to be
+    one that tells them apart."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "closure_mod.py").write_text(_CLOSURE_MODULE)
+    probe = ("import hashlib, json, marshal, closure_mod\n"
+             "from gaitcycle import _kernels\n"
+             "f = closure_mod.factory(2.0, closure_mod.coefficients)\n"
+             "print(json.dumps([_kernels._describe(f), hashlib.sha256(marshal.dumps(f.__code__)).hexdigest()]))\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+    def run():
+        r = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True, env=env,
+                           timeout=120)
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout)
+
+    from_source = run()
+    assert (tmp_path / "__pycache__").is_dir()
+    from_pyc = run()
+    assert from_source[1] != from_pyc[1]  # marshal's bytes: what the key must not depend on
+    assert from_source[0] == from_pyc[0]

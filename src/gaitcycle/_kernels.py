@@ -93,10 +93,27 @@ def _name(obj) -> str:
 def _code_digest(code) -> str:
     """Hash of a code object: its bytecode, constants (nested code included), names and place.
 
-    Two lambdas on one source line differ here; ``marshal`` writes all of it."""
-    import marshal
+    Two lambdas on one source line differ here. Written out field by field, not with
+    ``marshal.dumps``: marshal marks an object by its reference count (``FLAG_REF``), so the
+    same function gave other bytes when its module was compiled from source than when it was
+    loaded from the bytecode cache, and a kernel keyed on a closure (the torso biped's
+    controller) was traced and exported again on the first call after the cache was written."""
+    import types
 
-    return hashlib.sha256(marshal.dumps(code)).hexdigest()[:16]
+    def const(k) -> str:
+        if isinstance(k, types.CodeType):
+            return "code:" + _code_digest(k)
+        if isinstance(k, tuple):
+            return "(" + ",".join(const(v) for v in k) + ")"
+        if isinstance(k, frozenset):  # its order follows string hashing, which varies by process
+            return "frozenset(" + ",".join(sorted(const(v) for v in k)) + ")"
+        return f"{type(k).__name__}:{k!r}"
+
+    parts = [code.co_code.hex(), code.co_qualname, str(code.co_firstlineno), str(code.co_flags),
+             str((code.co_argcount, code.co_posonlyargcount, code.co_kwonlyargcount)),
+             repr(code.co_names), repr(code.co_varnames), repr(code.co_freevars), repr(code.co_cellvars),
+             *(const(k) for k in code.co_consts)]
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
 
 
 def _describe_function(obj, depth: int) -> str:
