@@ -32,7 +32,7 @@ class GaitcycleError(Exception):
         super().__init__(f"{reason}. {hint}" if hint else reason)
         self.reason, self.hint = reason, hint
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type[GaitcycleError], tuple[str, str], dict[str, object]]:
         # rebuilt from reason and hint (and any attribute a subclass adds) when it crosses a
         # process (a paper of `reproduce all`, a Dask task), not from the joined message
         return type(self), (self.reason, self.hint), self.__dict__
