@@ -169,6 +169,11 @@ def test_ctrl_c_during_reproduce_all_stops_its_paper_processes(tmp_path):
 
     import psutil
 
+    from gaitcycle.report.reproduce import PAPERS
+
+    expected = min(len(PAPERS), os.cpu_count() or 1)
+    if expected < 2:
+        pytest.skip("one core: the papers run one after the other in the command's own process")
     script = shutil.which("gaitcycle", path=os.path.dirname(sys.executable))
     p = subprocess.Popen([script, "reproduce", "all", "--out", str(tmp_path / "figures")], cwd=tmp_path,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
@@ -176,12 +181,12 @@ def test_ctrl_c_during_reproduce_all_stops_its_paper_processes(tmp_path):
     me = psutil.Process(p.pid)
     deadline = time.monotonic() + 180
     papers = []
-    while time.monotonic() < deadline and len(papers) < 2:
+    while time.monotonic() < deadline and len(papers) < expected:
         time.sleep(0.5)
         # the paper processes run gaitcycle's engine: they have imported JAX (the resource tracker has not)
         papers = [c for c in me.children(recursive=True) if c.is_running() and "jax" in " ".join(
             m.path for m in _maps(c))]
-    assert len(papers) == 2, "the two paper processes did not start"
+    assert len(papers) == expected, f"{len(papers)} of the {expected} paper processes started"
     os.kill(p.pid, signal.SIGINT)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
