@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
+from . import common
 from .basic import JsonOpt
 from .common import CliError, emit_json
 from .figures import FIGURE_FORMATS, StyleOpt, check_style
@@ -44,8 +45,6 @@ def reproduce_cmd(
         outdir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise CliError(f"cannot create {out}: {e.strerror}", "check the path") from None
-    from . import common
-
     common.STATE.interrupt_note = (f"the figures of a paper that had finished are in {out}; "
                                    "the tables are printed once every paper is done: run it again")
     with Progress(console=Console(stderr=True), transient=True, disable=json) as bar:
