@@ -14,11 +14,16 @@ runtime values: one compiled kernel serves every tolerance (issue 17).
 
 from __future__ import annotations
 
+import atexit
+import collections
+import concurrent.futures
 import dataclasses
 import functools
 import hashlib
 import inspect
+import os
 import sys
+import threading
 import warnings
 from collections.abc import Callable
 
@@ -27,7 +32,7 @@ import jax
 from ._config import cache_dir
 from ._fingerprint import dependency_versions, engine_hash
 
-__all__ = ["Deferred", "KernelCacheWarning", "disk_jit", "forget", "held", "keeps_on_disk"]
+__all__ = ["Deferred", "KernelCacheWarning", "disk_jit", "forget", "held", "keeps_on_disk", "prefetch"]
 
 _UNSTABLE_OK = tuple(
     "lapack_" + n + "_ffi"
@@ -263,36 +268,165 @@ def _spec(a) -> jax.ShapeDtypeStruct:
     return jax.ShapeDtypeStruct(a.shape, a.dtype)
 
 
+def _keyed(fn: Callable, static: tuple, args: tuple, warn: bool = True):
+    """``(key, flat, flat_fn, specs)`` for ``fn(*static, *args)``: the disk key (None when a
+    static part has no stable description), the flat argument leaves, the kernel on them and
+    their shapes and dtypes."""
+    static, lifted = _lift(tuple(static))
+    flat, tree = jax.tree.flatten((lifted, tuple(args)))
+    specs = [_spec(a) for a in flat]
+    flat_fn = functools.partial(_flat_call, fn, static, tree)
+    try:
+        skey = _static_key(static, fn) if warn else _describe(tuple(static))
+    except _NoKey:
+        skey = None
+    if skey is None:
+        return None, flat, flat_fn, specs
+    raw = "\n".join(
+        [f"{fn.__module__}.{fn.__qualname__}", skey, str(tree), str(specs), jax.__version__, dependency_versions(), engine_hash()]
+    )
+    return hashlib.sha256(raw.encode()).hexdigest()[:32], flat, flat_fn, specs
+
+
 def disk_jit(fn: Callable, static: tuple, args: tuple):
     """``fn(*static, *args)`` compiled once per static key; ``args`` are pytrees of arrays.
 
     ``fn`` must return a flat tuple of arrays. The leaves of a static equinox Module (an
-    integrator's tolerances) are runtime values (``_lift``).
+    integrator's tolerances) are runtime values (``_lift``). A kernel that ``prefetch`` is
+    building is waited for, not built twice.
     """
-    static, lifted = _lift(tuple(static))
-    flat, tree = jax.tree.flatten((lifted, tuple(args)))
-    specs = [_spec(a) for a in flat]
-    skey = _static_key(static, fn)
-    key = None
-    if skey is not None:
-        raw = "\n".join(
-            [f"{fn.__module__}.{fn.__qualname__}", skey, str(tree), str(specs), jax.__version__, dependency_versions(), engine_hash()]
-        )
-        key = hashlib.sha256(raw.encode()).hexdigest()[:32]
-    if key is not None and key in _memory:
-        return _memory[key](*flat)
+    key, flat, flat_fn, specs = _keyed(fn, static, args)
     if key is None:  # no stable identity: an in-process cache keyed on the objects themselves
-        key_local = (fn, static, tree, tuple(map(str, specs)))
+        key_local = (fn, flat_fn.args[1], flat_fn.args[2], tuple(map(str, specs)))
         call = _local.get(key_local)
         if call is None:
-            call = _local[key_local] = jax.jit(functools.partial(_flat_call, fn, static, tree))
+            call = _local[key_local] = jax.jit(flat_fn)
         return call(*flat)
-
-    flat_fn = functools.partial(_flat_call, fn, static, tree)
-
-    call = _load_or_export(key, flat_fn, specs) or jax.jit(flat_fn)
+    call = _memory.get(key)
+    if call is None:
+        call = _prefetched(key)
+    if call is None:
+        call = _load_or_export(key, flat_fn, specs) or jax.jit(flat_fn)
     _memory[key] = call
     return call(*flat)
+
+
+# -- compiling the next kernels on the second core --------------------------------------------------
+
+_pending: dict[str, concurrent.futures.Future] = {}
+_queue: collections.deque = collections.deque()  # builds asked for and not started, in the order asked
+_ready = threading.Condition()
+_worker: threading.Thread | None = None
+
+
+def prefetch(fn: Callable, static: tuple, args: tuple) -> None:
+    """Start building ``disk_jit(fn, static, args)``'s kernel on a background thread.
+
+    Only the shapes and dtypes of ``args`` count (numpy placeholders will do). Tracing holds
+    Python's lock, but XLA compiles without it: a computation that knows its next kernels
+    asks for them first, and they compile on the second core while it traces and compiles
+    its first one (issue 17). The later ``disk_jit`` call of the same kernel takes the
+    build: it builds the kernel itself if the build has not started, else it builds the
+    other builds still waiting while it waits for its own. A build that failed is done
+    again by that call, in the caller's thread, so its error is raised where it belongs; a
+    prefetch itself never raises. The compiled program is the one ``disk_jit`` would build
+    (the same key, module and options). Nothing is started on one core, for a kernel
+    without a disk key, for one already held or asked for, or with ``GAITCYCLE_PREFETCH=off``
+    in the environment.
+    """
+    global _worker
+    if _cores() < 2 or os.environ.get("GAITCYCLE_PREFETCH", "").strip().lower() == "off":
+        return
+    try:
+        key, _, flat_fn, specs = _keyed(fn, static, args, warn=False)
+    except Exception:  # a hint only: the computation itself meets (and reports) what is wrong
+        return
+    if key is None or key in _memory or key in _pending:
+        return
+    job: concurrent.futures.Future = concurrent.futures.Future()
+    _pending[key] = job
+    with _ready:
+        _queue.append((job, key, flat_fn, specs))
+        _ready.notify()
+    if _worker is None:  # a daemon: the interpreter's exit waits for the build under way alone (_drain)
+        _worker = threading.Thread(target=_build_jobs, name="gaitcycle-prefetch", daemon=True)
+        _worker.start()
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))  # the cores this process may run on, not the host's
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
+
+
+def _next_job(wait: bool):
+    """The oldest build asked for and not started (marked running), or None: at once when
+    ``wait`` is false, else when ``_drain`` stops the worker."""
+    with _ready:
+        while True:
+            while _queue:
+                item = _queue.popleft()
+                if item[0] is None or item[0].set_running_or_notify_cancel():
+                    return item
+            if not wait:
+                return None
+            _ready.wait()
+
+
+def _build(item) -> None:
+    job, key, flat_fn, specs = item
+    try:
+        call = _load_or_export(key, flat_fn, specs) or jax.jit(flat_fn)
+        job.set_result(call.lower(*specs).compile())
+    except BaseException as e:  # done again, and raised, by the caller's own disk_jit
+        job.set_exception(e)
+
+
+def _build_jobs() -> None:
+    while (item := _next_job(wait=True))[0] is not None:
+        _build(item)
+
+
+def _prefetched(key: str):
+    """The program ``prefetch`` built for ``key``, or None where it was not asked for, its
+    build had not started (the caller builds it now) or failed. While the worker builds it,
+    the caller builds the other waiting builds, then waits."""
+    job = _pending.pop(key, None)
+    if job is None or job.cancel():
+        return None
+    while not job.done() and (item := _next_job(wait=False)) is not None:
+        _build(item)
+    try:
+        return job.result()
+    except KeyboardInterrupt:  # the caller's own Ctrl-C, while it waited
+        raise
+    except BaseException:
+        return None
+
+
+@atexit.register
+def _drain() -> None:
+    """At exit: builds not yet started are dropped; the one under way is waited for (XLA must
+    not be torn down under it)."""
+    for job in list(_pending.values()):
+        job.cancel()
+    _pending.clear()
+    if _worker is not None and _worker.is_alive():
+        with _ready:
+            _queue.append((None, None, None, None))
+            _ready.notify()
+        _worker.join()
+
+
+def _after_fork() -> None:  # a forked child has no worker thread: its queue and pending builds are its parent's
+    global _worker, _ready
+    _worker, _ready = None, threading.Condition()
+    _queue.clear()
+    _pending.clear()
+
+
+os.register_at_fork(after_in_child=_after_fork)
 
 
 def forget() -> None:
@@ -302,6 +436,9 @@ def forget() -> None:
     aborted while serializing one of them for the persistent cache."""
     import gc
 
+    for job in list(_pending.values()):  # a build under way finishes, unused
+        job.cancel()
+    _pending.clear()
     _memory.clear()
     _local.clear()
     jax.clear_caches()

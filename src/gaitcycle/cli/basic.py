@@ -216,10 +216,13 @@ def gaits_cmd(
     json: JsonOpt = False,
 ):
     """Find every catalogued gait of a model (the main job: `gaitcycle gaits simplest`)."""
-    from ..cycles.gait import GaitNotFound, find_gait
+    from ..cycles.gait import GaitNotFound, find_gait, prefetch_solve
 
     m = resolve_model(model, model_file)
     params = parse_sets(m, set_)
+    periods = list(dict.fromkeys(e.k for e in m.gaits.values()))
+    for k in periods[1:]:  # compiled on the second core while the first gait's program compiles
+        prefetch_solve(m, k, params=params)
     results = {}
     for name in m.gaits:
         try:

@@ -21,7 +21,7 @@ StepsOpt = Annotated[int, typer.Option("--steps", help="Number of strides to dra
 def gait_and_walk(m, params: dict, guess, x0, steps: int, gait_name=None):
     """(gait or None, walk, params pytree, note) for the commands that draw a walker."""
     from ..cycles.gait import GaitNotFound, find_gait
-    from ..maps.simulate import simulate
+    from ..maps.simulate import prefetch_simulate, simulate
 
     check_int(steps, what="--steps", low=1, high=MAX_DRAWN_STEPS, example="6")
     if guess is not None and x0 is not None:
@@ -40,6 +40,7 @@ def gait_and_walk(m, params: dict, guess, x0, steps: int, gait_name=None):
         start = parse_vector(x0, n, what="--x0", names=m.state_names)
     else:
         g0 = parse_vector(guess, n, what="--guess", names=m.state_names) if guess else None
+        prefetch_simulate(m, params)  # the walk's program compiles on the second core while the gait is found
         try:
             gait = find_gait(m, g0, params=params, gait=gait_name if g0 is None else None)
             start = gait.state

@@ -23,7 +23,7 @@ from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import DEFAULT_INTEGRATOR, Integrator, StrideStatus
 from ..models import as_model
 from ..models.base import Model
-from .._kernels import disk_jit, keeps_on_disk
+from .._kernels import disk_jit, keeps_on_disk, prefetch
 from .floquet import order_multipliers
 from .natural import march
 from .newton import Newton, NewtonStatus, newton_kernel
@@ -162,6 +162,22 @@ def _solve(system, section, start, p, k, integ, opts):
     """``_flat_kernel`` through the disk cache; ``start`` = {"x", "z", "from_state"} (numpy)."""
     out = disk_jit(_flat_kernel, (system, section, k, integ), (start, p, opts.limits()))
     return tuple(np.asarray(v) for v in out)
+
+
+def prefetch_solve(model: Model | str, k: int, *, params: Mapping[str, float] | None = None,
+                   integrator: Integrator | None = None, newton: Newton | None = None) -> None:
+    """Start compiling ``find_gait``'s period-``k`` program for ``model`` on the second core
+    (``_kernels.prefetch``), for a caller that solves another gait first: ``gaits`` asks for
+    the period-2 program while the period-1 one compiles. Values do not matter, only the
+    model, k, the integrator and the Newton options (which are runtime values). Never raises:
+    ``find_gait`` itself reports bad arguments."""
+    try:
+        model = as_model(model, what="prefetch_solve: model")
+        start = _start(model, z=np.zeros(len(model.section.names)))
+        args = (start, model.make_params(params), (newton or Newton()).limits())
+    except Exception:
+        return
+    prefetch(_flat_kernel, (model.system, model.section, int(k), integrator or DEFAULT_INTEGRATOR), args)
 
 
 def _start(model, *, x=None, z=None) -> dict:

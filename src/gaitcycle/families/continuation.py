@@ -31,7 +31,7 @@ from ..cycles.floquet import order_multipliers
 from ..cycles.gait import Gait, GaitNotFound, find_gait
 from ..hybrid.integrate import StrideStatus
 from .branch import Branch, SpecialPoint
-from .kernel import CorrectorStatus, correct
+from .kernel import CorrectorStatus, correct, prefetch_correct
 from .algorithms import ContinuationAlgorithm, PseudoArclength
 from .problem import ContinuationOptions, GaitProblem
 
@@ -377,6 +377,12 @@ def continuation(
         raise ValueError(f"algorithm must be PseudoArclength(...) or Natural(), got {algorithm!r}")
     if not isinstance(problem, GaitProblem):
         raise ValueError(f"problem must be a GaitProblem, got {type(problem).__name__}")
+    model = problem.model
+    try:  # the corrector compiles on the second core while the first gait is found
+        prefetch_correct(model.system, model.section, problem.lens, problem.integrator, options.kmax,
+                         algorithm.weights(model.section.dim), model.make_params(problem.params))
+    except Exception:  # a hint only: _start reports what is wrong with the problem
+        pass
     p, z0, k = _start(problem)
     try:
         lam0 = float(problem.lens.get(p))

@@ -24,8 +24,9 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .._kernels import disk_jit
+from .._kernels import disk_jit, prefetch
 from ..hybrid.integrate import StrideStatus
 from ..hybrid.status import Status
 from ..maps.stride import iterate
@@ -114,6 +115,15 @@ def correct(system, section, lens, integ, kmax, u_pred, c, t_ref, w, p, k, tol, 
     """
     out = disk_jit(_correct_kernel, (system, section, lens, integ, kmax), (u_pred, c, t_ref, w, p, k, tol, max_iter))
     return Point(*out)
+
+
+def prefetch_correct(system, section, lens, integ, kmax, w, p) -> None:
+    """Start compiling ``correct``'s program on the second core (``_kernels.prefetch``), for a
+    caller that finds its first gait before it corrects. Only shapes count: ``w`` the
+    weights (m + 1), ``p`` the parameters."""
+    u = np.zeros(len(w))  # numpy placeholders: only shapes and dtypes count, and they run no program
+    i = np.asarray(1, dtype=np.int32)
+    prefetch(_correct_kernel, (system, section, lens, integ, kmax), (u, u, u, np.asarray(w, dtype=float), p, i, np.asarray(0.0), i))
 
 
 def _correct_kernel(system, section, lens, integ, kmax, u_pred, c, t_ref, w, p, k, tol, max_iter):

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._kernels import disk_jit
+from .._kernels import disk_jit, prefetch
 from ..cycles.gait import Gait, find_gait
 from ..hybrid.integrate import Integrator, StrideStatus
 from ..maps.stride import iterate
@@ -191,11 +191,16 @@ def orbit_diagram(
     integ = integrator or Integrator()
     base = {**(params or {}), lens.path[0]: float(values[0])} if len(lens.path) == 1 else dict(params or {})
     p = model.make_params(base)
-    if start is None:
-        start = find_gait(model, params=base, integrator=integ)
-    x0 = np.asarray(start.state if isinstance(start, Gait) else start, dtype=float)
     n = len(model.state_names)
     G = values.size
+    if start is None:
+        C = int(chains) if chains is not None else (1 if follow else min(G, batch))
+        if 1 <= C <= G:  # the diagram's program compiles on the second core while the gait is found
+            step = min(batch, -(-G // C)) if follow else 1
+            prefetch(_kernel, (model.system, lens, integ, int(n_keep)),
+                     (np.zeros((C, n)), p, np.zeros((C, step)), np.asarray(int(n_transient))))
+        start = find_gait(model, params=base, integrator=integ)
+    x0 = np.asarray(start.state if isinstance(start, Gait) else start, dtype=float)
     if x0.shape not in ((n,), (G, n)):
         raise ValueError(
             f"orbit_diagram: start must be a Gait, a full state of {n} values or one per grid value ({G}, {n}); got shape {x0.shape}"

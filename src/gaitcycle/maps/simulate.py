@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-from .._kernels import disk_jit
+from .._kernels import disk_jit, prefetch
 from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import DEFAULT_INTEGRATOR, AbstractIntegrator, StrideStatus, check_integrator, fell_on_entry
 from ..hybrid.system import HybridSystem, MultiDomainSystem
@@ -125,6 +125,24 @@ def _dense_stride(system, x0, p, integ, n):
     per domain."""
     flat = disk_jit(_dense_kernel, (system, integ, n), (x0, p))
     return [(*flat[i:i + 4], tuple(flat[i + 4:i + _PART])) for i in range(0, len(flat), _PART)]
+
+
+def prefetch_simulate(model, params=None, *, integrator: AbstractIntegrator | None = None,
+                      samples_per_phase: int = 60) -> None:
+    """Start compiling ``simulate``'s stride program for ``model`` on the second core
+    (``_kernels.prefetch``), for a caller that finds the gait it walks first. Never raises:
+    ``simulate`` itself reports bad arguments."""
+    from ..models import as_model
+    from .stride import _params, _states
+
+    try:
+        m = as_model(model, what="simulate: model")
+        x = _states(m.system, np.zeros(len(m.state_names)), 1, "simulate")
+        p = _params(m.make_params(params), "simulate")
+        integ = DEFAULT_INTEGRATOR if integrator is None else check_integrator(integrator, "simulate")
+    except Exception:
+        return
+    prefetch(_dense_kernel, (m.system, integ, samples_per_phase), (x, p))
 
 
 def simulate(

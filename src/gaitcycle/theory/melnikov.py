@@ -42,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._kernels import disk_jit, keeps_on_disk
+from .._kernels import disk_jit, keeps_on_disk, prefetch
 
 __all__ = [
     "Bifurcation",
@@ -53,6 +53,7 @@ __all__ = [
     "melnikov",
     "observable_gradient",
     "observable_jet",
+    "prefetch_observable_jet",
 ]
 
 
@@ -324,6 +325,14 @@ def _observable_jet_kernel(observable, x0, args):
 
     g, val = jax.jacfwd(value_twice, has_aux=True)(jnp.concatenate([x0, jnp.zeros((1,), x0.dtype)]))
     return val, g
+
+
+def prefetch_observable_jet(observable: Callable, x0, args: Any = None) -> None:
+    """Start compiling ``observable_jet``'s program for ``x0``'s shape on the second core
+    (``_kernels.prefetch``), for a caller that needs it after other work."""
+    static, a = (observable,), (np.asarray(x0, dtype=float), args)
+    if keeps_on_disk(static, a):
+        prefetch(_observable_jet_kernel, static, a)
 
 
 def observable_gradient(observable: Callable, x0, args: Any = None):

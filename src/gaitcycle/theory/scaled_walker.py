@@ -288,7 +288,15 @@ def closed_form_jacobian(T, theta=1.0):
     An independent check of the integrated map's autodiff Jacobian: no ODE is solved.
     Returns (matrix (6.3), T_(θ,ω) (6.1), (Θ, Θ̇)_t, (Θ, Θ̇)_(θ,ω)).
     """
-    z = jnp.array([theta, float(alpha(T)) * theta])
+    from .._kernels import disk_jit
+
+    theta = float(theta)
+    z = np.array([theta, float(alpha(T)) * theta])
+    return tuple(np.asarray(v) for v in disk_jit(_closed_form_jacobian_kernel, (), (np.asarray(float(T)), z)))
+
+
+def _closed_form_jacobian_kernel(T, z):
+    """``closed_form_jacobian`` as one compiled program (eagerly it ran some fifty small ones)."""
     X = lambda t, z: zero_delta_solution(t, z[0], z[1])  # noqa: E731
     F = lambda t, z: X(t, z)[2] - 2.0 * X(t, z)[0]  # (6.2)
     F_t = jax.grad(F, 0)(T, z)
@@ -298,4 +306,4 @@ def closed_form_jacobian(T, theta=1.0):
     X_z = jax.jacfwd(X, 1)(T, z)[:2]
     D0 = jnp.diag(jnp.array([-1.0, 1.0]))  # Δ0
     J = D0 @ (jnp.outer(X_t, T_z) + X_z)
-    return np.asarray(J), np.asarray(T_z), np.asarray(X_t), np.asarray(X_z)
+    return J, T_z, X_t, X_z

@@ -26,8 +26,8 @@ import numpy as np
 
 from ..hybrid.integrate import Integrator
 from . import scaled_walker as sw
-from .._kernels import disk_jit
-from .melnikov import Bifurcation, MelnikovAnalysis, first_order, melnikov, observable_jet
+from .._kernels import disk_jit, prefetch
+from .melnikov import Bifurcation, MelnikovAnalysis, first_order, melnikov, observable_jet, prefetch_observable_jet
 
 __all__ = ["GARCIA", "INTEGRATOR", "NOTES", "PAPER", "WalkerMelnikov", "analyse", "paper_recipe_P_delta_z", "printed_unit", "table_rows"]
 
@@ -98,6 +98,29 @@ def walker_family(s, args):
 def _fixed_time_jet(z, t):
     """``_fixed_time_jet_kernel`` through the disk cache (a warm process does not trace it)."""
     return disk_jit(_fixed_time_jet_kernel, (), (jnp.asarray(z), jnp.asarray(t)))
+
+
+def _closed_forms_kernel(ts, a, t_half, xi0):
+    """``analyse``'s closed-form pieces as one compiled program (eagerly they ran some 130 small
+    ones): Δ_δ and Δ_δ,(θ,ω) at (Θ, Θ̇) = (1, 1), the δ = 0 solution (4.2) from (1, α) on
+    ``ts``, and from ξ(s0) at T/2."""
+
+    def Dl(v):
+        return sw.reset(jnp.array([v[0], v[1], 2 * v[0], 0.0]), {"delta": v[2]})[:2]
+
+    one = jnp.array([1.0, 1.0, 0.0])
+    return (jax.jacfwd(Dl)(one)[1, 2], jax.jacfwd(jax.jacfwd(Dl))(one)[1, 2, :2],
+            sw.zero_delta_solution(ts, 1.0, a), sw.zero_delta_solution(t_half, xi0[0], xi0[1]))
+
+
+def _prefetch_after_family(args) -> None:
+    """The kernels ``analyse`` runs after the family's jets, built on the second core while
+    those (the largest, second order through the stride) compile."""
+    z, t = np.zeros(2), np.zeros(())  # placeholders: only shapes and dtypes count
+    prefetch_observable_jet(walker_strike_time, z, args)
+    prefetch(_fixed_time_jet_kernel, (), (z, t))
+    prefetch(_closed_forms_kernel, (), (np.zeros(4001), t, t, z))
+    prefetch(sw._closed_form_jacobian_kernel, (), (t, z))
 
 
 def _fixed_time_jet_kernel(z, t):
@@ -218,6 +241,7 @@ def analyse(gait: str = "long", s_grid=(0.5, 1.0, 1.5)) -> WalkerMelnikov:
     T = T2 if gait == "long" else T1
     a = float(sw.alpha(T))
     args = {"alpha": jnp.asarray(a)}
+    _prefetch_after_family(args)
     res = melnikov(walker_map, walker_family, s_grid, args)
     if len(res.zeros) != 1:
         raise RuntimeError(f"expected one zero of the bifurcation function on {s_grid}, found {len(res.zeros)}")
@@ -271,11 +295,13 @@ def analyse(gait: str = "long", s_grid=(0.5, 1.0, 1.5)) -> WalkerMelnikov:
     tdz = [_coef_fit(N_z[:, i] * D - N * D_z[i], th, om) for i in range(2)]
     q["T_delta_z_num"] = [c.tolist() for c, _ in tdz]
     resid += [r5] + [r for _, r in tdz]
-    # Δ_δ and Δ_δ,(θ,ω) of (3.2)'s Δ(θ, ω, δ) = (−Θ⁻, c Θ̇⁻), at the pre-impact (Θ, Θ̇) = (1, 1)
-    Dl = lambda v: sw.reset(jnp.array([v[0], v[1], 2 * v[0], 0.0]), {"delta": v[2]})[:2]  # noqa: E731
-    one = jnp.array([1.0, 1.0, 0.0])
-    q["Delta_delta"] = [0.0, float(jax.jacfwd(Dl)(one)[1, 2])]
-    q["Delta_delta_z"] = np.asarray(jax.jacfwd(jax.jacfwd(Dl))(one)[1, 2, :2]).tolist()
+    # Δ_δ and Δ_δ,(θ,ω) of (3.2)'s Δ(θ, ω, δ) = (−Θ⁻, c Θ̇⁻), at the pre-impact (Θ, Θ̇) = (1, 1);
+    # (4.7)'s closed-form solution along the family on a grid of (0, T), and at T/2
+    ts = np.linspace(1e-6, T - 1e-6, 4001)
+    D_d, D_dz, X0, X_half = (np.asarray(v) for v in disk_jit(
+        _closed_forms_kernel, (), (ts, np.asarray(a), np.asarray(T / 2), np.array([s0, a * s0]))))
+    q["Delta_delta"] = [0.0, float(D_d)]
+    q["Delta_delta_z"] = D_dz.tolist()
     # (7.1), (5.6), 7.3 on the family: P_δ = A + Bθ³, (P_δ)_z = (C + Dθ³)/θ, from two points
     p1 = res.points[0] if res.points[0].s != s0 else res.points[-1]
     s1 = p1.s
@@ -292,12 +318,10 @@ def analyse(gait: str = "long", s_grid=(0.5, 1.0, 1.5)) -> WalkerMelnikov:
     q["stability_coefficient_unit_y"] = bif.lambda_star / float(np.linalg.norm(bif.point.y))
     q["T_integrated"] = T_int
     # (4.7): the crossings of Φ − 2Θ on (0, T) along the family (closed form), and (Θ, Φ) there
-    ts = np.linspace(1e-6, T - 1e-6, 4001)
-    X0 = np.asarray(sw.zero_delta_solution(ts, 1.0, a))
     hs = X0[2] - 2 * X0[0]
     cross = ts[:-1][np.sign(hs[:-1]) != np.sign(hs[1:])]
     q["crossings"] = cross.tolist()
-    q["X_half"] = np.asarray(sw.zero_delta_solution(T / 2, s0, a * s0))[[0, 2]].tolist()
+    q["X_half"] = X_half[[0, 2]].tolist()
     J_cf = sw.closed_form_jacobian(T, 1.0)[0]
     return WalkerMelnikov(
         gait=gait,

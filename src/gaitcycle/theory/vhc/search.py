@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._kernels import disk_jit
+from ..._kernels import disk_jit, prefetch
 from ...errors import ComputationError, RefusedResult
 from ...hybrid.integrate import Integrator
 from ...cycles.floquet import section_jacobian
@@ -206,9 +206,7 @@ def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, i
         raise ValueError(f"guess must be two finite numbers (a, b) = (q1(0+), q1_dot(0+)), got {guess!r}")
     p = _params(model, params)
     t0 = time.perf_counter()
-    u, rn, it, done, T, d, f = disk_jit(_newton_kernel, (prob, integrator),
-                                        (jnp.asarray(g), jnp.asarray(d_root, dtype=jnp.int32), p,
-                                         jnp.asarray(float(tol)), jnp.asarray(int(max_iter), dtype=jnp.int32)))
+    u, rn, it, done, T, d, f = disk_jit(*_newton_call(prob, integrator, g, d_root, p, tol, max_iter))
     seconds = time.perf_counter() - t0 if bool(done) else math.nan
     if not bool(done):
         if throw:
@@ -235,9 +233,21 @@ def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, i
                    D_sign_changes=int(np.sum(np.sign(D[1:]) != np.sign(D[:-1]))))
 
 
+def _newton_call(prob, integ, g, d_root, p, tol, max_iter):
+    return _newton_kernel, (prob, integ), (jnp.asarray(g), jnp.asarray(d_root, dtype=jnp.int32), p,
+                                           jnp.asarray(float(tol)), jnp.asarray(int(max_iter), dtype=jnp.int32))
+
+
+def _profile_call(prob, integ, u, r, p, n=201):
+    return _profile_kernel, (prob, integ, int(n)), (jnp.asarray(u), jnp.asarray(r, dtype=jnp.int32), p)
+
+
+def _confirm_call(model, state, p, integrator=None):
+    return _stride_kernel, (model.system, model.section, integrator or CONFIRM), (jnp.asarray(state), p)
+
+
 def _profile(prob, integ, u, r, p, n=201):
-    return [np.asarray(v) for v in disk_jit(_profile_kernel, (prob, integ, int(n)),
-                                            (jnp.asarray(u), jnp.asarray(r, dtype=jnp.int32), p))]
+    return [np.asarray(v) for v in disk_jit(*_profile_call(prob, integ, u, r, p, n))]
 
 
 def profile(model: Model, cycle: Cycle, n: int = 201) -> dict:
@@ -302,8 +312,14 @@ def search(model: Model, params=None, *, a_range=(0.02, 0.6), b_range=(-3.0, -0.
     fails is dropped, and appended to ``refused`` as ``{"seed", "d_root", "reason"}`` when
     a list is given. Sorted by root, then a.
     """
-    VHCProblem.of(model)
+    prob = VHCProblem.of(model)
     p = _params(model, params)
+    # the kernels after the scan, built on the second core while the scan's kernel compiles
+    u0, x0 = np.zeros(2), np.zeros(len(model.state_names))
+    prefetch(*_newton_call(prob, integrator, u0, 0, p, 1e-12, 40))
+    prefetch(*_profile_call(prob, integrator, u0, 0, p))
+    if confirm_cycles:
+        prefetch(*_confirm_call(model, x0, p))
     a, b, v = scan(model, p, a_range=a_range, b_range=b_range, n=n)
     found: list[Cycle] = []
     for r in (0, 1):
@@ -351,8 +367,7 @@ def confirm(model: Model, cycle: Cycle, integrator: Integrator | None = None) ->
     from ...cycles.gait import multipliers
 
     p = _params(model, cycle.params)
-    x_next, J, Jz, t, status = disk_jit(_stride_kernel, (model.system, model.section, integrator or CONFIRM),
-                                        (jnp.asarray(cycle.state), p))
+    x_next, J, Jz, t, status = disk_jit(*_confirm_call(model, cycle.state, p, integrator))
     nontrivial, trivial = multipliers(np.asarray(Jz), np.asarray(J))
     res = float(np.linalg.norm(np.asarray(x_next) - cycle.state)) if int(status) == 0 else math.inf
     return replace(cycle, multipliers=nontrivial, trivial_multipliers=trivial, stride_residual=res,
