@@ -21,6 +21,7 @@ import contextlib
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 from jax import monitoring
 from typer.testing import CliRunner
@@ -219,6 +220,27 @@ def test_eager_engine_calls_do_not_recompile_for_new_values(verb):
         if i:
             assert _counts(ev) == {"traces": 0, "compiles": 0}, f"{verb}: {sorted(set(ev))}"
     assert len(set(results)) == 3
+
+
+def _placement_probe(x):
+    return (jnp.sin(x) * 2.0 + jnp.cumsum(x),)
+
+
+def test_a_committed_argument_runs_the_same_program():
+    """A kernel called with a fresh array and then with one committed to a device (what
+    ``jax.device_put`` returns, and ``stride_batch`` over several devices) runs one program.
+    ``jax.jit`` specializes to the placement of its arguments, and the second program, with
+    its other sharding annotation, missed the persistent cache as well: ``reproduce fridman``
+    compiled the torso biped's gait kernel twice, 30 s each."""
+    from gaitcycle import _kernels
+
+    x = np.linspace(0.0, 1.0, 5)
+    (first,) = _kernels.disk_jit(_placement_probe, (), (x,))
+    for dev in jax.devices("cpu")[:2]:
+        with counting() as ev:
+            (out,) = _kernels.disk_jit(_placement_probe, (), (jax.device_put(x, dev),))
+        assert _counts(ev) == {"traces": 0, "compiles": 0}, (dev, ev)
+        assert np.asarray(out).tobytes() == np.asarray(first).tobytes()
 
 
 _CLOSURE_MODULE = '''

@@ -260,6 +260,25 @@ def _combined(skeletons: tuple, lifted: list) -> tuple:
     return tuple(out)
 
 
+def _uncommitted(a):
+    """A JAX array committed to a device (``jax.device_put``, or a result of ``stride_batch``
+    over several devices) as its values, which a kernel places as it places any other
+    argument. ``jax.jit`` specializes its program to the placement of its arguments, so the
+    same kernel called once with a fresh array and once with a committed one compiled again,
+    and the second program differs from the first by its sharding annotation, so the
+    persistent cache missed too: 30 s of ``reproduce fridman``'s cold run went to compiling the
+    torso biped's gait kernel twice."""
+    try:
+        committed = isinstance(a, jax.Array) and not isinstance(a, jax.core.Tracer) and a.committed
+    except AttributeError:
+        committed = False
+    if not committed:
+        return a
+    import numpy as np
+
+    return np.asarray(a)
+
+
 def _spec(a) -> jax.ShapeDtypeStruct:
     """Shape and dtype of a kernel argument. Arrays (numpy or JAX) are read as they are:
     ``jnp.asarray`` on a numpy array would run a small program of its own per shape."""
@@ -274,6 +293,7 @@ def _keyed(fn: Callable, static: tuple, args: tuple, warn: bool = True):
     their shapes and dtypes."""
     static, lifted = _lift(tuple(static))
     flat, tree = jax.tree.flatten((lifted, tuple(args)))
+    flat = [_uncommitted(a) for a in flat]
     specs = [_spec(a) for a in flat]
     flat_fn = functools.partial(_flat_call, fn, static, tree)
     try:
