@@ -456,9 +456,10 @@ def forget() -> None:
     aborted while serializing one of them for the persistent cache."""
     import gc
 
-    for job in list(_pending.values()):  # a build under way finishes, unused
-        job.cancel()
+    jobs = list(_pending.values())
     _pending.clear()
+    under_way = [job for job in jobs if not job.cancel()]  # the queued ones are dropped
+    concurrent.futures.wait(under_way)  # JAX's caches are not cleared under a compile; its result is dropped
     _memory.clear()
     _local.clear()
     jax.clear_caches()
