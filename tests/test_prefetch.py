@@ -59,6 +59,8 @@ def test_a_prefetched_kernel_is_traced_once_and_runs_the_same_program(fresh, mon
     x, y = np.linspace(0.0, 2.0, 9), np.arange(9.0) ** 1.5
     _traces.clear()
     _kernels.prefetch(_kernel, (2.5,), (np.zeros(9), np.zeros(9)))  # placeholders: shapes only
+    (job,) = _kernels._pending.values()
+    job.result(timeout=120)  # built by the worker thread, before the call asks for it
     (with_prefetch,) = _kernels.disk_jit(_kernel, (2.5,), (x, y))
     assert _traces.count("_flat_call") == 1, _traces
     assert not _kernels._pending
