@@ -425,13 +425,18 @@ def _prefetched(key: str):
         return None
 
 
+def _drop_pending() -> list:
+    """Forget every build asked for: the queued ones are cancelled; returns those under way."""
+    jobs = list(_pending.values())
+    _pending.clear()
+    return [job for job in jobs if not job.cancel()]
+
+
 @atexit.register
 def _drain() -> None:
     """At exit: builds not yet started are dropped; the one under way is waited for (XLA must
     not be torn down under it)."""
-    for job in list(_pending.values()):
-        job.cancel()
-    _pending.clear()
+    _drop_pending()
     if _worker is not None and _worker.is_alive():
         with _ready:
             _queue.append((None, None, None, None))
@@ -456,10 +461,7 @@ def forget() -> None:
     aborted while serializing one of them for the persistent cache."""
     import gc
 
-    jobs = list(_pending.values())
-    _pending.clear()
-    under_way = [job for job in jobs if not job.cancel()]  # the queued ones are dropped
-    concurrent.futures.wait(under_way)  # JAX's caches are not cleared under a compile; its result is dropped
+    concurrent.futures.wait(_drop_pending())  # JAX's caches are not cleared under a compile; its result is dropped
     _memory.clear()
     _local.clear()
     jax.clear_caches()

@@ -193,26 +193,24 @@ def orbit_diagram(
     p = model.make_params(base)
     n = len(model.state_names)
     G = values.size
+    C = int(chains) if chains is not None else (1 if follow else min(G, batch))
+    L = -(-G // C) if 1 <= C <= G else 0  # chains out of range: refused below, after the start's check
+    step = min(batch, L) if follow else 1
+    static = (model.system, lens, integ, int(n_keep))
     if start is None:
-        C = int(chains) if chains is not None else (1 if follow else min(G, batch))
-        if 1 <= C <= G:  # the diagram's program compiles on the second core while the gait is found
-            step = min(batch, -(-G // C)) if follow else 1
-            prefetch(_kernel, (model.system, lens, integ, int(n_keep)),
-                     (np.zeros((C, n)), p, np.zeros((C, step)), np.asarray(int(n_transient))))
+        if L:  # the diagram's program compiles on the second core while the gait is found
+            prefetch(_kernel, static, (np.zeros((C, n)), p, np.zeros((C, step)), np.asarray(int(n_transient))))
         start = find_gait(model, params=base, integrator=integ)
     x0 = np.asarray(start.state if isinstance(start, Gait) else start, dtype=float)
     if x0.shape not in ((n,), (G, n)):
         raise ValueError(
             f"orbit_diagram: start must be a Gait, a full state of {n} values or one per grid value ({G}, {n}); got shape {x0.shape}"
         )
-    C = int(chains) if chains is not None else (1 if follow else min(G, batch))
     if not (1 <= C <= G):
         raise ValueError(f"orbit_diagram: chains must be in [1, {G}], got {chains!r}")
-    L = -(-G // C)
     padded = np.concatenate([values, np.full(C * L - G, values[-1])]).reshape(C, L)
     starts = np.broadcast_to(x0, (G, n)) if x0.ndim == 1 else x0
     starts = np.concatenate([starts, np.repeat(starts[-1:], C * L - G, axis=0)]).reshape(C, L, n)
-    step = min(batch, L) if follow else 1
     kept_all, st_all, fa_all = [], [], []
     x_chain = starts[:, 0].copy()
     done = 0
@@ -221,8 +219,7 @@ def orbit_diagram(
         if block.shape[1] < step:  # keep one shape: pad with the last value, drop afterwards
             block = np.concatenate([block, np.repeat(block[:, -1:], step - block.shape[1], axis=1)], axis=1)
         kept, st, fa, final = disk_jit(
-            _kernel, (model.system, lens, integ, int(n_keep)),
-            (jnp.asarray(x_chain), p, jnp.asarray(block), jnp.asarray(int(n_transient))),
+            _kernel, static, (jnp.asarray(x_chain), p, jnp.asarray(block), jnp.asarray(int(n_transient))),
         )
         take = min(step, L - j0)
         kept_all.append(np.asarray(kept)[:, :take])

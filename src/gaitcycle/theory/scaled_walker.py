@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._kernels import disk_jit
 from ..hybrid.integrate import Integrator
 from ..hybrid.system import DOWN, UP, Crossing, Guard, HybridSystem
 from ..hybrid.section import PostImpactSection
@@ -288,8 +289,6 @@ def closed_form_jacobian(T, theta=1.0):
     An independent check of the integrated map's autodiff Jacobian: no ODE is solved.
     Returns (matrix (6.3), T_(θ,ω) (6.1), (Θ, Θ̇)_t, (Θ, Θ̇)_(θ,ω)).
     """
-    from .._kernels import disk_jit
-
     theta = float(theta)
     z = np.array([theta, float(alpha(T)) * theta])
     return tuple(np.asarray(v) for v in disk_jit(_closed_form_jacobian_kernel, (), (np.asarray(float(T)), z)))
