@@ -1,7 +1,7 @@
 """Basin throughput: points/s and strides/s on 1 and 2 Dask workers, and the projected 10^6-point compass basin.
 
 Run:  .venv/bin/python benchmarks/bench_basin.py [--model compass] [--shape 40,40] [--steps 100]
-                                                 [--chunk 256] [--workers 1,2] [--integrator lean]
+                                                 [--chunk 4096] [--workers 1,2] [--integrator diffrax]
                                                  [--out results.json]
 
 For each worker count a local cluster of single-threaded worker processes is started
@@ -28,6 +28,7 @@ import time
 
 import gaitcycle as gc
 from gaitcycle.families.basin import BasinGrid, compute_basin
+from gaitcycle.families.basin.driver import _block_shape
 from gaitcycle.io.basin_store import ZarrBasinStorage
 
 DEFAULTS = {
@@ -37,9 +38,9 @@ DEFAULTS = {
 
 
 def integrator(name):
-    """The basin's own default (diffrax at rtol 1e-8, atol 1e-10), or LeanDOP853 at the same tolerances."""
-    if name == "lean":
-        return gc.LeanDOP853(rtol=1e-8, atol=1e-10)
+    """The basin's own default (``LeanDOP853`` at rtol 1e-8, atol 1e-10), or diffrax's Dopri8 at the same tolerances."""
+    if name == "diffrax":
+        return gc.Integrator(rtol=1e-8, atol=1e-10)
     from gaitcycle.families.basin.driver import default_integrator
 
     return default_integrator()
@@ -54,7 +55,9 @@ def run(model, shape, steps, chunk, workers, tmp, repeats, integ=None):
         addr = cluster.scheduler_address
         # every worker compiles the kernel before the clock starts: 2 chunks per worker, one stride
         # each (the stride budget is traced, so this is the kernel the timed run uses)
-        warm = BasinGrid(axes, lo, hi, (2 * workers, chunk))
+        # (a grid of the timed grid's block shape: another would compile another kernel)
+        block = _block_shape(shape, chunk)
+        warm = BasinGrid(axes, lo, hi, tuple(b * (2 * workers if i == 0 else 1) for i, b in enumerate(block)))
         t = time.perf_counter()
         compute_basin(model, warm, steps=1, chunk=chunk, scheduler=addr, discover_new=False, integrator=integ)
         warm_s = time.perf_counter() - t
@@ -92,11 +95,11 @@ def main():
     ap.add_argument("--model", default="compass", choices=sorted(DEFAULTS))
     ap.add_argument("--shape", default="40,40")
     ap.add_argument("--steps", type=int, default=100)
-    ap.add_argument("--chunk", type=int, default=256)
+    ap.add_argument("--chunk", type=int, default=4096)
     ap.add_argument("--workers", default="1,2")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per worker count (the fastest is reported)")
-    ap.add_argument("--integrator", default="default", choices=("default", "lean"),
-                    help="default: the basin's own (diffrax Dopri8, rtol 1e-8); lean: LeanDOP853 at the same tolerances")
+    ap.add_argument("--integrator", default="default", choices=("default", "diffrax"),
+                    help="default: the basin's own (LeanDOP853, rtol 1e-8); diffrax: Dopri8 at the same tolerances")
     ap.add_argument("--out", default=None, help="write the results as JSON")
     ap.add_argument("--keep", default=None, help="keep the Zarr stores in this directory")
     args = ap.parse_args()

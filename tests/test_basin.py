@@ -69,6 +69,74 @@ def test_lean_integrator_basin_matches_diffrax():
     np.testing.assert_allclose(lean.end_state[converged], ref.end_state[converged], atol=1e-6)
 
 
+def _walk(integ, xs, p, limit, lanes, walk=None):
+    """walk_batch with a visitor that stops item i after limit[i] strides, keeping the last state."""
+    import jax
+
+    def visit(x_plus, status, mem):
+        n, _, _, lim = mem
+        return n + 1 >= lim, (n + 1, x_plus, status, lim)
+
+    mem0 = (np.zeros(len(xs), np.int32), xs, np.full(len(xs), -1, np.int32), limit)
+    run = walk or (lambda *a: integ.walk_batch(*a, lanes))
+    return jax.tree.map(np.asarray, jax.jit(lambda xs, p, mem: run(gc.models.simplest.system, xs, p, visit, mem, 9))(xs, p, mem0))
+
+
+def test_walk_batch_is_strides_composed_and_the_same_bits_on_any_lanes():
+    """``walk_batch`` against strides composed by hand (``stride_batch`` k times), for items that
+    stop after 1 to 6 strides, one that falls in its first stride and one whose budget (9) ends
+    it: LeanDOP853's walk refilled by item on 1, 3 and all 12 lanes (the same bits), the default
+    walk a stride at a time (``walk_by_strides``), and the composition agree."""
+    from gaitcycle.hybrid.integrate import walk_by_strides
+
+    m, integ = gc.models.simplest, gc.LeanDOP853(rtol=1e-9, atol=1e-11)
+    p = m.make_params({"slope": SLOPE})
+    z = np.array(Z_LONG) + np.linspace(-0.004, 0.004, 12)[:, None] * np.array([1.0, -0.5])
+    z[5] = (0.2, -0.02)  # too little energy: falls back in its first stride
+    xs = np.asarray(jax_lift(m, z, p))
+    limit = np.array([1, 2, 3, 4, 5, 6, 6, 5, 4, 3, 99, 1], np.int32)
+    runs = [_walk(integ, xs, p, limit, lanes) for lanes in (1, 3, 12)]
+    for r in runs[1:]:
+        for a, b in zip(runs[0], r):
+            np.testing.assert_array_equal(a, b)
+    n, x, status, _ = runs[0]
+    expect_n = np.minimum(limit, 9)
+    expect_n[5] = 1
+    np.testing.assert_array_equal(n, expect_n)
+    assert status[5] == StrideStatus.FELL and np.all(np.isnan(x[5]))
+    assert np.all(np.delete(status, 5) == StrideStatus.STRIKE)
+    by_strides = _walk(integ, xs, p, limit, 0, walk=lambda *a: walk_by_strides(a[0], integ, *a[1:]))
+    np.testing.assert_array_equal(by_strides[0], n)
+    np.testing.assert_array_equal(by_strides[2], status)
+    np.testing.assert_allclose(by_strides[1], x, rtol=0, atol=1e-12)
+    y = xs.copy()  # the composition: every item walked k strides, each item read at its own count
+    for k in range(1, 10):
+        y = np.asarray(gc.stride_batch(m.system, y, p, integrator=integ).x_plus)
+        for i in np.flatnonzero(expect_n == k):
+            if i != 5:
+                np.testing.assert_allclose(x[i], y[i], rtol=0, atol=1e-12, err_msg=f"item {i}, {k} strides")
+
+
+def jax_lift(m, z, p):
+    import jax
+
+    return jax.vmap(lambda zi: m.section.lift(zi, p))(np.asarray(z))
+
+
+def test_a_basin_is_the_same_bits_on_any_number_of_lanes():
+    """Lanes refilled point by point (2 and 5 lanes for 16-point chunks) give the arrays of 16
+    lanes, where no lane is refilled: the speed knob does not touch the labels."""
+    grid = BasinGrid(("theta", "theta_dot"), (0.17, -0.24), (0.24, -0.17), (8, 8))
+    ref = _simplest(grid)
+    assert np.any(ref.labels == 0) and np.any(ref.labels == FELL)
+    for lanes in (2, 5):
+        b = _simplest(grid, lanes=lanes)
+        for name in ("labels", "steps", "fall_step", "fall_status", "cycle", "end_state"):
+            np.testing.assert_array_equal(getattr(b, name), getattr(ref, name), err_msg=f"{name}, {lanes} lanes")
+    with pytest.raises(ValueError, match="lanes must be a positive integer"):
+        _simplest(grid, lanes=0)
+
+
 # Kill-and-resume (SIGKILL at random moments, 3 kills here, 20 in the slow tier): tests/test_basin_resume.py
 
 

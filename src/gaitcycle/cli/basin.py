@@ -167,7 +167,7 @@ def basin_cmd(
     ] = None,
     steps: Annotated[int, typer.Option("--steps", help="Stride budget per point.")] = 100,
     tol: Annotated[float, typer.Option("--tol", help="Max-norm distance to a gait's section state that counts as converged.")] = 1e-4,
-    chunk: Annotated[int, typer.Option("--chunk", help="Points per chunk (one compiled, vmapped computation).")] = 256,
+    chunk: Annotated[int, typer.Option("--chunk", help="Points per chunk (one compiled computation; a worker's unit of work and of a resume).")] = 4096,
     workers: Annotated[Optional[int], typer.Option("--workers", help="Local Dask workers (default: CPU count; 0: this process, no Dask).")] = None,
     scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Address of a running Dask scheduler (tcp://host:port).")] = None,
     discover: Annotated[bool, typer.Option("--discover/--no-discover", help="Find new attractors (period-2, ...) by Newton.")] = True,
@@ -200,7 +200,7 @@ def basin_cmd(
                            f"choose from {', '.join(n for n in names if n not in ax) or 'none'}")
         fixed[k] = parse_number(v, what=f"--fix {k}")
     check_int(steps, what="--steps", low=1, high=1_000_000, example="100")
-    check_int(chunk, what="--chunk", low=1, high=1 << 20, example="256")
+    check_int(chunk, what="--chunk", low=1, high=1 << 20, example="4096")
     if not (0 < tol < 1):
         raise CliError(f"--tol must be a number in (0, 1), got {tol!r}", "e.g. --tol 1e-4")
     if workers is not None:

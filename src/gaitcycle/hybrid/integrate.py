@@ -27,7 +27,7 @@ from .system import UP, HybridSystem
 if TYPE_CHECKING:  # for the annotation only: diffrax is imported where a solve is traced
     import diffrax
 
-__all__ = ["DEFAULT_INTEGRATOR", "AbstractIntegrator", "Integrator", "StrideStatus", "around", "fell_on_entry", "flow_to_guard"]
+__all__ = ["DEFAULT_INTEGRATOR", "AbstractIntegrator", "Integrator", "StrideStatus", "around", "fell_on_entry", "flow_to_guard", "walk_by_strides"]
 
 
 class StrideStatus(Status):
@@ -115,6 +115,22 @@ class AbstractIntegrator(eqx.Module):
         """``(t, x_minus, status)`` for every row of xs (N, n): ``vmap`` of ``flow_to_guard``
         (``lanes`` is for steppers that batch otherwise)."""
         return jax.vmap(lambda x: self.flow_to_guard(system, x, p)[:3])(xs)
+
+    def walk_batch(self, system: HybridSystem, xs, p, visit, memory, max_strides, lanes: int = 1024):
+        """Walk every row of xs (N, n) stride after stride, each until ``visit`` stops it.
+
+        After each stride of an item, ``visit(x_plus, status, mem) -> (stop, mem)`` (one
+        item; the walk vmaps it) sees the stride's end, x_plus = Δ(x⁻) where it struck and
+        NaN where it did not, and updates the item's memory; the item walks on from x_plus
+        until ``stop``, a failed stride or ``max_strides`` strides. ``memory``: the items'
+        memories at the start, a pytree of (N, ...) arrays. Returns the memories at the end.
+
+        The default walks the batch a stride at a time (``walk_by_strides``), any number of
+        domains; ``LeanDOP853`` walks each item in a lane of its own and refills the lane
+        with the next item as soon as one stops. Either way an item's result does not
+        depend on the others.
+        """
+        return walk_by_strides(system, self, xs, p, visit, memory, max_strides, lanes)
 
     @property
     def solver_name(self) -> str:
@@ -376,6 +392,32 @@ def around(system, x, p, flow, reset, *, batch: bool = False):
         entered = status == StrideStatus.STRIKE  # the first failure is kept in status
         x = jnp.where(col(entered), reset(d, x_minus), jnp.nan)
     return x, x_minus, total, status, jnp.stack(times, axis=-1)
+
+
+def walk_by_strides(system, integ: AbstractIntegrator, xs, p, visit, memory, max_strides, lanes: int = 1024):
+    """``AbstractIntegrator.walk_batch`` a stride at a time: every item in the batch walks
+    stride ``i`` (``around``, the integrator's ``flow_to_guard_batch``) before any walks stride
+    ``i + 1``; the loop ends when no item walks on. A stopped item's lane walks from a NaN
+    state, which the integrators end at its first step."""
+    flow = lambda d, ys: integ.flow_to_guard_batch(d, ys, p, lanes)  # noqa: E731
+    reset = lambda d, ys: jax.vmap(lambda y: d.jump(y, p))(ys)  # noqa: E731
+    visit_all = jax.vmap(visit)
+
+    def body(c):
+        i, x, mem, live = c
+        x_plus, _, _, status, _ = around(system, jnp.where(live[:, None], x, jnp.nan), p, flow, reset, batch=True)
+        stop, new = visit_all(x_plus, status, mem)
+        mem = jax.tree.map(lambda a, b: jnp.where(_col(live, a), b, a), mem, new)
+        return i + 1, x_plus, mem, live & ~stop & (status == StrideStatus.STRIKE)
+
+    live = jnp.ones((xs.shape[0],), bool)
+    c = (jnp.asarray(0, jnp.int32), xs, memory, live)
+    return jax.lax.while_loop(lambda c: (c[0] < max_strides) & jnp.any(c[3]), body, c)[2]
+
+
+def _col(mask, a):
+    """``mask`` (N,) shaped to broadcast against ``a`` (N, ...)."""
+    return mask.reshape(mask.shape + (1,) * (a.ndim - 1))
 
 
 def flow_to_guard(system: HybridSystem, x0, p, integ: AbstractIntegrator, dense: int = 0):

@@ -49,7 +49,7 @@ from jax import lax
 
 from .crossing import _root, event_time, first_crossing, screen  # noqa: F401  (_root: tests use it from here)
 from ..errors import UsageError
-from .integrate import AbstractIntegrator, StrideStatus, _first_step_count, check_dense
+from .integrate import AbstractIntegrator, StrideStatus, _first_step_count, _col, check_dense, fell_on_entry
 from .system import UP, HybridSystem
 
 __all__ = ["LeanDOP853"]
@@ -190,13 +190,64 @@ def _flow_to_guard_batch(system: HybridSystem, integ, xs, p, lanes: int):
         take = done & (new < N)
         src = jnp.minimum(new, N - 1)
         fresh = init(xs[src], h0[src])
-        c = jax.tree.map(lambda a, b: jnp.where(take.reshape((L,) + (1,) * (a.ndim - 1)), b, a), c, fresh)
+        c = jax.tree.map(lambda a, b: jnp.where(_col(take, a), b, a), c, fresh)
         item = jnp.where(take, new, item)
         active = jnp.where(done, take, active)
         return c, item, active, queued + jnp.sum(done), (t, x, st)
 
     s = (init(xs[:L], h0[:L]), jnp.arange(L), jnp.ones((L,), bool), jnp.asarray(L), out)
     return lax.while_loop(lambda s: jnp.any(s[2]), step, s)[4]
+
+
+def _walk_batch(domain, integ, xs, p, visit, memory, max_strides, lanes: int):
+    """``walk_batch`` of a one-domain system on ``lanes`` lanes, refilled by item.
+
+    A lane holds one item. When its stride ends, the reset and ``visit`` run, and the item
+    either walks on in the same lane (the next stride starts from x_plus, as ``stride``
+    would start it) or stops: its memory goes out and the lane takes the next queued item.
+    So the loop runs about (strides walked) mean(steps) / lanes iterations, not, as a
+    stride at a time does, max(steps) of every stride times the longest walk.
+    """
+    N, n = xs.shape
+    L = min(lanes, N)
+    f = lambda x: domain.flow(x, p)  # noqa: E731
+    start = jax.vmap(lambda x: _kernel(domain, integ, x, p, 0, _initial_step(f, x, integ))[0])
+    body = jax.vmap(_kernel(domain, integ, xs[0], p, 0, _initial_step(f, xs[0], integ))[1])
+    jump = jax.vmap(lambda y: domain.jump(y, p))
+    visit_all = jax.vmap(visit)
+    pick = lambda m, a, b: jax.tree.map(lambda u, v: jnp.where(_col(m, u), v, u), a, b)  # noqa: E731
+    strike = StrideStatus.STRIKE
+
+    def step(s):
+        c, x_in, item, k, mem, active, queued, out = s
+        c = body(c)
+        ended = active & (c["status"] != _RUNNING)
+        _, x_minus, status, _ = fell_on_entry(domain, x_in, p, c["t"], c["x"], c["status"], batch=True)
+        struck = status == strike
+        x_plus = jnp.where(struck[:, None], jump(x_minus), jnp.nan)
+        stop, new = visit_all(x_plus, status, mem)
+        mem = pick(ended, mem, new)
+        finish = ended & (stop | ~struck | (k + 1 >= max_strides))
+        slot = jnp.where(finish, item, N)  # out of range: dropped
+        out = jax.tree.map(lambda o, m: o.at[slot].set(m, mode="drop"), out, mem)
+        nxt = queued + jnp.cumsum(finish) - 1
+        take = finish & (nxt < N)
+        src = jnp.minimum(nxt, N - 1)
+        walk_on = ended & ~finish
+        x_next = jnp.where(take[:, None], xs[src], x_plus)
+        restart = walk_on | take
+        c = pick(restart, c, start(x_next))
+        x_in = jnp.where(restart[:, None], x_next, x_in)
+        mem = pick(take, mem, jax.tree.map(lambda a: a[src], memory))
+        k = jnp.where(take, 0, jnp.where(walk_on, k + 1, k))
+        item = jnp.where(take, nxt, item)
+        active = jnp.where(finish, take, active)
+        return c, x_in, item, k, mem, active, queued + jnp.sum(finish), out
+
+    first = jax.tree.map(lambda a: a[:L], memory)
+    zero = jnp.zeros((L,), jnp.int32)
+    s = (start(xs[:L]), xs[:L], jnp.arange(L), zero, first, jnp.ones((L,), bool), jnp.asarray(L), memory)
+    return lax.while_loop(lambda s: jnp.any(s[5]), step, s)[7]
 
 
 def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
@@ -509,3 +560,10 @@ class LeanDOP853(AbstractIntegrator):
             raise UsageError(f"LeanDOP853: flow_to_guard_batch takes states of shape (N, n), N > 0, got {xs.shape}",
                              "stack the states into an (N, n) array")
         return _flow_to_guard_batch(system, self, xs, p, lanes)
+
+    def walk_batch(self, system: HybridSystem, xs, p, visit, memory, max_strides, lanes: int = 1024):
+        """``AbstractIntegrator.walk_batch`` with lanes refilled by item (``hybrid.lean._walk_batch``)
+        for a one-domain system; a stride at a time (the default) for several domains."""
+        if len(system.domains) != 1:
+            return super().walk_batch(system, xs, p, visit, memory, max_strides, lanes)
+        return _walk_batch(system.domains[0], self, xs, p, visit, memory, max_strides, lanes)

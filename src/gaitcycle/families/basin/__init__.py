@@ -31,10 +31,11 @@ then get its label, with ``steps = N`` (they were walked the whole budget).
 ``compute_basin``); this package re-exports their public names.
 
 **Computation.** The grid is cut into rectangular chunks of equal shape (the last ones
-padded), each one jitted, vmapped computation: a ``lax.while_loop`` over strides in
-which finished points stop (their lanes walk the reference gait, a cheap and
-well-behaved stride) and the loop ends when every point is done. A falling point is a
-status, never an exception. Chunks run in this process (``workers=0``), on a local
+padded), each one jitted, vmapped computation: the integrator's ``walk_batch``, in
+which ``lanes`` points walk side by side and, with ``LeanDOP853`` on a one-domain
+walker, a lane takes the chunk's next point as soon as its point stops (several
+domains, or another integrator: the chunk walks a stride at a time until every point is
+done). A falling point is a status, never an exception. Chunks run in this process (``workers=0``), on a local
 Dask cluster of ``workers`` single-threaded processes, or on a running scheduler
 (``scheduler="tcp://..."``). Every chunk is computed by the same compiled function at
 the same lane positions, so results do not depend on where or in which order chunks run.
@@ -54,7 +55,7 @@ and gives the same store; a store made with other arguments is refused.
 
 from .discovery import MAX_NEWTON, catalogue_gaits, discover  # noqa: F401  (the former module's names)
 from .driver import BasinSink, BasinStorage, MemorySink, compute_basin, default_integrator  # noqa: F401
-from .kernel import HISTORY, MAX_TARGETS, run_chunk  # noqa: F401
+from .kernel import HISTORY, LANES, MAX_TARGETS, run_chunk  # noqa: F401
 from .result import FELL, LABEL_CODES, MISSING, NO_FALL, UNDECIDED, Basin, BasinGait, BasinGrid, fall_step_of, fell_at_of  # noqa: F401
 
 __all__ = [

@@ -27,7 +27,7 @@ from ...hybrid.lean import LeanDOP853
 from ...models import as_model
 from ...models.base import Model
 from .discovery import _final_discovery, _scout, catalogue_gaits
-from .kernel import _Job, _targets, run_chunk
+from .kernel import LANES, _Job, _targets, run_chunk
 from .result import MISSING, NO_FALL, Basin, BasinGait, BasinGrid, _metadata
 
 __all__ = ["BasinSink", "BasinStorage", "MemorySink", "compute_basin", "default_integrator"]
@@ -228,7 +228,8 @@ def compute_basin(
     steps: int = 100,
     tol: float = 1e-4,
     integrator: AbstractIntegrator | None = None,
-    chunk: int = 256,
+    chunk: int = 4096,
+    lanes: int = LANES,
     store: BasinStorage | str | os.PathLike | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
@@ -238,7 +239,10 @@ def compute_basin(
     """Label every point of ``grid`` by the attractor it walks to (see the module docstring).
 
     ``steps``: stride budget per point. ``tol``: max-norm distance, in section
-    coordinates, that counts as landing on a gait. ``chunk``: points per chunk.
+    coordinates, that counts as landing on a gait. ``chunk``: points per chunk, the unit of
+    work of a worker and of a resume. ``lanes``: points walked side by side in a chunk, each
+    lane taking the next point of its chunk as soon as its point stops (with ``LeanDOP853``,
+    one domain); the labels do not depend on it, only the speed (a GPU wants thousands).
     ``store``: where the chunks go, a ``BasinStorage`` (resumable; the CLI passes
     ``gaitcycle.io.basin_store.ZarrBasinStorage(path)``), or a path for that Zarr storage;
     None keeps the results in memory. ``workers``: local Dask workers (default:
@@ -254,6 +258,8 @@ def compute_basin(
         raise ValueError(f"compute_basin: tol must be in (0, 1), got {tol!r}")
     if not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
         raise ValueError(f"compute_basin: chunk must be a positive integer, got {chunk!r}")
+    if not (isinstance(lanes, (int, np.integer)) and not isinstance(lanes, bool) and lanes >= 1):
+        raise ValueError(f"compute_basin: lanes must be a positive integer, got {lanes!r}")
     if workers is not None and not (isinstance(workers, (int, np.integer)) and workers >= 0):
         raise ValueError(f"compute_basin: workers must be an integer >= 0, got {workers!r}")
     names = tuple(model.section.names)
@@ -278,13 +284,11 @@ def compute_basin(
         base_state = _base_state(grid, names, gaits, model)
     timings = {"gaits": time.perf_counter() - t0}
     axis_index = tuple(names.index(a) for a in grid.axes)
-    ref = next((g for g in gaits if g.stable), gaits[0] if gaits else None)
-    x_idle = np.asarray(model.section.lift(jnp.asarray(ref.orbit[0] if ref is not None else base_state), p))
 
     def job_for(gs):
         targets, tlabel = _targets(gs, m)
-        return _Job(_model_ref(model), pf, integ, block, grid, base_state, axis_index, targets, tlabel, x_idle,
-                    float(tol), int(steps))
+        return _Job(_model_ref(model), pf, integ, block, grid, base_state, axis_index, targets, tlabel,
+                    float(tol), int(steps), int(lanes))
 
     executor = None
     try:

@@ -1,11 +1,12 @@
 """The compiled chunk of a basin: walk a block of grid points until each lands on a gait, falls, or runs out of strides.
 
-Each chunk is one jitted, vmapped computation: a ``lax.while_loop`` over strides
-(``stride_batch``, lanes refilled as strides end) in which finished points stop (their
-lanes walk the reference gait, a cheap and well-behaved stride) and the loop ends when
-every point is done. A falling point is a status, never an exception. Every chunk is
-computed by the same compiled function at the same lane positions, so results do not
-depend on where or in which order chunks run. ``run_chunk`` is the task a Dask worker runs.
+Each chunk is one jitted computation, the integrator's ``walk_batch``: with
+``LeanDOP853`` on a one-domain walker, ``lanes`` points walk side by side and a lane takes
+the chunk's next point as soon as its point stops (``hybrid.lean._walk_batch``); otherwise
+the chunk walks a stride at a time (``hybrid.integrate.walk_by_strides``). A falling point
+is a status, never an exception. A point's result does not depend on its lane, on the
+other points or on ``lanes``, so results do not depend on where or in which order chunks
+run. ``run_chunk`` is the task a Dask worker runs.
 """
 
 from __future__ import annotations
@@ -20,70 +21,69 @@ import numpy as np
 
 from ..._kernels import disk_jit
 from ...hybrid.integrate import AbstractIntegrator, StrideStatus
-from ...maps.stride import stride_batch
 from ...models.base import Model
 from .result import FELL, UNDECIDED, BasinGait, BasinGrid
 
-__all__ = ["HISTORY", "MAX_TARGETS", "run_chunk"]
+__all__ = ["HISTORY", "LANES", "MAX_TARGETS", "run_chunk"]
 
 HISTORY = 9  # post-impact states kept per point: cycles of period up to HISTORY - 1 are detected
 MAX_TARGETS = 32  # padded number of gait states a point is compared with (one compilation for all)
+# points walked side by side in a chunk (``compute_basin(lanes=...)``). On 2 CPU cores, compass,
+# 4000-point chunks: 250 lanes walked 4100 points/s per core, 125 or 500 lanes 3400-3700, 1000
+# lanes 2900, and 200-point chunks on 200 lanes (no refill) 1300 (benchmarks/RESULTS.md).
+LANES = 256
 
 
-def _chunk_kernel(system, section, integ, z0, p, targets, target_label, tol, cycle_tol, n_steps, x_idle):
-    """Walk a batch of section states. targets (T, m); target_label (T,), negative for padding rows."""
+def _chunk_kernel(system, section, integ, lanes, z0, p, targets, target_label, tol, cycle_tol, n_steps):
+    """Walk a batch of section states. targets (T, m); target_label (T,), negative for padding rows.
+
+    Each point is one item of the integrator's ``walk_batch``; after each of its strides,
+    ``visit`` charts the new state, compares it with the targets and keeps the last
+    ``HISTORY`` states. A point stops on a target, at a fall or after ``n_steps`` strides.
+    """
     B, m = z0.shape
     lift = jax.vmap(lambda z: section.lift(z, p))
-    chart = jax.vmap(lambda x: section.chart(x, p))
-    walk = lambda xs: stride_batch(system, xs, p, integrator=integ)  # noqa: E731  (lanes refilled as strides end)
 
     # No NaN may enter a max-reduction here: XLA on CPU returns -inf for max(NaN, ...) once the
     # batch is wide enough to vectorise (seen at 72 lanes), so padding is masked, never NaN.
     valid = target_label >= 0
 
     def classify(z):
-        d = jnp.max(jnp.abs(z[:, None, :] - targets[None, :, :]), axis=-1)  # (B, T)
-        d = jnp.where(valid[None, :], d, jnp.inf)
-        j = jnp.argmin(d, axis=1)
-        return d[jnp.arange(B), j] < tol, target_label[j]
+        d = jnp.max(jnp.abs(z[None, :] - targets), axis=-1)  # (T,)
+        d = jnp.where(valid, d, jnp.inf)
+        j = jnp.argmin(d)
+        return d[j] < tol, target_label[j]
 
-    x0 = lift(z0)
-    hit0, lab0 = classify(z0)
-    label0 = jnp.where(hit0, lab0, UNDECIDED).astype(jnp.int32)
-    hist0 = jnp.repeat(z0[:, None, :], HISTORY, axis=1)
-    zeros = jnp.zeros(B, jnp.int32)
-    init = (jnp.asarray(0, jnp.int32), x0, z0, label0, zeros, zeros - 1, zeros, hist0)
-
-    def cond(c):
-        i, label = c[0], c[3]
-        return (i < n_steps) & jnp.any(label == UNDECIDED)
-
-    def body(c):
-        i, x, z, label, steps, fell_at, fall_status, hist = c
-        active = label == UNDECIDED
-        s = walk(jnp.where(active[:, None], x, x_idle[None, :]))
-        ok = s.status == StrideStatus.STRIKE
-        z_new = chart(jnp.where(ok[:, None], s.x_plus, 0.0))
+    def visit(x_plus, status, mem):
+        label, steps, fell_at, fall_status, z, hist = mem
+        active = label == UNDECIDED  # a point that starts on a target walks one stride, unseen
+        ok = status == StrideStatus.STRIKE
+        z_new = section.chart(jnp.where(ok, x_plus, 0.0), p)
         hit, lab = classify(z_new)
         fell = active & ~ok
         moved = active & ok
         label = jnp.where(fell, FELL, jnp.where(moved & hit, lab, label))
-        steps = jnp.where(moved, i + 1, steps)
-        fell_at = jnp.where(fell, i, fell_at)  # 0-based: the stride that failed
-        fall_status = jnp.where(fell, s.status, fall_status)
-        x = jnp.where(moved[:, None], s.x_plus, x)
-        z = jnp.where(moved[:, None], z_new, z)
-        slot = (i + 1) % HISTORY
-        hist = hist.at[:, slot].set(jnp.where(moved[:, None], z_new, hist[:, slot]))
-        return (i + 1, x, z, label, steps, fell_at, fall_status, hist)
+        fell_at = jnp.where(fell, steps, fell_at)  # 0-based: the stride that failed
+        fall_status = jnp.where(fell, status, fall_status)
+        steps = jnp.where(moved, steps + 1, steps)
+        z = jnp.where(moved, z_new, z)
+        slot = steps % HISTORY
+        hist = hist.at[slot].set(jnp.where(moved, z_new, hist[slot]))
+        return label != UNDECIDED, (label, steps, fell_at, fall_status, z, hist)
 
-    i, x, z, label, steps, fell_at, fall_status, hist = jax.lax.while_loop(cond, body, init)
-    # the cycle an undecided point ends on: smallest q with ||z_N - z_{N-q}|| < cycle_tol
-    last = hist[:, i % HISTORY]
+    hit0, lab0 = jax.vmap(classify)(z0)
+    zeros = jnp.zeros(B, jnp.int32)
+    mem0 = (jnp.where(hit0, lab0, UNDECIDED).astype(jnp.int32), zeros, zeros - 1, zeros, z0,
+            jnp.repeat(z0[:, None, :], HISTORY, axis=1))
+    label, steps, fell_at, fall_status, z, hist = integ.walk_batch(system, lift(z0), p, visit, mem0, n_steps, lanes)
+    # the cycle an undecided point ends on (it walked all n_steps strides): smallest q with
+    # ||z_N - z_{N-q}|| < cycle_tol
+    rows = jnp.arange(B)
+    last = hist[rows, steps % HISTORY]
     qs = jnp.arange(1, HISTORY)
-    back = hist[:, (i - qs) % HISTORY]  # (B, H-1, m)
+    back = hist[rows[:, None], (steps[:, None] - qs[None, :]) % HISTORY]  # (B, H-1, m)
     dq = jnp.max(jnp.abs(back - last[:, None, :]), axis=-1)
-    close = (dq < cycle_tol) & (qs[None, :] <= i)
+    close = (dq < cycle_tol) & (qs[None, :] <= steps[:, None])
     cycle = jnp.where(jnp.any(close, axis=1), qs[jnp.argmax(close, axis=1)], 0)
     cycle = jnp.where(label == UNDECIDED, cycle, 0).astype(jnp.int32)
     return label, steps, fell_at, fall_status.astype(jnp.int32), z, cycle
@@ -102,9 +102,9 @@ class _Job:
     axis_index: tuple[int, ...]
     targets: np.ndarray
     target_label: np.ndarray
-    x_idle: np.ndarray
     tol: float
     n_steps: int
+    lanes: int = LANES
 
 
 def _resolve_model(model) -> Model:
@@ -138,9 +138,8 @@ def _run_points(job: _Job, z: np.ndarray):
     model = _resolve_model(job.model)
     p = model.make_params(job.params)
     args = (jnp.asarray(z), p, jnp.asarray(job.targets), jnp.asarray(job.target_label, dtype=jnp.int32),
-            jnp.asarray(job.tol), jnp.asarray(10.0 * job.tol), jnp.asarray(job.n_steps, dtype=jnp.int32),
-            jnp.asarray(job.x_idle))
-    out = disk_jit(_chunk_kernel, (model.system, model.section, job.integrator), args)
+            jnp.asarray(job.tol), jnp.asarray(10.0 * job.tol), jnp.asarray(job.n_steps, dtype=jnp.int32))
+    out = disk_jit(_chunk_kernel, (model.system, model.section, job.integrator, job.lanes), args)
     return [np.asarray(a) for a in out]
 
 
