@@ -23,7 +23,7 @@ def _run(code: str, *args: str, env: dict | None = None) -> subprocess.Completed
                           env={**clean, **(env or {})})
 
 
-def _cli_in_process(*argv: str) -> tuple[int, str, list[str]]:
+def _cli_in_process(*argv: str, env: dict | None = None) -> tuple[int, str, list[str]]:
     """Run the installed script's entry point ``gaitcycle.cli.main:main`` in a fresh interpreter;
     its exit code, stdout, and which engine modules it loaded (printed on stderr at exit)."""
     probe = (
@@ -33,7 +33,7 @@ def _cli_in_process(*argv: str) -> tuple[int, str, list[str]]:
         "from gaitcycle.cli.main import main\n"
         "main()\n"
     )
-    r = _run(probe, *argv)
+    r = _run(probe, *argv, env=env)
     return r.returncode, r.stdout, json.loads(r.stderr.strip().splitlines()[-1])
 
 
@@ -218,3 +218,33 @@ def test_a_child_of_a_gaitcycle_process_follows_its_own_settings(tmp_path, first
     r = _run(code, env={"GAITCYCLE_CACHE": str(tmp_path / "cache"), "GAITCYCLE_CPU_DEVICES": "2"})
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["1", "None", "True"]
+
+
+def test_integrators_and_the_default_problems_are_made_without_diffrax():
+    """``Integrator()`` (its default solver is Dopri8, built where a stride is traced), the VHC's
+    module-level integrators, a ``GaitProblem`` and the ``vhc`` package import no diffrax: a warm
+    command, its kernels on disk, never needs it (``SCAN``, Tsit5, is built on first use)."""
+    code = (
+        "import sys, gaitcycle as gc\n"
+        "from gaitcycle.families import GaitProblem\n"
+        "import gaitcycle.theory.vhc as vhc\n"
+        "i = gc.Integrator(rtol=1e-9)\n"
+        "prob = GaitProblem(gc.models.simplest, 'slope')\n"
+        "print(i.solver_name, prob.integrator, vhc.REDUCED.solver_name, 'diffrax' in sys.modules)\n"
+        "print(vhc.SCAN.solver_name, 'diffrax' in sys.modules)\n"
+    )
+    r = _run(code)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split("\n")[:2] == ["Dopri8 None Dopri8 False", "Tsit5 True"]
+
+
+def test_a_warm_continuation_loads_no_diffrax(tmp_path):
+    """The second ``continue`` with the same shapes reads its kernels from disk and imports no
+    diffrax (``GaitProblem``'s integrator was once built eagerly: 0.3 s of every warm call)."""
+    argv = ("continue", "simplest", "--param", "slope", "--from", "0.009", "--to", "0.0095")
+    env = {"GAITCYCLE_CACHE": str(tmp_path / "cache")}
+    cold, warm = (_cli_in_process(*argv, env=env) for _ in range(2))
+    assert cold[0] == 0 and warm[0] == 0
+    assert cold[1] == warm[1] and "period-1 branch in slope" in warm[1]
+    assert "diffrax" in cold[2]  # the cold call traced with it
+    assert "diffrax" not in warm[2]

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..cycles.floquet import order_multipliers
 from ..cycles.gait import Gait, GaitNotFound, find_gait
-from ..hybrid.integrate import StrideStatus
+from ..hybrid.integrate import DEFAULT_INTEGRATOR, StrideStatus
 from .branch import Branch, SpecialPoint
 from .kernel import CorrectorStatus, correct, prefetch_correct
 from .algorithms import ContinuationAlgorithm, PseudoArclength
@@ -127,7 +127,8 @@ class Runner:
     def __init__(self, problem: GaitProblem, algorithm, options: ContinuationOptions, p, k):
         model = problem.model
         self.model, self.problem, self.alg, self.opts = model, problem, algorithm, options
-        self.system, self.section, self.lens, self.integ = model.system, model.section, problem.lens, problem.integrator
+        self.system, self.section, self.lens = model.system, model.section, problem.lens
+        self.integ = problem.integrator or DEFAULT_INTEGRATOR
         self.p, self.k = p, int(k)
         self.m = model.section.dim
         self.w = algorithm.weights(self.m)
@@ -379,7 +380,7 @@ def continuation(
         raise ValueError(f"problem must be a GaitProblem, got {type(problem).__name__}")
     model = problem.model
     try:  # the corrector compiles on the second core while the first gait is found
-        prefetch_correct(model.system, model.section, problem.lens, problem.integrator, options.kmax,
+        prefetch_correct(model.system, model.section, problem.lens, problem.integrator or DEFAULT_INTEGRATOR, options.kmax,
                          algorithm.weights(model.section.dim), model.make_params(problem.params))
     except Exception:  # a hint only: _start reports what is wrong with the problem
         pass

@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..cycles.gait import Gait
-from ..hybrid.integrate import Integrator
+from ..hybrid.integrate import AbstractIntegrator
 from ..models import as_model
 from ..models.base import Model
 from .algorithms import Natural, PseudoArclength
@@ -42,7 +42,9 @@ class GaitProblem:
     ``start``: a converged ``Gait`` (its parameters and period are used), a full-state
     guess, or None for the catalogued gait ``gait`` (found with ``find_gait``).
     ``params`` overrides the model's defaults; ``param`` is a key of the parameter
-    dict, or a tuple of keys for a nested pytree.
+    dict, or a tuple of keys for a nested pytree. ``integrator``: any ``AbstractIntegrator``;
+    None is ``Integrator()``, as for ``find_gait`` (built where a kernel is traced, so a
+    process whose kernels are on disk does not import diffrax).
     """
 
     model: Model
@@ -51,7 +53,7 @@ class GaitProblem:
     start: Gait | Any | None = None
     gait: str | None = None
     k: int | None = None
-    integrator: Integrator = field(default_factory=Integrator)
+    integrator: AbstractIntegrator | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "model", as_model(self.model, what="GaitProblem: model"))  # a Model or its name

@@ -27,7 +27,7 @@ from .system import UP, HybridSystem
 if TYPE_CHECKING:  # for the annotation only: diffrax is imported where a solve is traced
     import diffrax
 
-__all__ = ["DEFAULT_INTEGRATOR", "AbstractIntegrator", "Integrator", "StrideStatus", "around", "fell_on_entry", "flow_to_guard", "walk_by_strides"]
+__all__ = ["DEFAULT_INTEGRATOR", "AbstractIntegrator", "Integrator", "StrideStatus", "around", "fell_on_entry", "flow_to_guard", "solver_of", "walk_by_strides"]
 
 
 class StrideStatus(Status):
@@ -49,6 +49,12 @@ def _dopri8():
     import diffrax  # imported on first use: a warm process that loads disk kernels never needs it
 
     return diffrax.Dopri8()
+
+
+def solver_of(integ) -> diffrax.AbstractSolver:
+    """``integ.solver``, the diffrax solver of the event-free helpers (``flow_map``,
+    ``saltation_jacobian``, the VHC's reduced ODE); ``Integrator``'s default None is Dopri8."""
+    return _dopri8() if integ.solver is None else integ.solver
 
 
 def _number(v) -> bool:
@@ -157,9 +163,12 @@ class Integrator(AbstractIntegrator):
     """How strides are integrated: a diffrax solver, tolerances, time limit and step budget.
 
     Defaults give about 1e-11 error in the strike state for the simplest walker.
+    ``solver``: a diffrax solver; None, the default, is ``diffrax.Dopri8()``, built where a
+    stride is traced (``solver_of``), so that making an ``Integrator`` imports nothing and a
+    process whose kernels are on disk never imports diffrax.
     """
 
-    solver: diffrax.AbstractSolver = eqx.field(static=True, default_factory=_dopri8)
+    solver: diffrax.AbstractSolver | None = eqx.field(static=True, default=None)
     rtol: float = 1e-10
     atol: float = 1e-12
     t_max: float = 20.0
@@ -167,7 +176,7 @@ class Integrator(AbstractIntegrator):
 
     @property
     def solver_name(self) -> str:
-        return type(self.solver).__name__
+        return "Dopri8" if self.solver is None else type(self.solver).__name__
 
     def flow_to_guard(self, system: HybridSystem, x0, p, dense: int = 0):
         """The diffrax stepper with grazing-aware events (``_stride_loop``); see :func:`flow_to_guard`."""
@@ -197,7 +206,7 @@ def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
 
     sg = jax.lax.stop_gradient
     term = diffrax.ODETerm(lambda t, x, args: system.flow(x, args))
-    solver = integ.solver
+    solver = solver_of(integ)
     if getattr(solver, "scan_kind", "lax") is None:  # its default stage loop is reverse-mode only
         solver = eqx.tree_at(lambda s: s.scan_kind, solver, "lax", is_leaf=lambda v: v is None)
     ctrl = diffrax.PIDController(rtol=integ.rtol, atol=integ.atol)
@@ -336,7 +345,7 @@ def _samples(system, integ, x0, p, t, x_end, phase, starts, n):
         # returns inf for every sample of the phase
         ts = jnp.clip(begin[j] + (ends[j] - begin[j]) * jnp.linspace(0.0, 1.0, n), begin[j], t_stop)
         sol = diffrax.diffeqsolve(
-            term, integ.solver, begin[j], t_stop, None, y, args=p,
+            term, solver_of(integ), begin[j], t_stop, None, y, args=p,
             saveat=diffrax.SaveAt(ts=ts), stepsize_controller=diffrax.PIDController(rtol=integ.rtol, atol=integ.atol),
             max_steps=integ.max_steps, throw=False,
         )

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import UsageError
-from ..hybrid.integrate import AbstractIntegrator, Integrator, StrideStatus, around, check_integrator  # noqa: F401  (Integrator: re-exported)
+from ..hybrid.integrate import AbstractIntegrator, Integrator, StrideStatus, around, check_integrator, solver_of  # noqa: F401  (Integrator: re-exported)
 from ..hybrid.system import SYSTEM_TYPES, HybridSystem, MultiDomainSystem
 from .section import Section
 
@@ -348,7 +348,7 @@ def flow_map(system: HybridSystem, x, p, t, *, integrator=None):
     term = diffrax.ODETerm(lambda s, y, args: system.flow(y, args))
     sol = diffrax.diffeqsolve(
         term,
-        integ.solver,
+        solver_of(integ),
         0.0,
         t,
         None,
@@ -393,7 +393,7 @@ def _domain_saltation(d, x, p, integ):
 
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(aug),
-        integ.solver,
+        solver_of(integ),
         0.0,
         t_event,
         None,

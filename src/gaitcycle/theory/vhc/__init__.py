@@ -11,7 +11,6 @@ from .reduced import VHCProblem, case2_slope, coefficients, constraint_ode, ener
 from .search import (
     CONFIRM,
     REDUCED,
-    SCAN,
     Cycle,
     confirm,
     cross_validate,
@@ -45,3 +44,11 @@ __all__ = [
     "search",
     "stability_boundary",
 ]
+
+
+def __getattr__(name):  # SCAN (diffrax's Tsit5) is built on first use: importing this package imports no diffrax
+    if name == "SCAN":
+        import importlib
+
+        return importlib.import_module(f"{__name__}.search").SCAN  # (``search`` here is the function)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

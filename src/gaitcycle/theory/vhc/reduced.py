@@ -43,11 +43,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import diffrax
 import jax
 import jax.numpy as jnp
 
-from ...hybrid.integrate import Integrator
+from ...hybrid.integrate import Integrator, solver_of
 from ...mechanics.energy_roots import energy_relation_roots, reset_matrix, reset_velocities
 from ...mechanics.walker import Reset, Walker
 from ...models.base import Model
@@ -198,6 +197,8 @@ def _boundary(prob: VHCProblem, a, b, r, p):
 
 
 def _integrate(prob: VHCProblem, a, b, r, p, integ: Integrator, dense: int = 0):
+    import diffrax  # where a kernel is traced: a process whose kernels are on disk never imports it
+
     d, q_plus, q_minus, f, h, E0 = _boundary(prob, a, b, r, p)
     th0, th1 = q_plus[0], q_minus[0]
     L = th1 - th0
@@ -215,7 +216,7 @@ def _integrate(prob: VHCProblem, a, b, r, p, integ: Integrator, dense: int = 0):
     y0 = jnp.where(jnp.isfinite(y0), y0, 0.0)  # complex roots of (22): R is NaN below, the solve is trivial
     saveat = diffrax.SaveAt(t1=True, ts=jnp.linspace(0.0, 1.0, dense)) if dense else diffrax.SaveAt(t1=True)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(rhs), integ.solver, 0.0, 1.0, None, y0, args=None, saveat=saveat,
+        diffrax.ODETerm(rhs), solver_of(integ), 0.0, 1.0, None, y0, args=None, saveat=saveat,
         stepsize_controller=diffrax.PIDController(rtol=integ.rtol, atol=integ.atol),
         max_steps=integ.max_steps, adjoint=diffrax.ForwardMode(), throw=False,
     )

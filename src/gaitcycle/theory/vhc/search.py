@@ -11,12 +11,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._kernels import disk_jit, prefetch
+from ..._kernels import Deferred, disk_jit, prefetch
 from ...errors import ComputationError, RefusedResult
 from ...hybrid.integrate import Integrator
 from ...cycles.floquet import section_jacobian
@@ -42,7 +41,24 @@ __all__ = [
 ]
 
 REDUCED = Integrator(rtol=1e-12, atol=1e-13, max_steps=2048)  # (26) has no events: a fixed θ interval
-SCAN = Integrator(solver=diffrax.Tsit5(), rtol=1e-6, atol=1e-8, max_steps=256)  # rough values to seed Newton
+
+
+def _scan_integrator() -> Integrator:
+    """``SCAN``: diffrax's Tsit5 at rough tolerances, to seed Newton."""
+    import diffrax
+
+    return Integrator(solver=diffrax.Tsit5(), rtol=1e-6, atol=1e-8, max_steps=256)
+
+
+# scan()'s default, built where its kernel is traced: a warm process does not import diffrax for
+# Tsit5 (the leaves are SCAN's rtol, atol and t_max, runtime values as an explicit SCAN's are)
+_SCAN = Deferred("gaitcycle.theory.vhc.search.SCAN", _scan_integrator, (1e-6, 1e-8, 20.0))
+
+
+def __getattr__(name):  # SCAN, the public name, built on first use
+    if name == "SCAN":
+        return _scan_integrator()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 CONFIRM = Integrator(rtol=1e-12, atol=1e-13, max_steps=8192)  # the full stride map, to check a cycle
 SPAN_MIN = 1e-6  # |c − a| below this (rad) is the legs-together root of (28), not a step
 STRIDE_TOL = 1e-8  # a confirmed cycle: |P(x) − x| and |T_full − T| within this, relative to 1 + |x|, 1 + T
@@ -60,7 +76,8 @@ def _evaluate(prob, integ, u, r, p):
 def _newton_kernel(prob, integ, u0, r, p, tol, max_iter):
     """Damped Newton (``cycles.solve.damped_newton``) on the residuals of (28) in u = (a, b):
     the Armijo factor 1 − λ/4, |R| ≤ tol absolute, at most ``max_iter`` evaluations, the
-    guess included. Returns (u, |R|, evaluations, converged, T, d, f) at the last accepted point."""
+    guess included. Returns (u, |R|, evaluations, converged, T, d, f, e, c − a) at the last
+    accepted point, e = q2(0+) and c − a the step's θ span (``_configurations``)."""
 
     def fn(u):
         R, J, T, d, f = _evaluate(prob, integ, u, r, p)
@@ -68,7 +85,9 @@ def _newton_kernel(prob, integ, u0, r, p, tol, max_iter):
 
     sol = damped_newton(fn, u0, tol=tol, max_iter=max_iter, max_evals=max_iter, relative=False)
     T, d, f = sol.aux
-    return sol.u, sol.residual, sol.evaluations, sol.status == NewtonStatus.CONVERGED, T, d, f
+    q_plus, q_minus = _configurations(prob, sol.u[0], p)
+    return (sol.u, sol.residual, sol.evaluations, sol.status == NewtonStatus.CONVERGED, T, d, f, q_plus[1],
+            q_minus[0] - q_plus[0])
 
 
 def _scan_kernel(prob, integ, A, B, p):
@@ -206,7 +225,7 @@ def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, i
         raise ValueError(f"guess must be two finite numbers (a, b) = (q1(0+), q1_dot(0+)), got {guess!r}")
     p = _params(model, params)
     t0 = time.perf_counter()
-    u, rn, it, done, T, d, f = disk_jit(*_newton_call(prob, integrator, g, d_root, p, tol, max_iter))
+    u, rn, it, done, T, d, f, e, span = disk_jit(*_newton_call(prob, integrator, g, d_root, p, tol, max_iter))
     seconds = time.perf_counter() - t0 if bool(done) else math.nan
     if not bool(done):
         if throw:
@@ -215,9 +234,8 @@ def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, i
                 f"(|R| = {float(rn):.3g} after {int(it)} iterations)", "start closer to a cycle")
         return None
     u = np.asarray(u)
-    q_plus, q_minus = _configurations(prob, jnp.asarray(u[0]), p)
-    state = np.array([u[0], float(q_plus[1]), u[1], float(f)])
-    span = float(q_minus[0] - q_plus[0])
+    state = np.array([u[0], float(e), u[1], float(f)])
+    span = float(span)
     c = Cycle(params={k: float(v) for k, v in p.items()}, state=state, period=float(T), d_root=int(d_root),
               d=float(d), residual_28=float(rn), iterations=int(it), seconds=seconds, theta_span=span)
     why = c.defect()
@@ -234,16 +252,18 @@ def newton(model: Model, guess, d_root: int, *, params: Mapping | None = None, i
 
 
 def _newton_call(prob, integ, g, d_root, p, tol, max_iter):
-    return _newton_kernel, (prob, integ), (jnp.asarray(g), jnp.asarray(d_root, dtype=jnp.int32), p,
-                                           jnp.asarray(float(tol)), jnp.asarray(int(max_iter), dtype=jnp.int32))
+    # numpy arguments: ``jnp.asarray`` of a host array runs an XLA program of its own (one per
+    # shape and dtype, read from the persistent cache in a warm process: milliseconds each)
+    return _newton_kernel, (prob, integ), (np.asarray(g, dtype=float), np.asarray(d_root, dtype=np.int32), p,
+                                           np.asarray(float(tol)), np.asarray(int(max_iter), dtype=np.int32))
 
 
 def _profile_call(prob, integ, u, r, p, n=201):
-    return _profile_kernel, (prob, integ, int(n)), (jnp.asarray(u), jnp.asarray(r, dtype=jnp.int32), p)
+    return _profile_kernel, (prob, integ, int(n)), (np.asarray(u, dtype=float), np.asarray(r, dtype=np.int32), p)
 
 
 def _confirm_call(model, state, p, integrator=None):
-    return _stride_kernel, (model.system, model.section, integrator or CONFIRM), (jnp.asarray(state), p)
+    return _stride_kernel, (model.system, model.section, integrator or CONFIRM), (np.asarray(state, dtype=float), p)
 
 
 def _profile(prob, integ, u, r, p, n=201):
@@ -261,14 +281,16 @@ def profile(model: Model, cycle: Cycle, n: int = 201) -> dict:
 
 
 def scan(model: Model, params=None, *, a_range=(0.02, 0.6), b_range=(-3.0, -0.2), n=(32, 32),
-         integrator: Integrator = SCAN):
-    """|R| of (28) on an (a, b) grid for both roots of (22): ``(a, b, values[na, nb, 2])``."""
+         integrator: Integrator | None = None):
+    """|R| of (28) on an (a, b) grid for both roots of (22): ``(a, b, values[na, nb, 2])``.
+
+    ``integrator``: None is ``SCAN`` (Tsit5 at rtol 1e-6: rough values to seed Newton)."""
     prob = VHCProblem.of(model)
     p = _params(model, params)
     a = np.linspace(*a_range, n[0])
     b = np.linspace(*b_range, n[1])
     A, B = np.meshgrid(a, b, indexing="ij")
-    (v,) = disk_jit(_scan_kernel, (prob, integrator), (jnp.asarray(A.ravel()), jnp.asarray(B.ravel()), p))
+    (v,) = disk_jit(_scan_kernel, (prob, _SCAN if integrator is None else integrator), (np.asarray(A.ravel(), dtype=float), np.asarray(B.ravel(), dtype=float), p))
     return a, b, np.asarray(v).reshape(n[0], n[1], 2)
 
 
