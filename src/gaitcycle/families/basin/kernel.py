@@ -137,8 +137,9 @@ def _run_points(job: _Job, z: np.ndarray):
         raise RuntimeError("basin chunk: float64 is not enabled in this process")
     model = _resolve_model(job.model)
     p = model.make_params(job.params)
-    args = (jnp.asarray(z), p, jnp.asarray(job.targets), jnp.asarray(job.target_label, dtype=jnp.int32),
-            jnp.asarray(job.tol), jnp.asarray(10.0 * job.tol), jnp.asarray(job.n_steps, dtype=jnp.int32))
+    # numpy arguments: jnp.asarray of a host array is an XLA program of its own (one per shape)
+    args = (np.asarray(z, dtype=float), p, np.asarray(job.targets, dtype=float), np.asarray(job.target_label, dtype=np.int32),
+            np.asarray(float(job.tol)), np.asarray(10.0 * job.tol), np.asarray(job.n_steps, dtype=np.int32))
     out = disk_jit(_chunk_kernel, (model.system, model.section, job.integrator, job.lanes), args)
     return [np.asarray(a) for a in out]
 
