@@ -5,6 +5,7 @@ against full shooting. The equations themselves are in ``theory.vhc.reduced``.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Mapping
@@ -41,8 +42,12 @@ __all__ = [
 ]
 
 REDUCED = Integrator(rtol=1e-12, atol=1e-13, max_steps=2048)  # (26) has no events: a fixed θ interval
+CONFIRM = Integrator(rtol=1e-12, atol=1e-13, max_steps=8192)  # the full stride map, to check a cycle
+SPAN_MIN = 1e-6  # |c − a| below this (rad) is the legs-together root of (28), not a step
+STRIDE_TOL = 1e-8  # a confirmed cycle: |P(x) − x| and |T_full − T| within this, relative to 1 + |x|, 1 + T
 
 
+@functools.cache
 def _scan_integrator() -> Integrator:
     """``SCAN``: diffrax's Tsit5 at rough tolerances, to seed Newton."""
     import diffrax
@@ -59,9 +64,6 @@ def __getattr__(name):  # SCAN, the public name, built on first use
     if name == "SCAN":
         return _scan_integrator()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-CONFIRM = Integrator(rtol=1e-12, atol=1e-13, max_steps=8192)  # the full stride map, to check a cycle
-SPAN_MIN = 1e-6  # |c − a| below this (rad) is the legs-together root of (28), not a step
-STRIDE_TOL = 1e-8  # a confirmed cycle: |P(x) − x| and |T_full − T| within this, relative to 1 + |x|, 1 + T
 
 
 def _evaluate(prob, integ, u, r, p):
