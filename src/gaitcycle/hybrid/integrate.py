@@ -87,7 +87,10 @@ class AbstractIntegrator(eqx.Module):
       fall; returns ``(t_strike, x_minus, status, samples)`` (see :func:`flow_to_guard`);
     - ``flow_to_guard_batch(system, xs, p, lanes)``: ``(t, x_minus, status)`` for every row of
       xs (N, n). The default is ``vmap`` of ``flow_to_guard``; a stepper with a better batch
-      (``LeanDOP853``: lanes refilled as strides end) overrides it.
+      (``LeanDOP853``: lanes refilled as strides end) overrides it;
+    - ``walk_batch(system, xs, p, visit, memory, max_strides, lanes)``: every row walked stride
+      after stride until ``visit`` stops it (a basin's chunk). The default walks a stride at a
+      time; ``LeanDOP853`` refills a lane with the next row as soon as its row stops.
 
     ``rtol``, ``atol`` and ``t_max`` are the Module's pytree leaves, runtime values: a kernel
     compiled for one tolerance serves every other (``disk_jit`` and ``stride_batch`` pass them
