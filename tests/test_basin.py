@@ -69,6 +69,12 @@ def test_lean_integrator_basin_matches_diffrax():
     np.testing.assert_allclose(lean.end_state[converged], ref.end_state[converged], atol=1e-6)
 
 
+def _lift(m, z, p):
+    import jax
+
+    return jax.vmap(lambda zi: m.section.lift(zi, p))(np.asarray(z))
+
+
 def _walk(integ, xs, p, limit, lanes, walk=None):
     """walk_batch with a visitor that stops item i after limit[i] strides, keeping the last state."""
     import jax
@@ -93,7 +99,7 @@ def test_walk_batch_is_strides_composed_and_the_same_bits_on_any_lanes():
     p = m.make_params({"slope": SLOPE})
     z = np.array(Z_LONG) + np.linspace(-0.004, 0.004, 12)[:, None] * np.array([1.0, -0.5])
     z[5] = (0.2, -0.02)  # too little energy: falls back in its first stride
-    xs = np.asarray(jax_lift(m, z, p))
+    xs = np.asarray(_lift(m, z, p))
     limit = np.array([1, 2, 3, 4, 5, 6, 6, 5, 4, 3, 99, 1], np.int32)
     runs = [_walk(integ, xs, p, limit, lanes) for lanes in (1, 3, 12)]
     for r in runs[1:]:
@@ -105,7 +111,7 @@ def test_walk_batch_is_strides_composed_and_the_same_bits_on_any_lanes():
     np.testing.assert_array_equal(n, expect_n)
     assert status[5] == StrideStatus.FELL and np.all(np.isnan(x[5]))
     assert np.all(np.delete(status, 5) == StrideStatus.STRIKE)
-    by_strides = _walk(integ, xs, p, limit, 0, walk=lambda *a: walk_by_strides(a[0], integ, *a[1:]))
+    by_strides = _walk(integ, xs, p, limit, None, walk=lambda *a: walk_by_strides(a[0], integ, *a[1:]))
     np.testing.assert_array_equal(by_strides[0], n)
     np.testing.assert_array_equal(by_strides[2], status)
     np.testing.assert_allclose(by_strides[1], x, rtol=0, atol=1e-12)
@@ -115,12 +121,6 @@ def test_walk_batch_is_strides_composed_and_the_same_bits_on_any_lanes():
         for i in np.flatnonzero(expect_n == k):
             if i != 5:
                 np.testing.assert_allclose(x[i], y[i], rtol=0, atol=1e-12, err_msg=f"item {i}, {k} strides")
-
-
-def jax_lift(m, z, p):
-    import jax
-
-    return jax.vmap(lambda zi: m.section.lift(zi, p))(np.asarray(z))
 
 
 def test_a_basin_is_the_same_bits_on_any_number_of_lanes():
