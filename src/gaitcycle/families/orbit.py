@@ -219,7 +219,7 @@ def orbit_diagram(
         if block.shape[1] < step:  # keep one shape: pad with the last value, drop afterwards
             block = np.concatenate([block, np.repeat(block[:, -1:], step - block.shape[1], axis=1)], axis=1)
         kept, st, fa, final = disk_jit(
-            _kernel, static, (jnp.asarray(x_chain), p, jnp.asarray(block), jnp.asarray(int(n_transient))),
+            _kernel, static, (x_chain, p, block, np.asarray(int(n_transient))),  # numpy: jnp.asarray is a program per shape
         )
         take = min(step, L - j0)
         kept_all.append(np.asarray(kept)[:, :take])

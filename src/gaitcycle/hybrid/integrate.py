@@ -419,7 +419,7 @@ def walk_by_strides(system, integ: AbstractIntegrator, xs, p, visit, memory, max
         i, x, mem, live = c
         x_plus, _, _, status, _ = around(system, jnp.where(live[:, None], x, jnp.nan), p, flow, reset, batch=True)
         stop, new = visit_all(x_plus, status, mem)
-        mem = jax.tree.map(lambda a, b: jnp.where(_col(live, a), b, a), mem, new)
+        mem = _rows_where(live, new, mem)
         return i + 1, x_plus, mem, live & ~stop & (status == StrideStatus.STRIKE)
 
     live = jnp.ones((xs.shape[0],), bool)
@@ -427,9 +427,9 @@ def walk_by_strides(system, integ: AbstractIntegrator, xs, p, visit, memory, max
     return jax.lax.while_loop(lambda c: (c[0] < max_strides) & jnp.any(c[3]), body, c)[2]
 
 
-def _col(mask, a):
-    """``mask`` (N,) shaped to broadcast against ``a`` (N, ...)."""
-    return mask.reshape(mask.shape + (1,) * (a.ndim - 1))
+def _rows_where(mask, new, old):
+    """The pytree ``new`` in the rows (leading axis) where ``mask`` (N,) holds, ``old`` elsewhere."""
+    return jax.tree.map(lambda b, a: jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - 1)), b, a), new, old)
 
 
 def flow_to_guard(system: HybridSystem, x0, p, integ: AbstractIntegrator, dense: int = 0):

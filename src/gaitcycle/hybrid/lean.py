@@ -49,7 +49,7 @@ from jax import lax
 
 from .crossing import _root, event_time, first_crossing, screen  # noqa: F401  (_root: tests use it from here)
 from ..errors import UsageError
-from .integrate import AbstractIntegrator, StrideStatus, _first_step_count, _col, check_dense, fell_on_entry
+from .integrate import AbstractIntegrator, StrideStatus, _first_step_count, _rows_where, check_dense, fell_on_entry
 from .system import UP, HybridSystem
 
 __all__ = ["LeanDOP853"]
@@ -190,7 +190,7 @@ def _flow_to_guard_batch(system: HybridSystem, integ, xs, p, lanes: int):
         take = done & (new < N)
         src = jnp.minimum(new, N - 1)
         fresh = init(xs[src], h0[src])
-        c = jax.tree.map(lambda a, b: jnp.where(_col(take, a), b, a), c, fresh)
+        c = _rows_where(take, fresh, c)
         item = jnp.where(take, new, item)
         active = jnp.where(done, take, active)
         return c, item, active, queued + jnp.sum(done), (t, x, st)
@@ -215,7 +215,6 @@ def _walk_batch(domain, integ, xs, p, visit, memory, max_strides, lanes: int):
     body = jax.vmap(_kernel(domain, integ, xs[0], p, 0, _initial_step(f, xs[0], integ))[1])
     jump = jax.vmap(lambda y: domain.jump(y, p))
     visit_all = jax.vmap(visit)
-    pick = lambda m, a, b: jax.tree.map(lambda u, v: jnp.where(_col(m, u), v, u), a, b)  # noqa: E731
     strike = StrideStatus.STRIKE
 
     def step(s):
@@ -226,7 +225,7 @@ def _walk_batch(domain, integ, xs, p, visit, memory, max_strides, lanes: int):
         struck = status == strike
         x_plus = jnp.where(struck[:, None], jump(x_minus), jnp.nan)
         stop, new = visit_all(x_plus, status, mem)
-        mem = pick(ended, mem, new)
+        mem = _rows_where(ended, new, mem)
         finish = ended & (stop | ~struck | (k + 1 >= max_strides))
         slot = jnp.where(finish, item, N)  # out of range: dropped
         out = jax.tree.map(lambda o, m: o.at[slot].set(m, mode="drop"), out, mem)
@@ -236,9 +235,9 @@ def _walk_batch(domain, integ, xs, p, visit, memory, max_strides, lanes: int):
         walk_on = ended & ~finish
         x_next = jnp.where(take[:, None], xs[src], x_plus)
         restart = walk_on | take
-        c = pick(restart, c, start(x_next))
+        c = _rows_where(restart, start(x_next), c)
         x_in = jnp.where(restart[:, None], x_next, x_in)
-        mem = pick(take, mem, jax.tree.map(lambda a: a[src], memory))
+        mem = _rows_where(take, jax.tree.map(lambda a: a[src], memory), mem)
         k = jnp.where(take, 0, jnp.where(walk_on, k + 1, k))
         item = jnp.where(take, nxt, item)
         active = jnp.where(finish, take, active)

@@ -18,7 +18,6 @@ import os
 import time
 from collections.abc import Callable, Mapping
 
-import jax.numpy as jnp
 import numpy as np
 
 from ...errors import UsageError

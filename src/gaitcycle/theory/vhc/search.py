@@ -47,17 +47,20 @@ SPAN_MIN = 1e-6  # |c − a| below this (rad) is the legs-together root of (28),
 STRIDE_TOL = 1e-8  # a confirmed cycle: |P(x) − x| and |T_full − T| within this, relative to 1 + |x|, 1 + T
 
 
+_SCAN_TOLERANCES = {"rtol": 1e-6, "atol": 1e-8, "t_max": 20.0}  # SCAN's leaves, in Integrator's field order
+
+
 @functools.cache
 def _scan_integrator() -> Integrator:
     """``SCAN``: diffrax's Tsit5 at rough tolerances, to seed Newton."""
     import diffrax
 
-    return Integrator(solver=diffrax.Tsit5(), rtol=1e-6, atol=1e-8, max_steps=256)
+    return Integrator(solver=diffrax.Tsit5(), max_steps=256, **_SCAN_TOLERANCES)
 
 
 # scan()'s default, built where its kernel is traced: a warm process does not import diffrax for
 # Tsit5 (the leaves are SCAN's rtol, atol and t_max, runtime values as an explicit SCAN's are)
-_SCAN = Deferred("gaitcycle.theory.vhc.search.SCAN", _scan_integrator, (1e-6, 1e-8, 20.0))
+_SCAN = Deferred("gaitcycle.theory.vhc.search.SCAN", _scan_integrator, tuple(_SCAN_TOLERANCES.values()))
 
 
 def __getattr__(name):  # SCAN, the public name, built on first use
