@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import concurrent.futures
+
 from .frames import Frames
 
 __all__ = ["animate_gif"]
@@ -21,7 +23,12 @@ def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25, comme
     figure's few colours and their anti-aliased blends with the background), without
     dithering. Pillow's default, a median-cut palette searched afresh for every frame, took
     half the time of a 6-step animation; one palette also keeps the colours from flickering
-    between frames.
+    between frames. That palette is also the GIF's global colour table: the writer then
+    compares each frame with the one before it index for index, where per-frame optimized
+    palettes made it convert both frames to RGBA first (0.66 s → 0.34 s of writing a 6-step
+    walk; the same pixels, in a file about 16 % larger). Pillow maps a frame onto the palette
+    on a second thread while matplotlib draws the next one (1.59 s → 1.44 s for the 583
+    frames of ``animate simplest --steps 6``).
     """
     import matplotlib
 
@@ -57,7 +64,9 @@ def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25, comme
         fig.canvas.draw()
         background = fig.canvas.copy_from_bbox(fig.bbox)
 
-    def draw(i) -> Image.Image:
+    size = fig.canvas.get_width_height()
+
+    def draw(i) -> bytes:
         for k, a in artists.items():
             a.set_data(frames.lines[k][i, :, 0], frames.lines[k][i, :, 1])
         fell = frames.fell_at is not None and frames.stride[i] == frames.fell_at
@@ -68,16 +77,26 @@ def animate_gif(frames: Frames, path: str, title: str = "", fps: int = 25, comme
             fig.canvas.restore_region(background)
             for a in moving:  # in the order a full draw takes them (z-order, then order added)
                 ax.draw_artist(a)
-        return Image.frombuffer("RGBA", fig.canvas.get_width_height(), fig.canvas.buffer_rgba()).convert("RGB")
+        return bytes(fig.canvas.buffer_rgba())  # a copy: the canvas is drawn over for the next frame
+
+    def indexed(rgba: bytes) -> Image.Image:
+        return Image.frombuffer("RGBA", size, rgba).convert("RGB").quantize(palette=palette, dither=Image.Dither.NONE)
 
     try:
-        first = draw(0)
-        palette = first.quantize(colors=64, method=Image.Quantize.MEDIANCUT)
-        images = [first.quantize(palette=palette, dither=Image.Dither.NONE)]
-        images += [draw(i).quantize(palette=palette, dither=Image.Dither.NONE) for i in range(1, len(frames.times))]
+        palette = Image.frombuffer("RGBA", size, (first := draw(0))).convert("RGB").quantize(
+            colors=64, method=Image.Quantize.MEDIANCUT)
+        # Pillow converts without Python's lock: frame i is mapped onto the palette on a
+        # second thread while matplotlib draws frame i + 1
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            jobs = [pool.submit(indexed, first)]
+            for i in range(1, len(frames.times)):
+                if i > 2:
+                    jobs[i - 3].result()  # at most a few frames' pixels held at once
+                jobs.append(pool.submit(indexed, draw(i)))
+            images = [j.result() for j in jobs]
     finally:
         plt.close(fig)
     extra = {"comment": comment.encode()} if comment else {}
     images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0,
-                   **extra)
+                   palette=palette.getpalette(), **extra)
     return path
