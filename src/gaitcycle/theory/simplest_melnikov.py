@@ -27,7 +27,15 @@ import numpy as np
 from ..hybrid.integrate import Integrator
 from . import scaled_walker as sw
 from .._kernels import disk_jit, prefetch
-from .melnikov import Bifurcation, MelnikovAnalysis, first_order, melnikov, observable_jet, prefetch_observable_jet
+from .melnikov import (
+    Bifurcation,
+    MelnikovAnalysis,
+    first_order,
+    melnikov,
+    observable_jet,
+    prefetch_family_point,
+    prefetch_observable_jet,
+)
 
 __all__ = ["GARCIA", "INTEGRATOR", "NOTES", "PAPER", "WalkerMelnikov", "analyse", "paper_recipe_P_delta_z", "printed_unit", "table_rows"]
 
@@ -115,7 +123,7 @@ def _closed_forms_kernel(ts, a, t_half, xi0):
 
 def _prefetch_after_family(args) -> None:
     """The kernels ``analyse`` runs after the family's jets, built on the second core while
-    those (the largest, second order through the stride) compile."""
+    those (the largest, second order through the stride) compile; ``args``: shapes only."""
     z, t = np.zeros(2), np.zeros(())  # placeholders: only shapes and dtypes count
     prefetch_observable_jet(walker_strike_time, z, args)
     prefetch(_fixed_time_jet_kernel, (), (z, t))
@@ -237,11 +245,15 @@ def analyse(gait: str = "long", s_grid=(0.5, 1.0, 1.5)) -> WalkerMelnikov:
     """Theorem 5.1 and the Sections 4-7 quantities for the ``gait`` ("long": T2, "short": T1) family."""
     if gait not in ("long", "short"):
         raise ValueError(f"gait must be 'long' (T2) or 'short' (T1), got {gait!r}")
+    # every kernel of the analysis is asked for first: the second core builds (or, warm, loads)
+    # them while this one finds the periods (and imports scipy.optimize for it)
+    shape = {"alpha": np.zeros(())}
+    prefetch_family_point(walker_map, walker_family, shape)
+    _prefetch_after_family(shape)
     T1, T2 = sw.period_roots()[:2]
     T = T2 if gait == "long" else T1
     a = float(sw.alpha(T))
-    args = {"alpha": jnp.asarray(a)}
-    _prefetch_after_family(args)
+    args = {"alpha": np.asarray(a)}
     res = melnikov(walker_map, walker_family, s_grid, args)
     if len(res.zeros) != 1:
         raise RuntimeError(f"expected one zero of the bifurcation function on {s_grid}, found {len(res.zeros)}")
