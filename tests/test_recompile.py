@@ -243,6 +243,25 @@ def test_a_committed_argument_runs_the_same_program():
         assert np.asarray(out).tobytes() == np.asarray(first).tobytes()
 
 
+def test_a_catalogued_guess_is_one_program():
+    """``Model.guess`` evaluates the catalogue's guess as one compiled program: the torso
+    biped's guess (the section's lift of its guess numbers) ran 267 small programs eagerly,
+    9 s of ``check_section`` in the suite. A second call with another parameter value runs
+    the same program: nothing is traced or compiled; and the guess is the eager one."""
+    import gaitcycle as gc
+
+    m = gc.get_model("torso3")
+    p = m.make_params()
+    with counting() as ev:
+        x = np.asarray(m.guess("nominal", p))
+    assert _counts(ev)["compiles"] <= 1, ev
+    with counting() as ev:
+        x2 = np.asarray(m.guess("nominal", m.make_params(q1_0=0.9 * float(p["q1_0"]))))
+    assert _counts(ev) == {"traces": 0, "compiles": 0}, ev
+    assert not np.array_equal(x, x2)
+    np.testing.assert_allclose(x, np.asarray(m.gaits["nominal"].guess(p)), rtol=1e-13, atol=1e-14)
+
+
 _CLOSURE_MODULE = '''
 import jax
 import jax.numpy as jnp

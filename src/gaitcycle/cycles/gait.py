@@ -15,7 +15,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -23,7 +22,7 @@ from ..errors import ComputationError, UsageError
 from ..hybrid.integrate import DEFAULT_INTEGRATOR, Integrator, StrideStatus
 from ..models import as_model
 from ..models.base import Model
-from .._kernels import disk_jit, keeps_on_disk, prefetch
+from .._kernels import disk_jit, prefetch
 from .floquet import order_multipliers
 from .natural import march
 from .newton import Newton, NewtonStatus, newton_kernel
@@ -261,23 +260,10 @@ def _newton(model, start: dict, p, k, integ, opts) -> tuple[Gait, str]:
     return gait, hint
 
 
-_GUESS_TRACES: dict = {}  # a catalogued guess function -> whether it traces
-
-
-def _guess_kernel(fn, p):
-    return (jnp.asarray(fn(p), dtype=float),)
-
-
 def _catalogue_start(model, name: str, p) -> dict:
     """The kernel's start for the catalogued gait ``name``: its ``section_guess`` where the entry
-    has one (host values: no program at all), else ``model.guess(name, p)`` as one compiled
-    program where the entry's guess traces.
-
-    A catalogued guess is usually the section's lift of a few numbers (for the compass gait,
-    the roots of its energy relation): evaluated eagerly it runs a hundred or more small
-    programs, each compiled (or read from the disk cache) in every process. As one program
-    through ``disk_jit`` a warm process neither traces nor compiles it. A guess that needs
-    concrete values (one that calls ``float`` on a parameter) is evaluated eagerly, as before."""
+    has one (host values: no program at all), else ``model.guess(name, p)`` (one compiled
+    program where the entry's guess traces: ``Model.guess``)."""
     entry = model.gaits[name]
     if entry.section_guess is not None:
         z = np.asarray(entry.section_guess(p), dtype=np.float64)
@@ -287,18 +273,6 @@ def _catalogue_start(model, name: str, p) -> dict:
                              f"not ({m},) ({', '.join(model.section.names)})",
                              "GaitEntry.section_guess returns the section coordinates z of the guess")
         return _start(model, z=z)
-    fn = entry.guess
-    if _GUESS_TRACES.get(fn, True):
-        try:
-            if keeps_on_disk((fn,), (p,)):
-                (out,) = disk_jit(_guess_kernel, (fn,), (p,))
-            else:
-                (out,) = jax.jit(_guess_kernel, static_argnums=0)(fn, p)
-        except Exception:  # not traceable (or failing): eager, where its own errors speak
-            _GUESS_TRACES[fn] = False
-        else:
-            _GUESS_TRACES[fn] = True
-            return _start(model, x=np.asarray(out))
     return _start(model, x=np.asarray(model.guess(name, p)))
 
 

@@ -266,11 +266,40 @@ class Model:
         return report
 
     def guess(self, gait: str, params: dict):
-        """Full-state guess for a catalogued gait."""
+        """Full-state guess for a catalogued gait, as one compiled program where the entry's
+        guess traces.
+
+        A catalogued guess is usually the section's lift of a few numbers (for the compass
+        gait, the roots of its energy relation): evaluated eagerly it ran a hundred or more
+        small programs (267 for the torso biped's), each compiled (or read from the disk
+        cache) in every process. Through ``disk_jit`` a warm process neither traces nor
+        compiles it. A guess that needs concrete values (one that calls ``float`` on a
+        parameter) is evaluated eagerly, where its own errors speak."""
         if gait not in self.gaits:
             known = ", ".join(self.gaits) or "none"
             raise UsageError(f"model {self.name!r} has no catalogued gait {gait!r}; known: {known}", "see `gaitcycle models`")
-        return jnp.asarray(self.gaits[gait].guess(params), dtype=float)
+        from .._kernels import disk_jit, keeps_on_disk
+
+        fn = self.gaits[gait].guess
+        if _GUESS_TRACES.get(fn, True):
+            try:
+                if keeps_on_disk((fn,), (params,)):
+                    (out,) = disk_jit(_guess_kernel, (fn,), (params,))
+                else:
+                    (out,) = jax.jit(_guess_kernel, static_argnums=0)(fn, params)
+            except Exception:  # not traceable (or failing): eager, below
+                _GUESS_TRACES[fn] = False
+            else:
+                _GUESS_TRACES[fn] = True
+                return out
+        return jnp.asarray(fn(params), dtype=float)
+
+
+_GUESS_TRACES: dict = {}  # a catalogued guess function -> whether it traces
+
+
+def _guess_kernel(fn, p):
+    return (jnp.asarray(fn(p), dtype=float),)
 
 
 def _last_domain_states(system, xs, p) -> np.ndarray:
