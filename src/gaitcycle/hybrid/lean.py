@@ -84,7 +84,13 @@ _D = (
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR, _BETA = 0.9, 0.2, 10.0, 0.04
 _EXPO = 1.0 / 8.0 - 0.2 * _BETA  # PI exponents of Hairer's dop853 (beta = 0.04)
 _RUNNING = -1
-_UNROLL_EQNS = 60  # vector fields up to this many jaxpr equations get their 12 stages unrolled
+# Vector fields up to this many jaxpr equations (counted as the engine traces them, with the
+# parameters traced: reading them adds equations) get their 12 stages unrolled; larger ones
+# (the kneed walker's 738, the torso biped's 1599) are looped, for compile time. At 60 the
+# compass gait's field (47 equations with concrete parameters, 82 traced) was looped: its
+# stride cost 279 µs against 61 µs unrolled, its Jacobian 740 against 157 µs, a batch 32.5
+# against 19.2 µs per stride, with the same compile time and the same bits in a batch.
+_UNROLL_EQNS = 200
 _sg = lax.stop_gradient
 
 
@@ -249,6 +255,12 @@ def _walk_batch(domain, integ, xs, p, visit, memory, max_strides, lanes: int):
     return lax.while_loop(lambda s: jnp.any(s[5]), step, s)[7]
 
 
+def _unrolls(f, x0) -> bool:
+    """Whether the stages of ``f`` (the vector field as a stride traces it) are written out:
+    small vector fields are (fast loop bodies), large ones looped (compile time)."""
+    return len(jax.make_jaxpr(f)(x0).jaxpr.eqns) <= _UNROLL_EQNS
+
+
 def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
     """(initial carry, loop body) of one stride from x0; h0 defaults to Hairer's starting step."""
     phases = system.guard.phases
@@ -270,9 +282,7 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         """The phase's surface at y, signed so that its crossing's after side is > 0."""
         return _select([1.0 if d == UP else -1.0 for d in dirs], phase) * phase_value(y, phase)
 
-    unroll = integ.unroll
-    if unroll is None:  # unroll small vector fields (fast loop bodies), loop over large ones (compile time)
-        unroll = len(jax.make_jaxpr(f)(x0).jaxpr.eqns) <= _UNROLL_EQNS
+    unroll = _unrolls(f, x0) if integ.unroll is None else integ.unroll
     # written-out stages keep K as 16 separate buffers (no stacking and slicing on every step)
     pack = tuple if unroll else jnp.stack
 
