@@ -207,12 +207,12 @@ def test_compass_stride_matches_scipy():
     assert float(s.time) == pytest.approx(T_ref, abs=1e-9)
 
 
-def test_small_fields_are_unrolled_as_the_engine_traces_them_and_both_stage_forms_agree():
+def test_stage_forms_chosen_as_the_engine_traces_the_field_and_both_agree_to_the_bit():
     """The 12 stages are written out for small vector fields and looped for large ones
-    (compile time), judged on the field as a stride traces it, parameters traced: the compass
-    gait's field (47 equations with concrete parameters, 82 traced) was once over the line
-    and looped, at 4.6 times an unrolled stride's cost. The kneed walker's (738) is looped.
-    Both forms of the stages give the compass the same stride, to the last bit."""
+    (compile time), judged on the field as a stride traces it, parameters traced: the
+    simplest walker's is unrolled, the compass gait's (47 equations with concrete
+    parameters, 82 traced) and the kneed walker's (738) looped. Both forms give the compass
+    the same stride, to the last bit (``LeanDOP853(unroll=...)``)."""
     from gaitcycle.hybrid import lean
 
     kneed = gc.get_model("kneed")
@@ -223,9 +223,10 @@ def test_small_fields_are_unrolled_as_the_engine_traces_them_and_both_stage_form
         return x
 
     p = COMPASS.model.make_params()
+    jax.jit(functools.partial(probe, "simplest", M.system))(jnp.zeros(4), P)
     jax.jit(functools.partial(probe, "compass", COMPASS.system))(jnp.zeros(4), p)
     jax.jit(functools.partial(probe, "kneed", kneed.system.domains[0]))(jnp.zeros(6), kneed.make_params())
-    assert picked == {"compass": True, "kneed": False}
+    assert picked == {"simplest": True, "compass": False, "kneed": False}
     x0 = COMPASS.lift(jnp.asarray(Z_COMPASS), p)
     out = [jstride(COMPASS.system, LeanDOP853(unroll=u))(x0, p) for u in (True, False)]
     for a, b in zip(*(jax.tree.leaves(s) for s in out)):
