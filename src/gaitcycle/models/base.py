@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._kernels import disk_jit, keeps_on_disk
 from ..errors import UsageError
 from ..hybrid.system import HybridSystem
 from ..hybrid.section import Section
@@ -278,8 +279,6 @@ class Model:
         if gait not in self.gaits:
             known = ", ".join(self.gaits) or "none"
             raise UsageError(f"model {self.name!r} has no catalogued gait {gait!r}; known: {known}", "see `gaitcycle models`")
-        from .._kernels import disk_jit, keeps_on_disk
-
         fn = self.gaits[gait].guess
         if _GUESS_TRACES.get(fn, True):
             try:

@@ -178,8 +178,8 @@ def _jet_kernel(P, xi, s, args):
 def prefetch_family_point(P: Callable, xi: Callable, args: Any = None) -> None:
     """Start building ``family_point``'s program (P with its first and second derivatives
     along the family, the largest of an analysis) on the second core (``_kernels.prefetch``),
-    for a caller with other work to do first. A warm process loads it there: 0.2 s of
-    ``gaitcycle melnikov``'s 1.8 s, beside the caller's own imports."""
+    for a caller with other work to do first. A warm process loads it there, beside the
+    caller's own imports: a warm ``gaitcycle melnikov`` went from 1.57 to 1.46 s."""
     static, a = (P, xi), (np.zeros(()), args)
     if keeps_on_disk(static, a):
         prefetch(_jet_kernel, static, a)
