@@ -43,6 +43,26 @@ def _on_constraint(theta, thetadot, p):
 
 
 # -- the reference polynomials (29) --------------------------------------------------------
+def test_zero_dynamics_first_built_inside_a_trace_keeps_concrete_tables(p):
+    """A ZeroDynamics first built while a function traces (the torso biped's guess, compiled
+    by ``Model.guess`` in a fresh process) holds concrete quadrature tables: used afterwards,
+    outside that trace, it gives what one built outside gives (its tables were once that
+    trace's values, and the next use raised UnexpectedTracerError)."""
+    from gaitcycle.mechanics.zero_dynamics import ZeroDynamics
+
+    built = []
+
+    def build(x):
+        built.append(ZeroDynamics(m.walker, m.reference_coefficients, m.com, m.total_mass, m._gravity, m._bounds))
+        return x
+
+    jax.jit(build)(1.0)
+    got, ref = built[0].analyse(p), m.zero_dynamics().analyse(p)
+    assert set(got) == set(ref)
+    for k in ref:
+        np.testing.assert_array_equal(np.asarray(got[k]), np.asarray(ref[k]), err_msg=k)
+
+
 def test_reference_satisfies_every_condition(p):
     a2, a3 = np.asarray(m.reference_coefficients(p))
     th0, thT = float(p["q1_0"]), -float(p["q1_0"])

@@ -97,8 +97,11 @@ class ZeroDynamics:
     fine: int = 2001
 
     def __post_init__(self):
-        for name, v in zip(("t", "S", "grid", "fine_primitive", "fine_values"), _chebyshev(self.nodes, self.fine)):
-            object.__setattr__(self, "_" + name, jnp.asarray(v))
+        # concrete arrays even where the instance is first built while a function traces
+        # (the torso biped's ``Model.guess``, compiled): kept, a trace's values would leak
+        with jax.ensure_compile_time_eval():
+            for name, v in zip(("t", "S", "grid", "fine_primitive", "fine_values"), _chebyshev(self.nodes, self.fine)):
+                object.__setattr__(self, "_" + name, jnp.asarray(v))
 
     # -- geometry on the constraint ------------------------------------------------
     def config(self, theta, a):
