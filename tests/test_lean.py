@@ -210,9 +210,10 @@ def test_compass_stride_matches_scipy():
 def test_stage_forms_chosen_as_the_engine_traces_the_field_and_both_agree_to_the_bit():
     """The 12 stages are written out for small vector fields and looped for large ones
     (compile time), judged on the field as a stride traces it, parameters traced: the
-    simplest walker's is unrolled, the compass gait's (47 equations with concrete
-    parameters, 82 traced) and the kneed walker's (738) looped. Both forms give the compass
-    the same stride, to the last bit (``LeanDOP853(unroll=...)``)."""
+    simplest walker's and the compass gait's (47 equations with concrete parameters, 82
+    traced; it was once over the line and looped, at 4.6 times an unrolled stride's cost)
+    are unrolled, the kneed walker's (738) looped. Both forms give the compass the same
+    stride, to the last bit (``LeanDOP853(unroll=...)``)."""
     from gaitcycle.hybrid import lean
 
     kneed = gc.get_model("kneed")
@@ -226,12 +227,51 @@ def test_stage_forms_chosen_as_the_engine_traces_the_field_and_both_agree_to_the
     jax.jit(functools.partial(probe, "simplest", M.system))(jnp.zeros(4), P)
     jax.jit(functools.partial(probe, "compass", COMPASS.system))(jnp.zeros(4), p)
     jax.jit(functools.partial(probe, "kneed", kneed.system.domains[0]))(jnp.zeros(6), kneed.make_params())
-    assert picked == {"simplest": True, "compass": False, "kneed": False}
+    assert picked == {"simplest": True, "compass": True, "kneed": False}
     x0 = COMPASS.lift(jnp.asarray(Z_COMPASS), p)
     out = [jstride(COMPASS.system, LeanDOP853(unroll=u))(x0, p) for u in (True, False)]
     for a, b in zip(*(jax.tree.leaves(s) for s in out)):
         assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
     assert int(out[0].status) == 0
+
+
+def test_batches_that_call_lapack_run_their_device_shards_one_after_the_other():
+    """A batch program that calls LAPACK (the compass gait's reset solves a linear system for
+    every state) runs its device shards one after the other, one that does not (the simplest
+    walker's) at the same time: jaxlib's batched LAPACK kernels wait on XLA's intra-op pool,
+    and two at once on two cores deadlocked (``maps.stride._calls_lapack``)."""
+    import importlib
+
+    S = importlib.import_module("gaitcycle.maps.stride")
+    xs = jnp.zeros((8, 4))
+    assert S._calls_lapack(COMPASS.system, LEAN, 1024, xs, COMPASS.model.make_params()) is True
+    assert S._calls_lapack(M.system, LEAN, 1024, xs, P) is False
+    kneed = gc.get_model("kneed")
+    assert S._calls_lapack(kneed.system, LEAN, 1024, jnp.zeros((8, 6)), kneed.make_params()) is True
+
+
+@pytest.mark.slow
+def test_twenty_thousand_compass_strides_on_two_devices_finish(tmp_path):
+    """``stride_batch`` of 20000 compass states on two CPU devices returns, with the bits of
+    one device. Slow: a 20000-state batch in a subprocess bounded by a timeout, the only way
+    to see a deadlock, which no small batch shows: jaxlib splits a batch of matrices over
+    the thread pool from about 926 of the compass's 6x6 systems; with both shards' resets
+    inside that kernel at once this call never returned (4 runs of 4, stages unrolled)."""
+    import subprocess
+    import sys
+
+    script = (
+        "import numpy as np, jax, gaitcycle as gc\n"
+        "m = gc.get_model('compass'); p = m.make_params(); x0 = np.asarray(gc.find_gait(m).state)\n"
+        "xs = x0 + 0.01 * np.random.default_rng(0).standard_normal((20000, 4))\n"
+        "r = [gc.stride_batch(m.system, xs, p, integrator=gc.LeanDOP853(), devices=k) for k in (2, 1)]\n"
+        "same = all(np.asarray(a).tobytes() == np.asarray(b).tobytes() for a, b in zip(*map(jax.tree.leaves, r)))\n"
+        "print('same' if same else 'differ', int(np.sum(np.asarray(r[0].status) == 0)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    word, strikes = out.stdout.split()
+    assert word == "same" and int(strikes) > 10000
 
 
 # -- derivatives -------------------------------------------------------------------------

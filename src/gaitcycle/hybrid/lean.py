@@ -85,16 +85,13 @@ _SAFETY, _MIN_FACTOR, _MAX_FACTOR, _BETA = 0.9, 0.2, 10.0, 0.04
 _EXPO = 1.0 / 8.0 - 0.2 * _BETA  # PI exponents of Hairer's dop853 (beta = 0.04)
 _RUNNING = -1
 # Vector fields up to this many jaxpr equations (counted as a stride traces them, parameters
-# traced: reading them adds equations) get their 12 stages unrolled; larger ones are looped,
-# for compile time. The compass gait's field (47 equations with concrete parameters, 82 as a
-# stride traces it) is looped. Unrolled (``LeanDOP853(unroll=True)``, the same bits) its stride
-# costs 61 µs against 279, its Jacobian 157 against 740, a batch 19.2 against 32.5 µs per
-# stride; but then ``stride_batch`` of 20000 compass states on two CPU devices deadlocked in
-# 4 runs of 4: both devices' programs inside jaxlib's batched LU (the reset's solve), each
-# waiting in ``ParallelBatchMap`` for tasks that need a free worker of the two-thread pool.
-# The looped program ran in 4 of 4. Raising this waits for a multi-device batch that cannot
-# meet two batched LAPACK calls at once (issue 17's closing note, session 10).
-_UNROLL_EQNS = 60
+# traced: reading them adds equations) get their 12 stages unrolled; larger ones (the kneed
+# walker's 738, the torso biped's 1599) are looped, for compile time. At 60 the compass gait's
+# field (47 equations with concrete parameters, 82 as a stride traces it) was looped: its
+# stride cost 279 µs against 61 µs unrolled, its Jacobian 740 against 157 µs, a batch 32.5
+# against 19.2 µs per stride, with the same compile time and the same bits. (Unrolled, 20000
+# compass strides on two devices deadlocked in jaxlib's batched LU: ``maps.stride._calls_lapack``.)
+_UNROLL_EQNS = 200
 _sg = lax.stop_gradient
 
 

@@ -165,8 +165,11 @@ def stride_batch(system: HybridSystem, xs, p, *, integrator=None, lanes: int = 1
     strides run at a time and a lane takes the next queued state as soon as its stride
     ends, so that a few long strides (falls, slow gaits) do not hold the whole batch; the
     default (``Integrator``) is ``vmap(stride)``. ``devices``: split the batch over that many JAX CPU devices
-    (None: all of them; gaitcycle makes one per core, ``_config``), each on its own thread;
-    inside a caller's ``jit`` the batch runs as one program on the caller's device.
+    (None: all of them; gaitcycle makes one per core, ``_config``), which run at the same
+    time, except where the program calls LAPACK (a linear solve in a flow or a reset: the
+    compass gait's reset, the kneed walker's and the torso biped's flows): its shards run
+    one after the other (``_calls_lapack``; two at once can deadlock). Inside a caller's
+    ``jit`` the batch runs as one program on the caller's device.
 
     Deterministic: with ``LeanDOP853`` a state's result is the same to the last bit in any
     batch, for any ``lanes``, on 1 or 2 devices and in any process (``tests/test_determinism.py``).
@@ -190,19 +193,58 @@ def stride_batch(system: HybridSystem, xs, p, *, integrator=None, lanes: int = 1
     try:
         if k == 1:
             return _batch(system, integ, lanes, xs, p)
-        # One program per device, dispatched asynchronously so the shards run at the same
-        # time, each exactly the one-device program on its shard. (A shard_map over the CPU
-        # devices, the first way this was built, deadlocked in XLA's CPU runtime on some
-        # batches: the compass gait, 2000 states on 2 devices, never returned.)
+        # One program per device, each exactly the one-device program on its shard,
+        # dispatched asynchronously so that the shards run at the same time, unless the
+        # program calls LAPACK (``_calls_lapack``): then one after the other.
         N, devs = xs.shape[0], jax.devices("cpu")[:k]
         pad = -N % k  # equal shards: repeat the last state, drop its copies after
         xp = jnp.concatenate([xs, jnp.repeat(xs[-1:], pad, axis=0)]) if pad else jnp.asarray(xs)
         shards = jnp.split(xp, k)
-        outs = [_batch(system, integ, lanes, jax.device_put(x, d), jax.device_put(p, d)) for x, d in zip(shards, devs)]
+        one_at_a_time = _calls_lapack(system, integ, lanes, shards[0], p)
+        outs = []
+        for x, d in zip(shards, devs):
+            outs.append(_batch(system, integ, lanes, jax.device_put(x, d), jax.device_put(p, d)))
+            if one_at_a_time:
+                jax.block_until_ready(outs[-1])
     except KeyError as e:
         raise _missing_key(e, "stride_batch") from None
     out = jax.tree.map(lambda *a: jnp.concatenate([jax.device_put(v, devs[0]) for v in a]), *outs)
     return jax.tree.map(lambda a: a[:N], out) if pad else out
+
+
+# jax's CPU linear algebra (jaxlib's LAPACK kernels: LU, triangular solves, Cholesky, QR,
+# eigen- and singular values) splits a large enough batch of matrices over XLA's intra-op
+# thread pool and waits, on the pool thread that runs it, for the pieces. Two device programs
+# inside such a kernel at once, on a pool of two threads (two cores), wait for each other for
+# ever: 20000 compass strides on two devices (its reset solves a 6x6 system for every state)
+# deadlocked in 4 runs of 4 with the stages unrolled. (A shard_map over the devices, the
+# first way this was built, "deadlocked in XLA's CPU runtime" on 2000 compass states: the
+# same wait.) Such programs run their shards one after the other.
+_LAPACK_PRIMITIVES = frozenset({"lu", "triangular_solve", "cholesky", "eigh", "eig", "svd", "qr", "geqrf", "geqp3",
+                                "householder_product", "schur", "hessenberg", "tridiagonal", "tridiagonal_solve"})
+_lapack_calls: dict = {}
+
+
+def _calls_lapack(system, integ, lanes, x, p) -> bool:
+    """Whether the one-device batch program for states shaped like ``x`` calls a LAPACK
+    kernel (a primitive of ``_LAPACK_PRIMITIVES`` anywhere in its jaxpr), once per shape."""
+    key = (system, integ, lanes, x.shape, str(x.dtype), jax.tree.structure(p),
+           tuple((np.shape(v), str(np.result_type(v))) for v in jax.tree.leaves(p)))
+    if key not in _lapack_calls:
+        _lapack_calls[key] = _has_primitive(_batch.trace(system, integ, lanes, x, p).jaxpr.jaxpr, _LAPACK_PRIMITIVES)
+    return _lapack_calls[key]
+
+
+def _has_primitive(jaxpr, names) -> bool:
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name in names:
+            return True
+        for v in eqn.params.values():
+            for sub in v if isinstance(v, (tuple, list)) else (v,):
+                inner = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr's jaxpr, or a Jaxpr itself
+                if hasattr(inner, "eqns") and _has_primitive(inner, names):
+                    return True
+    return False
 
 
 @functools.partial(jax.jit, static_argnums=(0, 2))
