@@ -236,15 +236,10 @@ def _calls_lapack(system, integ, lanes, x, p) -> bool:
 
 
 def _has_primitive(jaxpr, names) -> bool:
-    for eqn in jaxpr.eqns:
-        if eqn.primitive.name in names:
-            return True
-        for v in eqn.params.values():
-            for sub in v if isinstance(v, (tuple, list)) else (v,):
-                inner = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr's jaxpr, or a Jaxpr itself
-                if hasattr(inner, "eqns") and _has_primitive(inner, names):
-                    return True
-    return False
+    """Whether a primitive of ``names`` is in ``jaxpr`` or any jaxpr nested in it."""
+    from jax.extend.core import subjaxprs
+
+    return any(e.primitive.name in names for e in jaxpr.eqns) or any(_has_primitive(j, names) for j in subjaxprs(jaxpr))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 2))
