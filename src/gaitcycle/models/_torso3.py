@@ -192,13 +192,25 @@ def foot_height(x, p):
     return p["L"] * (jnp.cos(x[0]) - jnp.cos(x[1]))
 
 
-def ground_reaction(x, p):
-    """Vertical force R_N = M (g + ÿ_G) on the stance foot in the closed loop."""
+def reactions(x, p):
+    """(R_N, R_T) = (M (g + ÿ_G), M ẍ_G): the vertical and horizontal forces on the stance foot in
+    the closed loop, from one evaluation of the closed-loop flow. The unilateral fall needs both at
+    every evaluation, inside the stride loop's crossing search: computed apart, each carried its
+    own copy of the flow (the walk kernel's program was 10 times the bilateral one's)."""
     q, qd = x[:3], x[3:]
     qdd = closed_loop_flow(x, p)[3:]
-    yg = lambda q_: com(q_, p)[1]  # noqa: E731
-    grad_y, hess_qd = jax.jvp(jax.grad(yg), (q,), (qd,))
-    return total_mass(p) * (p["g"] + grad_y @ qdd + hess_qd @ qd)
+
+    def acceleration(i):  # the i-th coordinate of the centre of mass, differentiated twice in time
+        grad, hess_qd = jax.jvp(jax.grad(lambda q_: com(q_, p)[i]), (q,), (qd,))
+        return grad @ qdd + hess_qd @ qd
+
+    M = total_mass(p)
+    return M * (p["g"] + acceleration(1)), M * acceleration(0)
+
+
+def ground_reaction(x, p):
+    """Vertical force R_N = M (g + ÿ_G) on the stance foot in the closed loop."""
+    return reactions(x, p)[0]
 
 
 def falls_back(x, p):
@@ -211,11 +223,7 @@ def lifts_off(x, p):
 
 def tangential_reaction(x, p):
     """Horizontal force R_T = M ẍ_G on the stance foot in the closed loop (friction must supply it)."""
-    q, qd = x[:3], x[3:]
-    qdd = closed_loop_flow(x, p)[3:]
-    xg = lambda q_: com(q_, p)[0]  # noqa: E731
-    grad_x, hess_qd = jax.jvp(jax.grad(xg), (q,), (qd,))
-    return total_mass(p) * (grad_x @ qdd + hess_qd @ qd)
+    return reactions(x, p)[1]
 
 
 def contact_violation(x, p):
@@ -223,7 +231,7 @@ def contact_violation(x, p):
     (unilateral, Coulomb friction with coefficient μ_f = p["friction"]), positive once it lifts
     off or slips. The second term is the signed distance to the edge of the friction cone, so
     the event stays well scaled for any μ_f (a large μ_f leaves only the lift-off)."""
-    RN, RT = ground_reaction(x, p), tangential_reaction(x, p)
+    RN, RT = reactions(x, p)
     mu = p["friction"]
     return jnp.maximum(-RN, (jnp.abs(RT) - mu * RN) / jnp.sqrt(1.0 + mu**2)) / (total_mass(p) * p["g"])
 

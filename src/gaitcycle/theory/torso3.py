@@ -38,6 +38,7 @@ from ..cycles.solve import NewtonStatus, damped_newton
 from ..maps.simulate import simulate_system as simulate
 
 from ..models import torso3 as model
+from ..models.base import Params
 
 parts = model.parts  # the biped's zero dynamics, reference, reactions and unilateral system
 
@@ -84,13 +85,29 @@ def params(overrides: Mapping[str, float] | None = None, **kw) -> dict:
     return model.make_params(overrides, **kw)
 
 
+def _as_params(p: Mapping | None) -> Params:
+    """``p`` as a ``Params`` of ``models.torso3`` (None: the defaults), without validating it.
+
+    The analyses below are compiled programs of the parameter pytree, and a program is built
+    per pytree structure: a plain dict and a ``Params`` with the same values are two programs
+    (the closed loop's walk kernel took 40-80 s to compile for each). Every entry point reads
+    its parameters through here, so one structure reaches the kernels whatever the caller
+    passed. Values pass as they are (``Params.replace``): the families below explore values,
+    such as m3 = 1/μ, that no user-facing check was written for."""
+    if p is None:
+        return params()
+    if isinstance(p, Params) and p.model == model.name:
+        return p
+    return params().replace(**p)
+
+
 def _numbers(d) -> dict:
     return {k: (np.asarray(v).tolist() if np.ndim(v) else float(v)) for k, v in d.items()}
 
 
 def predict(p: Mapping | None = None) -> dict:
     """The 1-D map's predictions (37)–(39), basin and failure data at parameters ``p``."""
-    p = params() if p is None else {k: jnp.asarray(v, dtype=float) for k, v in p.items()}
+    p = _as_params(p)
     return _numbers(_analyse(p))
 
 
@@ -201,7 +218,7 @@ def _identified(reading, I, p0, I3, r3, iterations, residual) -> dict:
     if I3 < 0 or r3 < 0:
         raise ComputationError(f"identify: no physical solution for I = {I}: I3 = {I3:g}, r3 = {r3:g}",
                                "the printed numbers admit no torso with I3 >= 0, r3 >= 0 here")
-    a = predict({**p0, "I3": I3, "r3": r3})
+    a = predict(p0.replace(I3=I3, r3=r3))
     return {"reading": reading, "I": float(I), "I3": I3, "r3": r3, "iterations": iterations,
             "residual": residual, "f_sigma_min": a["f_sigma_min"],
             "f_sigma_ratio": a["f_sigma_min"] / a["f_sigma_0"], "regular": a["f_sigma_min"] > 0}
@@ -285,14 +302,12 @@ def table_one(p: Mapping | None = None, mus: Sequence[float] = tuple(r[0] for r 
     """T^μ and Q* for μ = 1/m3; the reference (29) is recomputed for each m3 (its slopes
     at q1(0) come from the impact map). I3 is kept fixed unless ``scale_torso_inertia``
     (then I3/m3 is kept, as for a torso of fixed shape)."""
-    p = params() if p is None else dict(p)
+    p = _as_params(p)
     rows = []
     for mu in mus:
         if not mu > 0:
             raise ValueError(f"table_one: mu = 1/m3 must be positive, got {mu!r}")
-        q = {**p, "m3": jnp.asarray(1.0 / mu)}
-        if scale_torso_inertia:
-            q["I3"] = p["I3"] * (1.0 / mu) / p["m3"]
+        q = p.replace(m3=1.0 / mu, **({"I3": p["I3"] * (1.0 / mu) / p["m3"]} if scale_torso_inertia else {}))
         a = predict(q)
         rows.append({"mu": float(mu), "m3": 1.0 / mu, "step_time": a["step_time"], "Q_star": a["Q_star"],
                      "slope": a["slope"], "delta": a["delta"], "f_sigma_min": a["f_sigma_min"],
@@ -320,7 +335,7 @@ def decomposition(p: Mapping | None = None, mus: Sequence[float] = (1e-1, 5e-2, 
     keeps I3/m3 (``scale_torso_inertia``): with I3 fixed, f_σ changes sign once m3 passes 50–100 kg
     and (31) is singular (rows carry ``regular``).
     """
-    p = params() if p is None else dict(p)
+    p = _as_params(p)
     ext = table_one(p, (2e-6, 1e-6), scale_torso_inertia=scale_torso_inertia)
     T0 = 2 * ext[1]["step_time"] - ext[0]["step_time"]
     Q0 = 2 * ext[1]["Q_star"] - ext[0]["Q_star"]
@@ -366,7 +381,7 @@ def equal_velocity_inertia(guess=(0.07, 0.25, 0.12)) -> dict:
     p0 = params()
 
     def residual(v):
-        r2, r3, J = parts.impact_ratios({**p0, "I": v[0], "I3": v[1], "r3": v[2]})
+        r2, r3, J = parts.impact_ratios(p0.replace(I=v[0], I3=v[1], r3=v[2]))
         return jnp.stack([J - J_PRINTED, r3 - QDOT3_RATIO_PRINTED, r2 - 1.0])
 
     sol = _newton(residual, guess, 1e-13, 30)
@@ -401,7 +416,7 @@ def assess(p: Mapping | None = None, *, table: bool = True) -> dict:
     ``valid`` needs all three: the zero dynamics regular with margin (min f_σ / f_σ(q1(0)) ≥ 0.1),
     a positive ground reaction along the whole nominal step, and a non-empty basin (1-D map)
     containing the fixed point."""
-    p = params() if p is None else {k: jnp.asarray(v, dtype=float) for k, v in p.items()}
+    p = _as_params(p)
     a = predict(p)
     fm = failure_modes(a)
     RN, RT = (np.asarray(v) for v in _nominal_forces(p))
@@ -490,7 +505,7 @@ def closed_loop(qdot1_0: float, p: Mapping | None = None, *, steps: int = 12, pe
     each step, step times, how it ended, the largest tracking error |y| and torque |Γ| and
     the smallest R_N in each step.
     """
-    p = params() if p is None else dict(p)
+    p = _as_params(p)
     x0 = start_state(qdot1_0, p, start)
     if perturb is not None:
         x0 = x0 + np.asarray(perturb, dtype=float)
@@ -551,7 +566,7 @@ def closed_loop_basin(p: Mapping | None = None, qdot1_grid: Sequence[float] | No
     (step, time, forces) and the final q̇1 per start, and the interval of walking starts
     (its hull, with ``contiguous``).
     """
-    p = params() if p is None else dict(p)
+    p = _as_params(p)
     grid = np.round(np.arange(-3.0, -0.2 + 1e-9, 0.05), 10) if qdot1_grid is None else np.asarray(qdot1_grid, float)
     star = predict(p)["qdot1_0"]
     labels, fails, finals = [], [], []
