@@ -150,7 +150,9 @@ def energy_relation_roots(a, b, p):
 def branch(state, p) -> int:
     """Which root of (22) a symmetric gait's post-impact state lies on: 0 (larger |d|, stable), 1, or −1."""
     state = np.asarray(state, dtype=np.float64)  # numpy: indexing it runs no program
-    # one compiled program kept on disk (a warm process neither traces nor compiles it), not ~100 eager ones
+    # one compiled program kept on disk (a warm process neither traces nor compiles it), not ~100 eager ones;
+    # the parameters as a plain dict whatever the caller passed (a Params is another pytree: another program)
+    p = {k: np.asarray(v, dtype=np.float64) for k, v in p.items()}
     roots, f = disk_jit(energy_relation_roots, (), (state[0], state[2], p))
     err = np.abs(np.asarray(f) - float(state[3]))
     scale = 1e-6 * (1.0 + abs(float(state[3])))
@@ -172,8 +174,7 @@ def _guess(z):
 
 def _on_branch(i):
     def accepts(gait):
-        p = {k: np.asarray(v, dtype=np.float64) for k, v in gait.params.items()}  # numpy: no program
-        return branch(gait.state, p) == i
+        return branch(gait.state, gait.params) == i
 
     return accepts
 
