@@ -292,3 +292,30 @@ def test_closed_loop_basin_printed_protocol():
 def test_cli_failed_identification_exits_1():
     r = runner.invoke(app, ["torso3", "--leg-inertia", "100"])
     assert r.exit_code == 1 and "error: identify" in r.output and "Traceback" not in r.output
+
+
+def test_closed_loop_with_given_parameters_runs_the_default_parameters_program():
+    """The same programs whatever form the parameters come in: the defaults (None), a plain dict
+    and the model's Params with other values. Before, a given mapping became a plain dict while
+    the defaults were a Params: two pytree structures, and the walk kernel (40-80 s of compile)
+    was built twice. The second and third calls trace and compile nothing."""
+    from jax import monitoring
+
+    events = []
+    listening = [False]
+
+    def listen(event, duration, **kw):
+        if listening[0] and event in ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/backend_compile_duration"):
+            events.append((event, kw.get("fun_name")))
+
+    monitoring.register_event_duration_secs_listener(listen)
+    first = th.closed_loop(-1.53, steps=1)
+    listening[0] = True
+    try:
+        as_dict = th.closed_loop(-1.53, {k: float(v) for k, v in th.params().items()}, steps=1)
+        other = th.closed_loop(-1.6, th.params(kp=float(th.params()["kp"]) * 1.1, friction=1e6), steps=1)
+    finally:
+        listening[0] = False
+    assert events == []
+    np.testing.assert_array_equal(as_dict["qdot1_plus"], first["qdot1_plus"])
+    assert other["ended"] in ("walks", "lost contact", "falls back")
