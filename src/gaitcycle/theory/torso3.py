@@ -80,7 +80,7 @@ TABLE_I = (
 _analyse = jax.jit(parts.zero_dynamics().analyse)
 
 
-def params(overrides: Mapping[str, float] | None = None, **kw) -> dict:
+def params(overrides: Mapping[str, float] | None = None, **kw) -> Params:
     """Validated parameter pytree of ``models.torso3`` (defaults: the identified set)."""
     return model.make_params(overrides, **kw)
 
