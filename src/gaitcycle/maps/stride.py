@@ -227,9 +227,11 @@ _lapack_calls: dict = {}
 
 def _calls_lapack(system, integ, lanes, x, p) -> bool:
     """Whether the one-device batch program for states shaped like ``x`` calls a LAPACK
-    kernel (a primitive of ``_LAPACK_PRIMITIVES`` anywhere in its jaxpr), once per shape."""
-    key = (system, integ, lanes, x.shape, str(x.dtype), jax.tree.structure(p),
-           tuple((np.shape(v), str(np.result_type(v))) for v in jax.tree.leaves(p)))
+    kernel (a primitive of ``_LAPACK_PRIMITIVES`` anywhere in its jaxpr), once per program:
+    keyed as ``_batch`` compiles, on the static arguments and the shapes of the others (an
+    integrator's tolerances are runtime values, so a new tolerance is the same program)."""
+    leaves, tree = jax.tree.flatten((integ, x, p))
+    key = (system, lanes, tree, tuple((np.shape(v), str(np.result_type(v))) for v in leaves))
     if key not in _lapack_calls:
         _lapack_calls[key] = _has_primitive(_batch.trace(system, integ, lanes, x, p).jaxpr.jaxpr, _LAPACK_PRIMITIVES)
     return _lapack_calls[key]
