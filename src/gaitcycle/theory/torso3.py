@@ -307,7 +307,9 @@ def table_one(p: Mapping | None = None, mus: Sequence[float] = tuple(r[0] for r 
     for mu in mus:
         if not mu > 0:
             raise ValueError(f"table_one: mu = 1/m3 must be positive, got {mu!r}")
-        q = p.replace(m3=1.0 / mu, **({"I3": p["I3"] * (1.0 / mu) / p["m3"]} if scale_torso_inertia else {}))
+        q = p.replace(m3=1.0 / mu)
+        if scale_torso_inertia:
+            q = q.replace(I3=p["I3"] * (1.0 / mu) / p["m3"])
         a = predict(q)
         rows.append({"mu": float(mu), "m3": 1.0 / mu, "step_time": a["step_time"], "Q_star": a["Q_star"],
                      "slope": a["slope"], "delta": a["delta"], "f_sigma_min": a["f_sigma_min"],
