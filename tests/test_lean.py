@@ -328,6 +328,72 @@ def test_jit_and_vmap_agree_and_are_deterministic():
     np.testing.assert_array_equal(again.x_plus, jstride(M.system)(xs[0], P).x_plus)
 
 
+def _fall_case(name):
+    if name == "simplest":
+        return M.system, jnp.stack([X["long"], X["short"], M.section.lift(jnp.asarray([0.2, 0.0]), P)]), P
+    p = COMPASS.model.make_params()
+    zs = [Z_COMPASS, Z_COMPASS * 0.97, Z_COMPASS * np.array([1.0, 0.3, 0.3])]
+    return COMPASS.system, jnp.stack([COMPASS.lift(jnp.asarray(z), p) for z in zs]), p
+
+
+@pytest.mark.parametrize("name", ["simplest", pytest.param("compass", marks=pytest.mark.slow)])
+def test_lone_stride_kernel_runs_alone_and_agrees_with_the_shared_one_to_the_bit(monkeypatch, name):
+    """A stride on its own runs the lone kernel (its event located in the iteration of its
+    step, no stages carried); a ``vmap`` of strides and every derivative (``jacfwd`` in the
+    state and in the parameters, ``vmap`` of ``jacfwd``, second order) run the shared one.
+    Which kernel each program traces is read off ``lean._run``; every output, dense samples
+    included, is the shared kernel's to the last bit, for two strides that strike and one
+    that falls. The derivatives run the shared kernel by construction (the custom ``jvp``), and
+    their values are checked against saltation matrices and differences by the tests below; the
+    compass case (slow: 10 more programs to compile) checks them too to the bit, each
+    transformation against the shared kernel's own, on a field with a mass matrix."""
+    from gaitcycle.hybrid import lean
+
+    traced = []
+    run = lean._run
+    monkeypatch.setattr(lean, "_run", lambda *a: traced.append(a[-1]) or run(*a))
+    system, xs, p = _fall_case(name)
+
+    def shared(x, p, dense=0):
+        return lean._run(system, LEAN, x, p, dense, True, False)
+
+    def flow(x, p, dense=0):
+        return LEAN.flow_to_guard(system, x, p, dense=dense)
+
+    def bits(a, b):
+        return all(np.array_equal(u, v, equal_nan=True) for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+    def kernels(f, *args):
+        traced.clear()
+        jax.make_jaxpr(f)(*args)
+        return sorted(set(traced))
+
+    def state(f):
+        return lambda x, p: f(x, p)[1]
+
+    def both(transform, *args):
+        return [jax.jit(transform(f))(*args) for f in (flow, shared)]
+
+    assert kernels(flow, xs[0], p) == [True]
+    assert kernels(jax.jacfwd(state(flow)), xs[0], p) == [False]
+    assert kernels(jax.jacfwd(state(flow), argnums=1), xs[0], p) == [False]
+    assert kernels(jax.vmap(flow, in_axes=(0, None)), xs, p) == [False, True]  # the primal traced, then the rule
+    statuses = []
+    for x in xs:
+        out = both(lambda f: f, x, p)
+        statuses.append(int(out[0][2]))
+        assert bits(*out)
+        assert bits(*both(lambda f: functools.partial(f, dense=7), x, p))
+        if name == "compass":
+            assert bits(*both(lambda f: jax.jacfwd(state(f)), x, p))
+            assert bits(*both(lambda f: jax.jacfwd(state(f), argnums=1), x, p))
+    assert statuses[:2] == [0, 0] and statuses[2] != 0
+    assert bits(*both(lambda f: jax.vmap(f, in_axes=(0, None)), xs, p))
+    if name == "compass":
+        assert bits(*both(lambda f: jax.vmap(jax.jacfwd(state(f)), in_axes=(0, None)), xs, p))
+        assert bits(*both(lambda f: jax.jacfwd(jax.jacfwd(state(f))), xs[0], p))
+
+
 def test_contract_shapes_match_diffrax():
     out_l = flow_to_guard(M.system, X["long"], P, LEAN, dense=7)
     out_d = flow_to_guard(M.system, X["long"], P, gc.Integrator(), dense=7)

@@ -42,6 +42,8 @@ Hairer's ``dop853.f``, as in scipy):
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -166,11 +168,65 @@ def _select(values, index):
     return out
 
 
-def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
-    carry, body = _kernel(system, integ, x0, p, dense)
+def _run(system: HybridSystem, integ, x0, p, dense: int, unroll: bool, lone: bool):
+    carry, body = _kernel(system, integ, x0, p, dense, unroll=unroll, lone=lone)
     c = lax.while_loop(lambda c: c["status"] == _RUNNING, body, carry)
     samples = _samples(c, len(system.guard.phases), dense) if dense > 0 else None
     return c["t"], c["x"], c["status"], samples
+
+
+def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
+    """One stride's flow: the lone kernel for a stride on its own, the shared kernel for a
+    ``vmap`` and for derivatives.
+
+    With written-out stages, a stride on its own runs the lone kernel: the step's ``lax.cond``
+    is a real branch there, so a step that goes on to locate its event does so in the same
+    iteration, from the stages in hand plus the four dense ones, and the loop carries no
+    stages. Under ``vmap`` the ``cond`` becomes a select that would pay for the located
+    branch on every step, so a batch runs the shared kernel (``_kernel``), which spends one
+    more iteration on a located step, in the slots of the ordinary stages. A traced stride
+    cannot tell whether it is being batched: ``jax.custom_batching.custom_vmap`` gives the two
+    their own programs. Its ``jvp`` (``jax.custom_jvp``, with symbolic zeros so that only the
+    arguments being differentiated carry tangents) is the shared kernel's, as before: a
+    ``jacfwd`` and a ``vmap`` of one run the same program. Both kernels take the same steps with
+    the same arithmetic: their results are the same to the last bit (``tests/test_lean.py``).
+    """
+    unroll = _unrolls(lambda x: system.flow(x, p), x0) if integ.unroll is None else integ.unroll
+    if not unroll:
+        return _run(system, integ, x0, p, dense, unroll, lone=False)
+    dyn, static = eqx.partition((integ, p), eqx.is_array)
+    # the array leaves as flat arguments (custom_vmap wants argument trees with no empty nodes)
+    leaves, tree = jax.tree.flatten(dyn)
+
+    def kernel(lone):
+        def run(*args):
+            integ_, p_ = eqx.combine(jax.tree.unflatten(tree, list(args[:-1])), static)
+            return _run(system, integ_, args[-1], p_, dense, unroll, lone)
+        return run
+
+    lone = jax.custom_batching.custom_vmap(kernel(True))
+
+    @lone.def_vmap
+    def _batched(axis_size, in_batched, *args):
+        del axis_size
+        out = jax.vmap(kernel(False), in_axes=[0 if b else None for b in in_batched])(*args)
+        return out, jax.tree.map(lambda _: True, out)
+
+    stride = jax.custom_jvp(lone)
+
+    @functools.partial(stride.defjvp, symbolic_zeros=True)
+    def _jvp(primals, tangents):
+        live = [i for i, t in enumerate(tangents) if not isinstance(t, jax.custom_derivatives.SymbolicZero)]
+
+        def moved(*v):
+            a = list(primals)
+            for i, vi in zip(live, v):
+                a[i] = vi
+            return kernel(False)(*a)
+
+        return jax.jvp(moved, tuple(primals[i] for i in live), tuple(tangents[i] for i in live))
+
+    return stride(*leaves, x0)
 
 
 def _flow_to_guard_batch(system: HybridSystem, integ, xs, p, lanes: int):
@@ -262,8 +318,13 @@ def _unrolls(f, x0) -> bool:
     return len(jax.make_jaxpr(f)(x0).jaxpr.eqns) <= _UNROLL_EQNS
 
 
-def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
-    """(initial carry, loop body) of one stride from x0; h0 defaults to Hairer's starting step."""
+def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None, unroll=None, lone: bool = False):
+    """(initial carry, loop body) of one stride from x0; h0 defaults to Hairer's starting step.
+
+    ``unroll``: None chooses by the size of the vector field (``_unrolls``). ``lone`` (written-out
+    stages only): the kernel of a stride on its own (``_flow_to_guard``), which locates an event
+    in the iteration of its step and carries no stages; the default is the kernel that serves
+    ``vmap`` and the refilled batches."""
     phases = system.guard.phases
     n_ph = len(phases)
     dirs = [c.direction for c in phases]
@@ -283,7 +344,10 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         """The phase's surface at y, signed so that its crossing's after side is > 0."""
         return _select([1.0 if d == UP else -1.0 for d in dirs], phase) * phase_value(y, phase)
 
-    unroll = _unrolls(f, x0) if integ.unroll is None else integ.unroll
+    if unroll is None:
+        unroll = _unrolls(f, x0) if integ.unroll is None else integ.unroll
+    if lone and not unroll:
+        raise ValueError("_kernel: the lone kernel writes its stages out (unroll=True)")
     # written-out stages keep K as 16 separate buffers (no stacking and slicing on every step)
     pack = tuple if unroll else jnp.stack
 
@@ -304,6 +368,11 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         K=pack([jnp.zeros((n,), dt)] * 16),
         x1=x0,
     )
+    # what the lone kernel need not carry from one iteration to the next: its step and the
+    # located event are one iteration
+    passing = ("h_next", "locate", "cross_p", "cross_f", "K", "x1")
+    if lone:
+        carry = {k: v for k, v in carry.items() if k not in passing}
     if record:
         S = integ.max_steps
         carry.update(
@@ -350,7 +419,23 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         K = lax.fori_loop(0, 12, slot, c["K"])
         return [K[i] for i in range(16)]
 
-    stages = stages_unrolled if unroll else stages_looped
+    def step_stages(c):
+        """The lone kernel's 12 stages of the step from x."""
+        x, h = c["x"], c["h"]
+        K = []
+        for s in range(12):
+            K.append(f(x if s == 0 else x + h * _comb(K, _A[s])))
+        return K
+
+    def dense_stages(c, K):
+        """The lone kernel's K13 = f(x1) and the dense stages K14-16, after the step's 12."""
+        x, h = c["x"], c["h"]
+        K = list(K)
+        for s in range(4):
+            K.append(f(c["x1"] if s == 0 else x + h * _comb(K, _A[12 + s])))
+        return K
+
+    stages = step_stages if lone else stages_unrolled if unroll else stages_looped
 
     def step_end(c, t_new, x_new, h_next):
         """Advance to (t_new, x_new); the time limit clips the next step and ends the stride."""
@@ -412,9 +497,10 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
             locate=go_locate,
             cross_p=(cross_p | graze_p) & go_locate,
             cross_f=((cross_f | graze_f) & go_locate) if fall is not None else jnp.asarray(False),
-            K=pack(K),
-            x1=jnp.where(go_locate, y1, c["x1"]),
+            x1=y1 if lone else jnp.where(go_locate, y1, c["x1"]),
         )
+        if not lone:
+            out["K"] = pack(K)
         return out
 
     def locate(c, K):
@@ -503,7 +589,13 @@ def _kernel(system: HybridSystem, integ, x0, p, dense: int, h0=None):
         K = stages(c)
         return lax.cond(c["locate"], locate, normal, c, K)
 
-    return carry, body
+    def lone_body(c):
+        K = stages(c)
+        out = normal(c, K)
+        carried = lambda o: {k: v for k, v in o.items() if k not in passing}  # noqa: E731
+        return lax.cond(out["locate"], lambda o: carried(locate(o, dense_stages(o, K))), carried, out)
+
+    return carry, (lone_body if lone else body)
 
 
 def _samples(c, n_ph, m):
