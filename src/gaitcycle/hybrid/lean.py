@@ -168,9 +168,36 @@ def _select(values, index):
     return out
 
 
-def _run(system: HybridSystem, integ, x0, p, dense: int, unroll: bool, lone: bool):
+# The carries that a stride's jvp gives a tangent from the start (``_flow_to_guard``); the others
+# (the controller's step-size state, the records, the flags) take one only where the loop gives it.
+_TAKE_TANGENT = ("K", "t", "x", "x1")
+_TAKE_TANGENT_P = ("h", "err_prev")
+
+
+@jax.custom_jvp
+def _with_tangent(a, v):
+    """``a`` itself; under ``jvp`` it has a tangent written out even where it does not depend on
+    ``v`` (zeros), batched like ``v``'s tangents (under ``jacfwd``)."""
+    del v
+    return a
+
+
+@functools.partial(_with_tangent.defjvp, symbolic_zeros=True)
+def _with_tangent_jvp(primals, tangents):
+    a, _ = primals
+    a_dot, v_dot = tangents
+    zero = jax.custom_derivatives.SymbolicZero
+    # 0.0 exactly, batched like the tangents: the sum of an empty slice of them
+    nought = sum((jnp.ravel(t)[:0].sum() for t in jax.tree.leaves(v_dot) if not isinstance(t, zero)),
+                 jnp.zeros((), jnp.float64))
+    a_dot = jax.tree.map(lambda x, d: jnp.zeros_like(x) + nought.astype(x.dtype) if isinstance(d, zero) else d, a, a_dot)
+    return a, a_dot
+
+
+def _run(system: HybridSystem, integ, x0, p, dense: int, unroll: bool, lone: bool, prime=None):
+    """The stride's loop; ``prime`` (optional) maps the kernel's initial carry to the loop's."""
     carry, body = _kernel(system, integ, x0, p, dense, unroll=unroll, lone=lone)
-    c = lax.while_loop(lambda c: c["status"] == _RUNNING, body, carry)
+    c = lax.while_loop(lambda c: c["status"] == _RUNNING, body, carry if prime is None else prime(carry))
     samples = _samples(c, len(system.guard.phases), dense) if dense > 0 else None
     return c["t"], c["x"], c["status"], samples
 
@@ -186,45 +213,62 @@ def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
     branch on every step, so a batch runs the shared kernel (``_kernel``), which spends one
     more iteration on a located step, in the slots of the ordinary stages. A traced stride
     cannot tell whether it is being batched: ``jax.custom_batching.custom_vmap`` gives the two
-    their own programs. Its ``jvp`` (``jax.custom_jvp``, with symbolic zeros so that only the
-    arguments being differentiated carry tangents) is the shared kernel's, as before: a
-    ``jacfwd`` and a ``vmap`` of one run the same program. Both kernels take the same steps with
-    the same arithmetic: their results are the same to the last bit (``tests/test_lean.py``).
+    their own programs. Both kernels take the same steps with the same arithmetic: their results
+    are the same to the last bit (``tests/test_lean.py``).
+
+    The ``jvp`` (``jax.custom_jvp``, with symbolic zeros so that only the arguments being
+    differentiated carry tangents) is the shared kernel's, as before (a ``jacfwd`` and a ``vmap``
+    of one run the same program), started from an initial carry whose tangents are all written
+    out. ``lax.while_loop``'s jvp rule finds which carries take a tangent, and its batching rule
+    which are batched, by tracing the body again until nothing changes; with every tangent there,
+    and batched like the arguments' under ``jacfwd``, one trace of the body does for each. That
+    is a third less tracing for a ``jacfwd`` in the state and half for one in the parameters,
+    with the same values to the bit. The looped stages (large fields) take the same ``jvp``.
     """
     unroll = _unrolls(lambda x: system.flow(x, p), x0) if integ.unroll is None else integ.unroll
-    if not unroll:
-        return _run(system, integ, x0, p, dense, unroll, lone=False)
     dyn, static = eqx.partition((integ, p), eqx.is_array)
     # the array leaves as flat arguments (custom_vmap wants argument trees with no empty nodes)
     leaves, tree = jax.tree.flatten(dyn)
 
+    def unpack(args):
+        integ_, p_ = eqx.combine(jax.tree.unflatten(tree, list(args[:-1])), static)
+        return integ_, p_, args[-1]
+
     def kernel(lone):
         def run(*args):
-            integ_, p_ = eqx.combine(jax.tree.unflatten(tree, list(args[:-1])), static)
-            return _run(system, integ_, args[-1], p_, dense, unroll, lone)
+            integ_, p_, x0_ = unpack(args)
+            return _run(system, integ_, x0_, p_, dense, unroll, lone)
         return run
 
-    lone = jax.custom_batching.custom_vmap(kernel(True))
+    if unroll:
+        primal = jax.custom_batching.custom_vmap(kernel(True))
 
-    @lone.def_vmap
-    def _batched(axis_size, in_batched, *args):
-        del axis_size
-        out = jax.vmap(kernel(False), in_axes=[0 if b else None for b in in_batched])(*args)
-        return out, jax.tree.map(lambda _: True, out)
+        @primal.def_vmap
+        def _batched(axis_size, in_batched, *args):
+            del axis_size
+            out = jax.vmap(kernel(False), in_axes=[0 if b else None for b in in_batched])(*args)
+            return out, jax.tree.map(lambda _: True, out)
+    else:
+        primal = kernel(False)
 
-    stride = jax.custom_jvp(lone)
+    stride = jax.custom_jvp(primal)
 
     @functools.partial(stride.defjvp, symbolic_zeros=True)
     def _jvp(primals, tangents):
         live = [i for i, t in enumerate(tangents) if not isinstance(t, jax.custom_derivatives.SymbolicZero)]
+        # the carries that take a tangent: the state, the stages and time, and with a parameter
+        # (or tolerance) differentiated the step size too, through the located event
+        taking = _TAKE_TANGENT + (_TAKE_TANGENT_P if live != [len(primals) - 1] else ())
 
-        def moved(*v):
+        def run(*v):
             a = list(primals)
             for i, vi in zip(live, v):
                 a[i] = vi
-            return kernel(False)(*a)
+            integ_, p_, x0_ = unpack(a)
+            prime = lambda c: {k: _with_tangent(c[k], v) if k in taking else c[k] for k in c}  # noqa: E731
+            return _run(system, integ_, x0_, p_, dense, unroll, False, prime)
 
-        return jax.jvp(moved, tuple(primals[i] for i in live), tuple(tangents[i] for i in live))
+        return jax.jvp(run, tuple(primals[i] for i in live), tuple(tangents[i] for i in live))
 
     return stride(*leaves, x0)
 
