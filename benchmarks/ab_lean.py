@@ -29,15 +29,16 @@ from gaitcycle.hybrid import lean as lean_now
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def load_lean(rev: str):
-    src = subprocess.run(["git", "show", f"{rev}:src/gaitcycle/hybrid/lean.py"], cwd=ROOT, check=True,
+def load_lean(rev: str, module: str = "lean"):
+    """``gaitcycle.hybrid.<module>`` as it was at ``rev``, loaded beside this tree's."""
+    src = subprocess.run(["git", "show", f"{rev}:src/gaitcycle/hybrid/{module}.py"], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout
-    name = "gaitcycle.hybrid._lean_before"
+    name = f"gaitcycle.hybrid._{module}_before"
     spec = importlib.util.spec_from_loader(name, loader=None)
     mod = importlib.util.module_from_spec(spec)
     mod.__package__ = "gaitcycle.hybrid"
     sys.modules[name] = mod
-    exec(compile(src, f"{rev}:lean.py", "exec"), mod.__dict__)
+    exec(compile(src, f"{rev}:{module}.py", "exec"), mod.__dict__)
     return mod
 
 

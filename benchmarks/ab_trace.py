@@ -1,6 +1,8 @@
-"""A/B of one stride's trace and run times: this tree's ``hybrid/lean.py`` against another revision's.
+"""A/B of one stride's trace and run times: this tree's ``hybrid/lean.py`` (or, with ``--integrator
+diffrax``, ``hybrid/integrate.py``) against another revision's.
 
-    .venv/bin/python benchmarks/ab_trace.py --before REV [--model simplest|compass] [--repeats 5]
+    .venv/bin/python benchmarks/ab_trace.py --before REV [--model simplest|compass] [--integrator lean|diffrax]
+                                            [--repeats 5] [--calls 200]
 
 Both in one process, round-robin (each first in turn), on the model's gait state (its first catalogued gait, found by
 ``find_gait``; the simplest walker's long gait at slope 0.009): for a stride, a ``jacfwd`` in the state and one in
@@ -40,11 +42,15 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--before", required=True, help="git revision whose lean.py is the baseline")
     ap.add_argument("--model", default="simplest")
+    ap.add_argument("--integrator", choices=["lean", "diffrax"], default="lean")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--calls", type=int, default=200)
     args = ap.parse_args()
     system, x, p = _case(args.model)
-    impls = {"before": load_lean(args.before).LeanDOP853(), "after": lean_now.LeanDOP853()}
+    if args.integrator == "lean":
+        impls = {"before": load_lean(args.before).LeanDOP853(), "after": lean_now.LeanDOP853()}
+    else:
+        impls = {"before": load_lean(args.before, "integrate").Integrator(), "after": gc.Integrator()}
 
     def programs(integ):
         def state(x, p):
@@ -72,7 +78,7 @@ def main():
                     jax.block_until_ready(g(x, p))
                     ts.append(time.perf_counter() - t0)
                 run[k, r].append(min(ts))
-    print(f"{args.model}: min of {args.repeats} repeats ({args.calls} calls each for the run time)")
+    print(f"{args.model}, {args.integrator}: min of {args.repeats} repeats ({args.calls} calls each for the run time)")
     print(f"{'':>9} {'trace before':>13} {'after':>8} {'ratio':>6}   {'run before':>11} {'after':>9} {'ratio':>6}  bits")
     for r in rows:
         tb, ta = min(trace["before", r]), min(trace["after", r])

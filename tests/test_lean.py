@@ -394,62 +394,6 @@ def test_lone_stride_kernel_runs_alone_and_agrees_with_the_shared_one_to_the_bit
         assert bits(*both(lambda f: jax.jacfwd(jax.jacfwd(state(f))), xs[0], p))
 
 
-@pytest.mark.parametrize("argnums", [0, 1])
-def test_jacfwd_of_a_stride_traces_the_loop_body_once_per_rule(monkeypatch, argnums):
-    """``lax.while_loop``'s jvp rule finds the carries that take a tangent, and its batching rule
-    those that are batched, by transforming the loop's body until nothing changes: each pass is
-    a trace of the whole step. The stride's jvp starts the loop with those tangents written out
-    (``lean._with_tangent``), so that a ``jacfwd`` in the state or in the parameters transforms
-    the body once in each rule (the shared kernel without it: twice). Counted on JAX's own
-    ``jvp_jaxpr`` and ``batch_jaxpr``, for the loop with the most carries; the values are the
-    unprimed loop's to the bit."""
-    from jax._src.interpreters import ad, batching
-    from jax._src.lax.control_flow import loops
-
-    from gaitcycle.hybrid import lean
-
-    bodies, passes = {}, {"jvp": [], "batch": []}  # the loops' bodies by their carries' count
-
-    def rule(kind, table, fn):
-        def spy(*args, body_jaxpr, body_nconsts, **params):
-            bodies.setdefault(kind, {})[id(body_jaxpr)] = len(body_jaxpr.jaxpr.invars) - body_nconsts
-            return fn(*args, body_jaxpr=body_jaxpr, body_nconsts=body_nconsts, **params)
-        monkeypatch.setitem(table, loops.while_p, spy)
-
-    def transform(kind, name, module):
-        fn = getattr(module, name)
-
-        def spy(jaxpr, *args, **kwargs):
-            passes[kind].append(id(jaxpr))
-            return fn(jaxpr, *args, **kwargs)
-        monkeypatch.setattr(module, name, spy)
-
-    rule("jvp", ad.primitive_jvps, ad.primitive_jvps[loops.while_p])
-    rule("batch", batching.fancy_primitive_batchers, batching.fancy_primitive_batchers[loops.while_p])
-    transform("jvp", "jvp_jaxpr", ad)
-    transform("batch", "batch_jaxpr", batching)
-
-    def counts(f):
-        bodies.clear()
-        for v in passes.values():
-            v.clear()
-        jax.make_jaxpr(jax.jacfwd(lambda x, p: f(x, p)[1], argnums=argnums))(X["long"], P)
-        # the stride's loop is the one with the most carries, in each rule
-        out = {}
-        for kind, seen in bodies.items():
-            widest = max(seen.values())
-            out[kind] = sum(passes[kind].count(b) for b, n in seen.items() if n == widest)
-        return out
-
-    primed = counts(lambda x, p: LEAN.flow_to_guard(M.system, x, p))
-    plain = counts(lambda x, p: lean._run(M.system, LEAN, x, p, 0, True, False))
-    assert primed == {"jvp": 1, "batch": 1}
-    assert plain["jvp"] + plain["batch"] > 2  # what the priming saves
-    jac = [jax.jit(jax.jacfwd(lambda x, p, f=f: f(x, p)[1], argnums=argnums))(X["long"], P)
-           for f in (lambda x, p: LEAN.flow_to_guard(M.system, x, p), lambda x, p: lean._run(M.system, LEAN, x, p, 0, True, False))]
-    assert all(np.array_equal(u, v) for u, v in zip(jax.tree.leaves(jac[0]), jax.tree.leaves(jac[1])))
-
-
 def test_contract_shapes_match_diffrax():
     out_l = flow_to_guard(M.system, X["long"], P, LEAN, dense=7)
     out_d = flow_to_guard(M.system, X["long"], P, gc.Integrator(), dense=7)

@@ -201,3 +201,68 @@ def test_integrator_and_k_are_keywords_with_a_deprecated_positional_form():
     np.testing.assert_array_equal(gc.return_map(M.system, M.section, z, P, k=2, integrator=integ)[0], old[0])
     with pytest.raises(gc.UsageError, match="given twice"):
         gc.stride_jacobian(M.system, X_LONG, P, integ, integrator=integ)
+
+
+def _plain_loop(which):
+    """The stride's loop with the jvp that JAX gives it, unprimed: its state at the end."""
+    from gaitcycle.hybrid import integrate, lean
+
+    if which == "lean":
+        return lambda x, p: lean._run(M.system, gc.LeanDOP853(), x, p, 0, True, False)[1]
+    return lambda x, p: integrate._stride_loop(M.system, gc.Integrator(), x, p)[1]
+
+
+@pytest.mark.parametrize("argnums", [0, 1], ids=["state", "parameters"])
+@pytest.mark.parametrize("which", ["lean", "diffrax"])
+def test_jacfwd_of_a_stride_traces_the_loop_body_once_per_rule(monkeypatch, which, argnums):
+    """``lax.while_loop``'s jvp rule finds the carries that take a tangent, and its batching rule
+    those that are batched, by transforming the loop's body until nothing changes: each pass is
+    a trace of the whole step. A stride's jvp starts the loop with those tangents written out
+    (``hybrid.tangents.primed_jvp``), so that a ``jacfwd`` in the state or in the parameters
+    transforms the body of the stride's loop once in each rule, where the unprimed loop takes
+    more. Counted on JAX's own ``jvp_jaxpr`` and ``batch_jaxpr``, for the loop with the most
+    carries in each rule; the Jacobian is the unprimed loop's to the bit."""
+    from jax._src.interpreters import ad, batching
+    from jax._src.lax.control_flow import loops
+
+    integ = gc.LeanDOP853() if which == "lean" else gc.Integrator()
+    bodies, passes = {}, {"jvp": [], "batch": []}  # each rule's loop bodies, by their carries' count
+
+    def rule(kind, table):
+        fn = table[loops.while_p]
+
+        def spy(*args, body_jaxpr, body_nconsts, **params):
+            bodies.setdefault(kind, {})[id(body_jaxpr)] = len(body_jaxpr.jaxpr.invars) - body_nconsts
+            return fn(*args, body_jaxpr=body_jaxpr, body_nconsts=body_nconsts, **params)
+        monkeypatch.setitem(table, loops.while_p, spy)
+
+    def transform(kind, name, module):
+        fn = getattr(module, name)
+
+        def spy(jaxpr, *args, **kwargs):
+            passes[kind].append(id(jaxpr))
+            return fn(jaxpr, *args, **kwargs)
+        monkeypatch.setattr(module, name, spy)
+
+    rule("jvp", ad.primitive_jvps)
+    rule("batch", batching.fancy_primitive_batchers)
+    transform("jvp", "jvp_jaxpr", ad)
+    transform("batch", "batch_jaxpr", batching)
+
+    def counts(f):
+        bodies.clear()
+        for v in passes.values():
+            v.clear()
+        jax.make_jaxpr(jax.jacfwd(f, argnums=argnums))(X_LONG, P)
+        out = {}
+        for kind, seen in bodies.items():
+            widest = max(seen.values())
+            out[kind] = sum(passes[kind].count(b) for b, n in seen.items() if n == widest)
+        return out
+
+    primed = lambda x, p: integ.flow_to_guard(M.system, x, p)[1]  # noqa: E731
+    assert counts(primed) == {"jvp": 1, "batch": 1}
+    plain = counts(_plain_loop(which))
+    assert plain["jvp"] + plain["batch"] > 2  # what the priming saves
+    jac = [jax.jit(jax.jacfwd(f, argnums=argnums))(X_LONG, P) for f in (primed, _plain_loop(which))]
+    assert all(np.array_equal(u, v) for u, v in zip(jax.tree.leaves(jac[0]), jax.tree.leaves(jac[1])))

@@ -23,6 +23,7 @@ from .._kernels import Deferred
 from ..errors import UsageError
 from .status import Status
 from .system import UP, HybridSystem
+from .tangents import flat, primed_jvp
 
 if TYPE_CHECKING:  # for the annotation only: diffrax is imported where a solve is traced
     import diffrax
@@ -185,12 +186,23 @@ class Integrator(AbstractIntegrator):
         """The diffrax stepper with grazing-aware events (``_stride_loop``); see :func:`flow_to_guard`."""
         check_dense(dense, "Integrator")
         x0 = jnp.asarray(x0, dtype=jnp.result_type(float))
-        t, x, status, phase, starts = _stride_loop(system, self, x0, p)
+        leaves, rebuild = flat((self, p, x0))
+
+        def run(*args, prime=None):
+            integ, p_, x0_ = rebuild(args)
+            return _stride_loop(system, integ, x0_, p_, prime)
+
+        t, x, status, phase, starts = primed_jvp(run, leaves, lambda live: _TAKE_TANGENT)
         samples = _samples(system, self, x0, p, t, x, phase, starts, dense) if dense else None
         return t, x, status, samples
 
 
-def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
+# the carries of ``_stride_loop`` that take a tangent in its jvp (``tangents.primed_jvp``): the
+# state, time and the solver's state (its first stage); the controller's are under stop_gradient
+_TAKE_TANGENT = ("sstate", "t", "x")
+
+
+def _stride_loop(system: HybridSystem, integ: Integrator, x0, p, prime=None):
     """Flow from (0, x0) to the armed guard or a fall, stepping diffrax's solver ourselves.
 
     One loop over all phases. Each accepted step is examined for crossings on the solver's
@@ -200,7 +212,8 @@ def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
     diffrax's ``Event`` sees the sign only at step ends, hence this loop. Step sizes come
     from diffrax's PID controller, under ``stop_gradient``; the event time carries the
     implicit-function derivatives (``crossing.event_time``), so jacfwd through a stride, and
-    jacfwd of it, is exact for the frozen steps.
+    jacfwd of it, is exact for the frozen steps. ``prime`` (optional) maps the initial carry to
+    the loop's (``tangents.primed_jvp``).
     Returns (t, x, status, phase, phase_starts).
     """
     import diffrax
@@ -328,7 +341,7 @@ def _stride_loop(system: HybridSystem, integ: Integrator, x0, p):
             starts=jnp.where((jnp.arange(n_ph) == nxt) & (nxt != k), sg(t_new), c["starts"]),
         )
 
-    c = jax.lax.while_loop(lambda c: c["status"] == _RUNNING, body, carry)
+    c = jax.lax.while_loop(lambda c: c["status"] == _RUNNING, body, carry if prime is None else prime(carry))
     return c["t"], c["x"], c["status"], c["phase"], c["starts"]
 
 

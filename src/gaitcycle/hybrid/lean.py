@@ -42,8 +42,6 @@ Hairer's ``dop853.f``, as in scipy):
 
 from __future__ import annotations
 
-import functools
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -53,6 +51,7 @@ from .crossing import _root, event_time, first_crossing, screen  # noqa: F401  (
 from ..errors import UsageError
 from .integrate import AbstractIntegrator, StrideStatus, _first_step_count, _rows_where, check_dense, fell_on_entry
 from .system import UP, HybridSystem
+from .tangents import flat, primed_jvp
 
 __all__ = ["LeanDOP853"]
 
@@ -168,30 +167,11 @@ def _select(values, index):
     return out
 
 
-# The carries that a stride's jvp gives a tangent from the start (``_flow_to_guard``); the others
-# (the controller's step-size state, the records, the flags) take one only where the loop gives it.
+# the carries that take a tangent in a stride's jvp (``tangents.primed_jvp``): the state, the
+# stages and time; with a parameter differentiated, the step size and its error too (a located
+# event's time, which depends on the parameters, sets the step after it)
 _TAKE_TANGENT = ("K", "t", "x", "x1")
 _TAKE_TANGENT_P = ("h", "err_prev")
-
-
-@jax.custom_jvp
-def _with_tangent(a, v):
-    """``a`` itself; under ``jvp`` it has a tangent written out even where it does not depend on
-    ``v`` (zeros), batched like ``v``'s tangents (under ``jacfwd``)."""
-    del v
-    return a
-
-
-@functools.partial(_with_tangent.defjvp, symbolic_zeros=True)
-def _with_tangent_jvp(primals, tangents):
-    a, _ = primals
-    a_dot, v_dot = tangents
-    zero = jax.custom_derivatives.SymbolicZero
-    # 0.0 exactly, batched like the tangents: the sum of an empty slice of them
-    nought = sum((jnp.ravel(t)[:0].sum() for t in jax.tree.leaves(v_dot) if not isinstance(t, zero)),
-                 jnp.zeros((), jnp.float64))
-    a_dot = jax.tree.map(lambda x, d: jnp.zeros_like(x) + nought.astype(x.dtype) if isinstance(d, zero) else d, a, a_dot)
-    return a, a_dot
 
 
 def _run(system: HybridSystem, integ, x0, p, dense: int, unroll: bool, lone: bool, prime=None):
@@ -216,30 +196,22 @@ def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
     their own programs. Both kernels take the same steps with the same arithmetic: their results
     are the same to the last bit (``tests/test_lean.py``).
 
-    The ``jvp`` (``jax.custom_jvp``, with symbolic zeros so that only the arguments being
-    differentiated carry tangents) is the shared kernel's, as before (a ``jacfwd`` and a ``vmap``
-    of one run the same program), started from an initial carry whose tangents are all written
-    out. ``lax.while_loop``'s jvp rule finds which carries take a tangent, and its batching rule
-    which are batched, by tracing the body again until nothing changes; with every tangent there,
-    and batched like the arguments' under ``jacfwd``, one trace of the body does for each. That
-    is a third less tracing for a ``jacfwd`` in the state and half for one in the parameters,
-    with the same values to the bit. The looped stages (large fields) take the same ``jvp``.
+    The ``jvp`` is the shared kernel's, as before (a ``jacfwd`` and a ``vmap`` of one run the
+    same program), primed (``tangents.primed_jvp``): the loop starts with the tangents of the
+    carries that take one written out, so that ``lax.while_loop``'s jvp and batching rules trace
+    the body once each; a third less tracing for a ``jacfwd`` in the state, half for one in the
+    parameters, the same compiled program. The looped stages (large fields) take the same ``jvp``.
     """
     unroll = _unrolls(lambda x: system.flow(x, p), x0) if integ.unroll is None else integ.unroll
-    dyn, static = eqx.partition((integ, p), eqx.is_array)
-    # the array leaves as flat arguments (custom_vmap wants argument trees with no empty nodes)
-    leaves, tree = jax.tree.flatten(dyn)
-
-    def unpack(args):
-        integ_, p_ = eqx.combine(jax.tree.unflatten(tree, list(args[:-1])), static)
-        return integ_, p_, args[-1]
+    leaves, rebuild = flat((integ, p, x0))
 
     def kernel(lone):
-        def run(*args):
-            integ_, p_, x0_ = unpack(args)
-            return _run(system, integ_, x0_, p_, dense, unroll, lone)
+        def run(*args, prime=None):
+            integ_, p_, x0_ = rebuild(args)
+            return _run(system, integ_, x0_, p_, dense, unroll, lone, prime)
         return run
 
+    primal = None
     if unroll:
         primal = jax.custom_batching.custom_vmap(kernel(True))
 
@@ -248,29 +220,11 @@ def _flow_to_guard(system: HybridSystem, integ, x0, p, dense: int):
             del axis_size
             out = jax.vmap(kernel(False), in_axes=[0 if b else None for b in in_batched])(*args)
             return out, jax.tree.map(lambda _: True, out)
-    else:
-        primal = kernel(False)
 
-    stride = jax.custom_jvp(primal)
+    def taking(live):
+        return _TAKE_TANGENT + (_TAKE_TANGENT_P if live != [len(leaves) - 1] else ())  # x0: the last
 
-    @functools.partial(stride.defjvp, symbolic_zeros=True)
-    def _jvp(primals, tangents):
-        live = [i for i, t in enumerate(tangents) if not isinstance(t, jax.custom_derivatives.SymbolicZero)]
-        # the carries that take a tangent: the state, the stages and time, and with a parameter
-        # (or tolerance) differentiated the step size too, through the located event
-        taking = _TAKE_TANGENT + (_TAKE_TANGENT_P if live != [len(primals) - 1] else ())
-
-        def run(*v):
-            a = list(primals)
-            for i, vi in zip(live, v):
-                a[i] = vi
-            integ_, p_, x0_ = unpack(a)
-            prime = lambda c: {k: _with_tangent(c[k], v) if k in taking else c[k] for k in c}  # noqa: E731
-            return _run(system, integ_, x0_, p_, dense, unroll, False, prime)
-
-        return jax.jvp(run, tuple(primals[i] for i in live), tuple(tangents[i] for i in live))
-
-    return stride(*leaves, x0)
+    return primed_jvp(kernel(False), leaves, taking, primal)
 
 
 def _flow_to_guard_batch(system: HybridSystem, integ, xs, p, lanes: int):
