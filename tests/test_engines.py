@@ -36,6 +36,25 @@ def test_newton_converges_quadratically_with_aux_at_the_root():
     assert 3 <= int(sol.iterations) <= 8 and int(sol.evaluations) == int(sol.iterations) + 1
 
 
+@pytest.mark.parametrize("batched", [False, True], ids=["one", "vmap"])
+def test_newton_traces_its_function_once(batched):
+    """The residual and Jacobian (for a gait: the whole stride map and its ``jacfwd``) are traced
+    once: the shapes of ``aux`` for the loop's carry come from the trace that the loop's body
+    reuses, under ``jit`` and under ``vmap`` of the solve alike; the answer is the same."""
+    traces = []
+
+    def fn(u):
+        traces.append(1)
+        return _fn(lambda u: u ** 3 - 2.0)(u)
+
+    solve = jax.jit(lambda u: damped_newton(fn, u, tol=1e-12, max_iter=30))
+    u0 = jnp.ones((4, 2)) if batched else jnp.ones(2)
+    sol = (jax.vmap(solve) if batched else solve)(u0)
+    assert len(traces) == 1
+    np.testing.assert_allclose(np.asarray(sol.u), np.full(u0.shape, 2.0 ** (1 / 3)), rtol=0, atol=1e-12)
+    assert np.all(np.asarray(sol.status) == NewtonStatus.CONVERGED)
+
+
 def test_newton_statuses():
     quad = lambda u: jnp.stack([u[0] ** 2 - 2.0])  # noqa: E731
     assert int(_solve(quad, [1.0], ok=lambda u: u[0] < 0.0).status) == NewtonStatus.FELL_AT_GUESS

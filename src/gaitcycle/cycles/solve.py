@@ -100,10 +100,12 @@ def damped_newton(
         return jnp.asarray(False) if max_evals is None else n >= max_evals
 
     # fn is traced and compiled once: the guess is the loop's first trial (``first``), not an
-    # evaluation before the loop (which doubled the program: the whole stride map and its Jacobian)
+    # evaluation before the loop (which doubled the program: the whole stride map and its Jacobian);
+    # its aux's shapes come from the trace that the loop's body reuses (``jax.jit``'s cache)
+    fn = jax.jit(fn)
+    u0 = jnp.asarray(u0)
     aux_shape = jax.eval_shape(fn, u0)[3]
     aux_zero = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), aux_shape)
-    u0 = jnp.asarray(u0)
     zero = jnp.zeros((), jnp.result_type(u0.dtype, float))
     # carry: u, aux, ‖R‖, du, λ, iterations, evaluations, status (−1 while running), last trial's aux, first
     init = (u0, aux_zero, zero, jnp.zeros_like(u0), jnp.asarray(1.0), jnp.asarray(0), jnp.asarray(0),

@@ -79,8 +79,9 @@ def primed_jvp(run: Callable, args: Sequence, taking: Callable[[list[int]], Sequ
                 a[i] = vi
 
             def prime(c):
-                return {k: jax.tree.map(lambda a: with_tangent(a, v) if _inexact(a) else a, c[k]) if k in keys else c[k]
-                        for k in c}
+                def written(leaf):
+                    return with_tangent(leaf, v) if _inexact(leaf) else leaf
+                return {k: jax.tree.map(written, c[k]) if k in keys else c[k] for k in c}
 
             return run(*a, prime=prime)
 
