@@ -40,7 +40,7 @@ def _case(name):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--before", required=True, help="git revision whose lean.py is the baseline")
+    ap.add_argument("--before", required=True, help="git revision whose lean.py (or integrate.py) is the baseline")
     ap.add_argument("--model", default="simplest")
     ap.add_argument("--integrator", choices=["lean", "diffrax"], default="lean")
     ap.add_argument("--repeats", type=int, default=5)
