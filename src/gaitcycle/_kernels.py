@@ -5,7 +5,9 @@ solve with events take seconds by themselves. ``disk_jit`` exports the lowered k
 (``jax.export``) under a key made of the function's identity, the static arguments,
 the argument shapes, the source of every module involved and the versions of JAX and of the libraries
 that shape a kernel (diffrax, equinox, SymPy, ...), and
-reloads it in later processes. Any failure falls back to ordinary ``jax.jit``.
+reloads it in later processes; the executable compiled from it is kept beside it (``exec/``,
+keyed by the host too) and read back without lowering or compiling anything. Any failure falls
+back to ordinary ``jax.jit``.
 
 A static argument that is an equinox Module keeps its static fields in the key, while its
 pytree leaves (an integrator's ``rtol``, ``atol`` and ``t_max``) are passed to the kernel as
@@ -17,6 +19,7 @@ from __future__ import annotations
 import atexit
 import collections
 import concurrent.futures
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -397,8 +400,7 @@ def _next_job(wait: bool):
 def _build(item) -> None:
     job, key, flat_fn, specs = item
     try:
-        call = _load_or_export(key, flat_fn, specs) or jax.jit(flat_fn)
-        job.set_result(call.lower(*specs).compile())
+        job.set_result(_load_or_export(key, flat_fn, specs) or jax.jit(flat_fn).lower(*specs).compile())
     except BaseException as e:  # done again, and raised, by the caller's own disk_jit
         job.set_exception(e)
 
@@ -480,11 +482,26 @@ def _flat_call(fn, static, tree, *leaves):
 
 
 def _load_or_export(key, flat_fn, specs):
+    """The kernel for ``key``, compiled: its executable read from disk, or else its export (read
+    from disk, or made and stored now) compiled, and the executable stored for the next process.
+    None where there is no cache or anything fails (the caller compiles ``flat_fn`` itself).
+
+    A warm process that reloaded only the export paid for lowering its call (a new module
+    around the exported one), hashing that module for JAX's persistent cache and reading the
+    executable back: 0.28 s for the simplest walker's gait kernel, 4.8 s for the twelve
+    kernels of five warm commands; the executables alone read back in 0.16 s and 3.0 s (issue
+    17). They are keyed by the host as well (``_host_key``): an executable holds machine code
+    for this backend, device count and instruction set.
+    """
     from jax import export
 
     root = cache_dir()
     if root is None:
         return None
+    exe_path = root / "exec" / f"{key}-{_host_key()}.bin"
+    call = _read_executable(exe_path)
+    if call is not None:
+        return call
     path = root / "export" / f"{key}.bin"
     try:
         if path.exists():
@@ -492,10 +509,139 @@ def _load_or_export(key, flat_fn, specs):
         else:
             checks = [export.DisabledSafetyCheck.custom_call(n) for n in _UNSTABLE_OK]
             exp = export.export(jax.jit(flat_fn), disabled_checks=checks)(*specs)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
-            tmp.write_bytes(exp.serialize())
-            tmp.replace(path)
-        return jax.jit(exp.call)
+            _write_atomic(path, exp.serialize())
+        hits = _cache_hits()
+        compiled = jax.jit(exp.call).lower(*specs).compile()
     except Exception:  # no flatbuffers, host callbacks, read-only disk: plain jit still works
         return None
+    if _cache_hits() == hits:  # compiled here, not read from JAX's cache (see _cache_hits)
+        _write_executable(exe_path, compiled, exp)
+    return compiled
+
+
+_CACHE_HIT = "/jax/compilation_cache/cache_hits"
+_hits = threading.local()
+
+
+def _count_hit(event: str, **kwargs) -> None:
+    if event == _CACHE_HIT:
+        _hits.n = getattr(_hits, "n", 0) + 1
+
+
+@functools.cache
+def _listening() -> None:
+    jax.monitoring.register_event_listener(_count_hit)
+
+
+def _cache_hits() -> int:
+    """How many programs this thread has read from JAX's persistent cache so far.
+
+    An executable read back from disk is not serialized again: it has lost its machine code,
+    and the copy called a function that is not there (``NOT_FOUND: Function ... not found``).
+    So only an executable compiled in this process is stored; a kernel whose program JAX's
+    cache already held is read from there until then. JAX records the hit in the thread that
+    compiles, so a prefetch on the other thread does not count here."""
+    _listening()
+    return getattr(_hits, "n", 0)
+
+
+def _write_atomic(path, data: bytes) -> None:
+    """``data`` at ``path``, whole or not at all, whoever else writes the same key at once."""
+    import tempfile
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _write_executable(path, compiled, exp) -> None:
+    """Store ``compiled`` (a ``jax.stages.Compiled`` of ``exp``) at ``path``, with the devices it
+    runs on (one, read back onto the same one: ``deserialize_and_load`` would load it on every
+    device) and whether it may call LAPACK.
+
+    The only custom calls an export holds are JAX's stable ones and ``_UNSTABLE_OK`` (the
+    export checks it); on the CPU, jaxlib's LAPACK kernels are the ones whose handlers must be
+    registered before they run. Lowering a program registers them; an executable read back
+    was never lowered, and called an unset handler (a segmentation fault), so
+    ``_read_executable`` registers them first. A kernel that cannot be serialized, or a disk
+    that cannot be written, only loses the next process its speed."""
+    import pickle
+
+    from jax.experimental import serialize_executable
+
+    try:
+        lapack = b"lapack_" in exp.mlir_module_serialized  # the targets' names are plain strings in the bytecode
+        if lapack and not _lapack_ready():
+            return
+        devices = [d.id for d in compiled.runtime_executable().local_devices()]
+        if len(devices) != 1:  # a kernel is one device's program (stride_batch splits a batch over devices itself)
+            return
+        _write_atomic(path, pickle.dumps((devices, bool(lapack), *serialize_executable.serialize(compiled))))
+    except Exception:
+        pass
+
+
+@functools.cache
+def _lapack_ready() -> bool:
+    """Whether jaxlib's LAPACK handlers are registered (what ``jax.export``'s own call does before
+    it lowers); False where this JAX has no such function, and then no executable that calls
+    LAPACK is stored or read."""
+    try:
+        from jax._src.lax import linalg
+
+        linalg.initialize_lapack()
+    except Exception:
+        return False
+    return True
+
+
+def _read_executable(path):
+    """The kernel stored at ``path`` by ``_write_executable``, or None (none there, unreadable,
+    or its LAPACK handlers cannot be set up)."""
+    import pickle
+
+    from jax.experimental import serialize_executable
+
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    try:
+        ids, lapack, payload, in_tree, out_tree = pickle.loads(data)
+        if lapack and not _lapack_ready():
+            return None
+        by_id = {d.id: d for d in jax.devices()}
+        compiled = serialize_executable.deserialize_and_load(
+            payload, in_tree, out_tree, execution_devices=[by_id[i] for i in ids])
+        return compiled
+    except Exception:
+        return None
+
+
+@functools.cache
+def _host_key() -> str:
+    """What a compiled executable depends on beyond its program: the backend and its
+    version, the devices, XLA's flags (the instruction set chosen, ``_config.cpu_isa``) and the
+    processor's own features."""
+    import platform
+
+    devices = jax.devices()
+    cpu = ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line for line in f if line.startswith(("flags", "Features"))), "")
+    except OSError:
+        cpu = platform.processor()
+    raw = "\n".join([
+        jax.__version__, dependency_versions(), devices[0].platform, devices[0].client.platform_version,
+        str(len(devices)), str(jax.process_count()), os.environ.get("XLA_FLAGS", ""),
+        platform.machine(), " ".join(sorted(cpu.split())),
+    ])
+    return hashlib.sha256(raw.encode()).hexdigest()[:16]

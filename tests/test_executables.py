@@ -1,0 +1,120 @@
+"""Compiled executables kept on disk (``_kernels``, issue 17): a warm process reads a kernel's
+executable back and neither traces, lowers nor compiles it, with the same bits as the process
+that compiled it; an executable JAX's own cache handed back is never stored again (its copy
+has lost its machine code); a damaged or foreign one is passed over, never run.
+
+Each case runs real processes: only a fresh one shows what a warm start reads from disk.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+# a process that finds the simplest walker's gait (a kernel with LAPACK calls: its Newton step
+# solves with an LU factorization) and reports the state's bits and JAX's compile events
+_CHILD = r"""
+import json, sys
+from jax import monitoring
+events = []
+monitoring.register_event_duration_secs_listener(
+    lambda e, d, **kw: events.append([e.rsplit("/", 1)[-1], str(kw.get("fun_name", ""))]))
+monitoring.register_event_listener(lambda e, **kw: events.append([e.rsplit("/", 1)[-1], ""]))
+import numpy as np
+import gaitcycle as gc
+g = gc.find_gait("simplest", params={"slope": float(sys.argv[1])})
+print(json.dumps({"state": np.asarray(g.state).tobytes().hex(), "events": events}))
+"""
+
+KERNEL_NAMES = ("call", "_flat_call", "jit(call)", "jit(_flat_call)")
+
+
+def _run(cache, slope="0.009", env=None):
+    e = {**os.environ, "GAITCYCLE_CACHE": str(cache), "GAITCYCLE_PREFETCH": "off", **(env or {})}
+    r = subprocess.run([sys.executable, "-c", _CHILD, slope], capture_output=True, text=True, env=e, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def _executables(cache):
+    d = cache / "exec"
+    return sorted(d.glob("*.bin")) if d.exists() else []
+
+
+def _kernel_events(out):
+    return [e for e in out["events"] if e[1] in KERNEL_NAMES]
+
+
+@pytest.fixture(scope="module")
+def compiled(tmp_path_factory):
+    """One cold process's cache (its exported kernel, JAX's cache, its executable) and output."""
+    cache = tmp_path_factory.mktemp("cold") / "kernels"
+    return cache, _run(cache)
+
+
+@pytest.fixture
+def cache(compiled, tmp_path):
+    """A copy of the cold process's cache, and the cold output."""
+    copy = tmp_path / "kernels"
+    shutil.copytree(compiled[0], copy)
+    return copy, compiled[1]
+
+
+def test_a_warm_process_runs_the_stored_executable_with_the_same_bits(cache):
+    """The cold process compiles the gait kernel and stores its executable; the warm one
+    traces, lowers and compiles nothing of it (no event names the kernel), reads nothing from
+    JAX's cache for it, and returns the same state to the bit, for a new parameter value too
+    (one executable serves every value)."""
+    cache, cold = cache
+    assert len(_executables(cache)) == 1
+    assert any(e[0] == "backend_compile_duration" for e in _kernel_events(cold))
+    warm = _run(cache)
+    assert warm["state"] == cold["state"]
+    assert _kernel_events(warm) == []
+    other = _run(cache, slope="0.0095")
+    assert _kernel_events(other) == [] and other["state"] != cold["state"]
+    assert len(_executables(cache)) == 1
+
+
+def test_an_executable_from_jax_cache_is_not_stored_again(tmp_path):
+    """With the exported kernel and JAX's persistent cache warm but no executable of ours,
+    the program comes from JAX's cache, and that copy is not stored: serialized again it
+    lacks its machine code, and the next process failed with ``NOT_FOUND: Function ... not
+    found``. The next processes still read the kernel (from JAX's cache) and agree to the bit."""
+    cache = tmp_path / "kernels"  # its own (JAX's cache does not follow a copy to another directory)
+    cold = _run(cache)
+    for f in _executables(cache):
+        f.unlink()
+    second = _run(cache)
+    assert "cache_hits" in [e[0] for e in second["events"]]
+    assert _executables(cache) == []
+    third = _run(cache)
+    assert second["state"] == third["state"] == cold["state"]
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+def test_a_damaged_executable_is_passed_over(cache, damage):
+    """An unreadable executable (not a pickle, or cut short) is not run: the kernel is
+    compiled from its export, with the same bits."""
+    cache, cold = cache
+    (f,) = _executables(cache)
+    data = f.read_bytes()
+    f.write_bytes(b"not an executable" * 10 if damage == "garbage" else data[: len(data) // 2])
+    again = _run(cache)
+    assert again["state"] == cold["state"]
+
+
+def test_an_executable_is_keyed_by_the_host(cache):
+    """Another instruction-set flag for XLA is another host key: the executable stored under
+    the first is not read by the second, which compiles and stores its own."""
+    cache, _ = cache
+    (first,) = _executables(cache)
+    other = _run(cache, env={"GAITCYCLE_CPU_ISA": "SSE4_2"})
+    assert any(e[0] == "backend_compile_duration" for e in _kernel_events(other))
+    keys = {f.name.rsplit("-", 1)[-1] for f in _executables(cache)}
+    assert len(keys) == 2 and first.exists()
