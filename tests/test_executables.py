@@ -27,16 +27,20 @@ monitoring.register_event_duration_secs_listener(
 monitoring.register_event_listener(lambda e, **kw: events.append([e.rsplit("/", 1)[-1], ""]))
 import numpy as np
 import gaitcycle as gc
+if len(sys.argv) > 2:  # another installation of the same program: only the engine's hash differs
+    from gaitcycle import _fingerprint
+    _fingerprint._ENGINE[:] = [sys.argv[2]]
 g = gc.find_gait("simplest", params={"slope": float(sys.argv[1])})
 print(json.dumps({"state": np.asarray(g.state).tobytes().hex(), "events": events}))
 """
 
-KERNEL_NAMES = ("call", "_flat_call", "jit(call)", "jit(_flat_call)")
+def _is_kernel(name: str) -> bool:  # the gait kernel's own programs: its export's and its executable's
+    return name.removeprefix("jit(").startswith(("gaitcycle_", "_flat_call", "call"))
 
 
-def _run(cache, slope="0.009", env=None):
+def _run(cache, slope="0.009", env=None, engine=None):
     e = {**os.environ, "GAITCYCLE_CACHE": str(cache), "GAITCYCLE_PREFETCH": "off", **(env or {})}
-    r = subprocess.run([sys.executable, "-c", _CHILD, slope], capture_output=True, text=True, env=e, timeout=600)
+    r = subprocess.run([sys.executable, "-c", _CHILD, slope, *([engine] if engine else [])], capture_output=True, text=True, env=e, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
 
@@ -47,7 +51,7 @@ def _executables(cache):
 
 
 def _kernel_events(out):
-    return [e for e in out["events"] if e[1] in KERNEL_NAMES]
+    return [e for e in out["events"] if _is_kernel(e[1])]
 
 
 @pytest.fixture(scope="module")
@@ -95,6 +99,21 @@ def test_an_executable_from_jax_cache_is_not_stored_again(tmp_path):
     assert _executables(cache) == []
     third = _run(cache)
     assert second["state"] == third["state"] == cold["state"]
+
+
+def test_a_new_installation_of_the_same_program_stores_its_own_executable(tmp_path):
+    """Another engine hash (a new source of gaitcycle, as after an upgrade or an edit) with the
+    same program is a new key: JAX's cache misses too (the program's module is named after the
+    key), so the program is compiled and its executable stored, and the process after reads
+    it. Under one module name for every key, JAX's cache handed back the old key's program,
+    which is not stored again, and the new key never got an executable."""
+    cache = tmp_path / "kernels"
+    cold = _run(cache)
+    moved = _run(cache, engine="another installation")
+    assert len(_executables(cache)) == 2  # compiled here: a program from JAX's cache is not stored
+    again = _run(cache, engine="another installation")
+    assert _kernel_events(again) == []
+    assert cold["state"] == moved["state"] == again["state"]
 
 
 @pytest.mark.parametrize("damage", ["garbage", "truncated"])

@@ -511,12 +511,27 @@ def _load_or_export(key, flat_fn, specs):
             exp = export.export(jax.jit(flat_fn), disabled_checks=checks)(*specs)
             _write_atomic(path, exp.serialize())
         hits = _cache_hits()
-        compiled = jax.jit(exp.call).lower(*specs).compile()
+        compiled = jax.jit(_named(exp.call, key)).lower(*specs).compile()
     except Exception:  # no flatbuffers, host callbacks, read-only disk: plain jit still works
         return None
     if _cache_hits() == hits:  # compiled here, not read from JAX's cache (see _cache_hits)
         _write_executable(exe_path, compiled, exp)
     return compiled
+
+
+def _named(call: Callable, key: str) -> Callable:
+    """``call`` under a name made of ``key``: the name of the program's module, which JAX's
+    persistent cache key hashes. A new key (another source of gaitcycle, another version of a
+    library) is then a miss in JAX's cache too, even where the program is the same, and the
+    executable compiled here is stored; under one name for all, JAX's cache handed back the
+    program compiled for the old key, which is not stored again (``_cache_hits``), and the
+    kernel was never read as an executable. The name changes no instruction: same bits."""
+
+    def kernel(*leaves):
+        return call(*leaves)
+
+    kernel.__name__ = kernel.__qualname__ = f"gaitcycle_{key}"
+    return kernel
 
 
 _CACHE_HIT = "/jax/compilation_cache/cache_hits"
@@ -539,7 +554,8 @@ def _cache_hits() -> int:
     An executable read back from disk is not serialized again: it has lost its machine code,
     and the copy called a function that is not there (``NOT_FOUND: Function ... not found``).
     So only an executable compiled in this process is stored; a kernel whose program JAX's
-    cache already held is read from there until then. JAX records the hit in the thread that
+    cache already held under its name (``_named``: its executable was lost) is read from
+    there. JAX records the hit in the thread that
     compiles, so a prefetch on the other thread does not count here."""
     _listening()
     return getattr(_hits, "n", 0)
