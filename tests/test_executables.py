@@ -71,15 +71,15 @@ def cache(compiled, tmp_path):
 
 def test_a_warm_process_runs_the_stored_executable_with_the_same_bits(cache):
     """The cold process compiles the gait kernel and stores its executable; the warm one
-    traces, lowers and compiles nothing of it (no event names the kernel), reads nothing from
-    JAX's cache for it, and returns the same state to the bit, for a new parameter value too
+    traces, lowers and compiles nothing (no compile event at all), reads nothing from JAX's
+    cache, and returns the same state to the bit, for a new parameter value too
     (one executable serves every value)."""
     cache, cold = cache
     assert len(_executables(cache)) == 1
     assert any(e[0] == "backend_compile_duration" for e in _kernel_events(cold))
     warm = _run(cache)
     assert warm["state"] == cold["state"]
-    assert _kernel_events(warm) == []
+    assert warm["events"] == []  # nor any other program: no argument's shape is read by running one (_spec)
     other = _run(cache, slope="0.0095")
     assert _kernel_events(other) == [] and other["state"] != cold["state"]
     assert len(_executables(cache)) == 1

@@ -283,11 +283,15 @@ def _uncommitted(a):
 
 
 def _spec(a) -> jax.ShapeDtypeStruct:
-    """Shape and dtype of a kernel argument. Arrays (numpy or JAX) are read as they are:
-    ``jnp.asarray`` on a numpy array would run a small program of its own per shape."""
-    if not (hasattr(a, "shape") and hasattr(a, "dtype")):
-        a = jax.numpy.asarray(a)
-    return jax.ShapeDtypeStruct(a.shape, a.dtype)
+    """Shape and dtype of a kernel argument, read without running anything: ``jnp.asarray``
+    on a numpy array, or on a Python number (an iteration limit, a tolerance), runs a small
+    program of its own (a warm command traced, lowered and fetched it from JAX's cache). A
+    number's dtype is JAX's for it (``jnp.result_type``: float64, int64, bool)."""
+    if hasattr(a, "shape") and hasattr(a, "dtype"):
+        return jax.ShapeDtypeStruct(a.shape, a.dtype)
+    import numpy as np
+
+    return jax.ShapeDtypeStruct(np.shape(a), jax.numpy.result_type(a))
 
 
 def _keyed(fn: Callable, static: tuple, args: tuple, warn: bool = True):
