@@ -28,6 +28,7 @@ import os
 import sys
 import threading
 import warnings
+import zlib
 from collections.abc import Callable
 
 import jax
@@ -590,8 +591,10 @@ def _write_executable(path, compiled, exp) -> None:
     export checks it); on the CPU, jaxlib's LAPACK kernels are the ones whose handlers must be
     registered before they run. Lowering a program registers them; an executable read back
     was never lowered, and called an unset handler (a segmentation fault), so
-    ``_read_executable`` registers them first. A kernel that cannot be serialized, or a disk
-    that cannot be written, only loses the next process its speed."""
+    ``_read_executable`` registers them first. Compressed (zlib, level 1): an executable is
+    about 8 times its compressed size, and decompressing takes some 3 % of reading it back. A
+    kernel that cannot be serialized, or a disk that cannot be written, only loses the next
+    process its speed."""
     import pickle
 
     from jax.experimental import serialize_executable
@@ -603,7 +606,8 @@ def _write_executable(path, compiled, exp) -> None:
         devices = [d.id for d in compiled.runtime_executable().local_devices()]
         if len(devices) != 1:  # a kernel is one device's program (stride_batch splits a batch over devices itself)
             return
-        _write_atomic(path, pickle.dumps((devices, bool(lapack), *serialize_executable.serialize(compiled))))
+        data = pickle.dumps((devices, bool(lapack), *serialize_executable.serialize(compiled)))
+        _write_atomic(path, zlib.compress(data, 1))
     except Exception:
         pass
 
@@ -634,7 +638,7 @@ def _read_executable(path):
     except OSError:
         return None
     try:
-        ids, lapack, payload, in_tree, out_tree = pickle.loads(data)
+        ids, lapack, payload, in_tree, out_tree = pickle.loads(zlib.decompress(data))
         if lapack and not _lapack_ready():
             return None
         by_id = {d.id: d for d in jax.devices()}
