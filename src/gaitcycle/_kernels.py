@@ -556,12 +556,12 @@ def _listening() -> None:
 def _cache_hits() -> int:
     """How many programs this thread has read from JAX's persistent cache so far.
 
-    An executable read back from disk is not serialized again: it has lost its machine code,
-    and the copy called a function that is not there (``NOT_FOUND: Function ... not found``).
-    So only an executable compiled in this process is stored; a kernel whose program JAX's
-    cache already held under its name (``_named``: its executable was lost) is read from
-    there. JAX records the hit in the thread that
-    compiles, so a prefetch on the other thread does not count here."""
+    An executable that JAX's cache read back is not serialized again: it has lost its machine
+    code, and the copy called a function that is not there (``NOT_FOUND: Function ... not
+    found``). So only an executable compiled in this process is stored; a kernel whose
+    program JAX's cache already held under its name (``_named``: its executable was lost) is
+    read from there. JAX records the hit in the thread that compiles, so a prefetch on the
+    other thread does not count here."""
     _listening()
     return getattr(_hits, "n", 0)
 
@@ -573,6 +573,8 @@ def _write_atomic(path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
+        with contextlib.suppress(OSError, AttributeError):  # readable by all, as a plain file (mkstemp's is 0600)
+            os.fchmod(fd, 0o644)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)
@@ -628,7 +630,8 @@ def _lapack_ready() -> bool:
 
 def _read_executable(path):
     """The kernel stored at ``path`` by ``_write_executable``, or None (none there, unreadable,
-    or its LAPACK handlers cannot be set up)."""
+    or its LAPACK handlers cannot be set up). The cache directory is trusted as JAX's own
+    persistent cache is: what it holds is loaded and run."""
     import pickle
 
     from jax.experimental import serialize_executable
