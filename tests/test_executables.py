@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -34,13 +35,15 @@ g = gc.find_gait("simplest", params={"slope": float(sys.argv[1])})
 print(json.dumps({"state": np.asarray(g.state).tobytes().hex(), "events": events}))
 """
 
+
 def _is_kernel(name: str) -> bool:  # the gait kernel's own programs: its export's and its executable's
     return name.removeprefix("jit(").startswith(("gaitcycle_", "_flat_call", "call"))
 
 
 def _run(cache, slope="0.009", env=None, engine=None):
     e = {**os.environ, "GAITCYCLE_CACHE": str(cache), "GAITCYCLE_PREFETCH": "off", **(env or {})}
-    r = subprocess.run([sys.executable, "-c", _CHILD, slope, *([engine] if engine else [])], capture_output=True, text=True, env=e, timeout=600)
+    argv = [sys.executable, "-c", _CHILD, slope, *([engine] if engine else [])]
+    r = subprocess.run(argv, capture_output=True, text=True, env=e, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
 
@@ -118,8 +121,8 @@ def test_a_new_installation_of_the_same_program_stores_its_own_executable(tmp_pa
 
 @pytest.mark.parametrize("damage", ["garbage", "truncated"])
 def test_a_damaged_executable_is_passed_over(cache, damage):
-    """An unreadable executable (not a pickle, or cut short) is not run: the kernel is
-    compiled from its export, with the same bits."""
+    """An unreadable executable (not in the stored format, or cut short) is not run: the
+    kernel is compiled from its export, with the same bits."""
     cache, cold = cache
     (f,) = _executables(cache)
     data = f.read_bytes()
@@ -128,6 +131,8 @@ def test_a_damaged_executable_is_passed_over(cache, damage):
     assert again["state"] == cold["state"]
 
 
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"),
+                    reason="GAITCYCLE_CPU_ISA chooses XLA's instruction set on x86-64 only")
 def test_an_executable_is_keyed_by_the_host(cache):
     """Another instruction-set flag for XLA is another host key: the executable stored under
     the first is not read by the second, which compiles and stores its own."""
