@@ -494,7 +494,7 @@ def _load_or_export(key, flat_fn, specs):
     A warm process that reloaded only the export paid for lowering its call (a new module
     around the exported one), hashing that module for JAX's persistent cache and reading the
     executable back: 0.28 s for the simplest walker's gait kernel, 4.8 s for the twelve
-    kernels of five warm commands; the executables alone read back in 0.16 s and 3.0 s (issue
+    kernels of four warm commands; the executables alone read back in 0.16 s and 3.0 s (issue
     17). They are keyed by the host as well (``_host_key``): an executable holds machine code
     for this backend, device count and instruction set.
     """
@@ -645,9 +645,8 @@ def _read_executable(path):
         if lapack and not _lapack_ready():
             return None
         by_id = {d.id: d for d in jax.devices()}
-        compiled = serialize_executable.deserialize_and_load(
+        return serialize_executable.deserialize_and_load(
             payload, in_tree, out_tree, execution_devices=[by_id[i] for i in ids])
-        return compiled
     except Exception:
         return None
 
