@@ -193,30 +193,34 @@ def _eager_calls():
     m = gc.models.as_model("simplest")
     x0 = jnp.asarray(gc.find_gait(m).state)
     return {
-        "stride": lambda x, p, integ: gc.stride(m.system, x, p, integrator=integ).x_plus,
-        "iterate": lambda x, p, integ: gc.iterate(m.system, x, p, k=2, integrator=integ).x,
-        "stride_jacobian": lambda x, p, integ: gc.stride_jacobian(m.system, x, p, integrator=integ)[1],
+        "stride": lambda x, p, integ, t: gc.stride(m.system, x, p, integrator=integ).x_plus,
+        "iterate": lambda x, p, integ, t: gc.iterate(m.system, x, p, k=2, integrator=integ).x,
+        "stride_jacobian": lambda x, p, integ, t: gc.stride_jacobian(m.system, x, p, integrator=integ)[1],
+        "saltation_jacobian": lambda x, p, integ, t: gc.saltation_jacobian(m.system, x, p, integrator=integ),
+        "flow_map": lambda x, p, integ, t: gc.maps.flow_map(m.system, x, p, t, integrator=integ),
     }, x0, m
 
 
-@pytest.mark.parametrize("verb", ["stride", "iterate", "stride_jacobian"])
+@pytest.mark.parametrize("verb", ["stride", "iterate", "stride_jacobian", "saltation_jacobian", "flow_map"])
 def test_eager_engine_calls_do_not_recompile_for_new_values(verb):
-    """Called eagerly, ``stride``, ``iterate`` and ``stride_jacobian`` run one kernel for every
-    state, parameter value and tolerance: op by op, diffrax's loop was compiled with the
-    parameters as constants, again for every new value (2.6-4.1 s per domain for the SLIP
-    runner). Three values each, after a first call; the results differ, so the values reach
-    the kernel."""
+    """Called eagerly, ``stride``, ``iterate``, ``stride_jacobian``, ``saltation_jacobian`` and
+    ``flow_map`` run one kernel for every state, parameter value, tolerance (and time, for the
+    flow map): op by op, diffrax's loop was compiled with the parameters as constants, again
+    for every new value (2.6-4.1 s per domain for the SLIP runner), and the saltation
+    Jacobian and the flow map compiled their loops again at every call (0.2-1.6 s each).
+    Three values each, after a first call; the results differ, so the values reach the
+    kernel."""
     import gaitcycle as gc
 
     calls, x0, m = _eager_calls()
     f = calls[verb]
-    values = [(x0, 0.009, 1e-10), (x0 * 1.01, 0.0095, 1e-9), (x0 * 0.99, 0.0105, 3e-11)]
+    values = [(x0, 0.009, 1e-10, 0.5), (x0 * 1.01, 0.0095, 1e-9, 0.7), (x0 * 0.99, 0.0105, 3e-11, 0.3)]
     results = []
-    for i, (x, slope, rtol) in enumerate(values):
+    for i, (x, slope, rtol, t) in enumerate(values):
         p = m.make_params({"slope": slope})
         integ = gc.LeanDOP853(rtol=rtol, atol=rtol * 1e-2)
         with counting() as ev:
-            results.append(tuple(jnp.ravel(f(x, p, integ)).tolist()))
+            results.append(tuple(jnp.ravel(f(x, p, integ, t)).tolist()))
         if i:
             assert _counts(ev) == {"traces": 0, "compiles": 0}, f"{verb}: {sorted(set(ev))}"
     assert len(set(results)) == 3

@@ -378,12 +378,20 @@ _jacobian_kernel = jax.jit(_jacobian, static_argnums=(0, 2))
 def flow_map(system: HybridSystem, x, p, t, *, integrator=None):
     """φ_t(x; p) for a fixed time t, with no events (for state-transition matrices). ``system``: a
     ``HybridSystem`` or one ``Domain`` (a ``MultiDomainSystem`` has a flow per domain: pass one
-    of its ``domains``)."""
-    import diffrax
-
+    of its ``domains``). Called eagerly, one compiled kernel serves every state, parameter value,
+    time and tolerance (``_flow_map_kernel``)."""
     if isinstance(system, MultiDomainSystem):
         raise UsageError("flow_map: a MultiDomainSystem has one flow per domain", "pass one of system.domains")
     integ = check_integrator(integrator, "flow_map")
+    x = jnp.asarray(x, dtype=float)
+    if not _traced((x, p, t)):  # called eagerly: op by op, diffrax compiled its solve again for every call
+        return _flow_map_kernel(system, integ, x, p, jnp.asarray(t, dtype=float))
+    return _flow_map(system, integ, x, p, t)
+
+
+def _flow_map(system, integ, x, p, t):
+    import diffrax
+
     term = diffrax.ODETerm(lambda s, y, args: system.flow(y, args))
     sol = diffrax.diffeqsolve(
         term,
@@ -391,13 +399,16 @@ def flow_map(system: HybridSystem, x, p, t, *, integrator=None):
         0.0,
         t,
         None,
-        jnp.asarray(x, dtype=float),
+        x,
         args=p,
         stepsize_controller=diffrax.PIDController(rtol=integ.rtol, atol=integ.atol),
         max_steps=integ.max_steps,
         adjoint=diffrax.ForwardMode(),
     )
     return sol.ys[-1]
+
+
+_flow_map_kernel = jax.jit(_flow_map, static_argnums=(0,))
 
 
 @_keyword_only(3, "integrator")
@@ -407,15 +418,29 @@ def saltation_jacobian(system: HybridSystem, x, p, *, integrator=None):
     For each domain j in turn: its event time T_j comes from an ordinary flow to its guard;
     Φ_j(T_j) is integrated with the state as the augmented ODE (x, Φ), and the factor
     DΔ_j (I − f_j h_jₓᵀ / (h_jₓ·f_j)) is applied at domain j's pre-event state. DP is the
-    product of these per-domain Jacobians, the last domain's on the left.
+    product of these per-domain Jacobians, the last domain's on the left. Called eagerly, one
+    compiled kernel serves every state, parameter value and tolerance (``_saltation_kernel``).
     """
     integ = check_integrator(integrator, "saltation_jacobian")
     x = _states(system, x, 1, "saltation_jacobian")
+    p = _params(p, "saltation_jacobian")
+    try:
+        if not _traced((x, p)):  # called eagerly: op by op, every call compiled its loops again (0.7-1.6 s)
+            return _saltation_kernel(system, integ, x, p)
+        return _saltation(system, integ, x, p)
+    except KeyError as e:
+        raise _missing_key(e, "saltation_jacobian") from None
+
+
+def _saltation(system, integ, x, p):
     J = None
     for d in system.domains:
         Jd, x = _domain_saltation(d, x, p, integ)
         J = Jd if J is None else Jd @ J
     return J
+
+
+_saltation_kernel = jax.jit(_saltation, static_argnums=(0,))
 
 
 def _domain_saltation(d, x, p, integ):
