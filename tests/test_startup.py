@@ -23,12 +23,12 @@ def _run(code: str, *args: str, env: dict | None = None) -> subprocess.Completed
                           env={**clean, **(env or {})})
 
 
-def _cli_in_process(*argv: str, env: dict | None = None) -> tuple[int, str, list[str]]:
+def _cli_in_process(*argv: str, env: dict | None = None, modules=ENGINE) -> tuple[int, str, list[str]]:
     """Run the installed script's entry point ``gaitcycle.cli.main:main`` in a fresh interpreter;
-    its exit code, stdout, and which engine modules it loaded (printed on stderr at exit)."""
+    its exit code, stdout, and which of ``modules`` it loaded (printed on stderr at exit)."""
     probe = (
         "import atexit, json, sys\n"
-        f"atexit.register(lambda: print(json.dumps([m for m in {ENGINE!r} if m in sys.modules]), file=sys.stderr))\n"
+        f"atexit.register(lambda: print(json.dumps([m for m in {tuple(modules)!r} if m in sys.modules]), file=sys.stderr))\n"
         "sys.argv = ['gaitcycle', *sys.argv[1:]]\n"
         "from gaitcycle.cli.main import main\n"
         "main()\n"
@@ -248,3 +248,31 @@ def test_a_warm_continuation_loads_no_diffrax(tmp_path):
     assert cold[1] == warm[1] and "period-1 branch in slope" in warm[1]
     assert "diffrax" in cold[2]  # the cold call traced with it
     assert "diffrax" not in warm[2]
+
+
+def test_a_command_loads_jaxlibs_lapack_tables_without_scipy_linalg(tmp_path):
+    """jaxlib's LAPACK kernels take their function pointers from ``scipy.linalg.cython_blas`` and
+    ``cython_lapack``. A command loads those two modules alone (``_config.load_lapack_tables``),
+    not the ``scipy.linalg`` package (0.2 s of a warm call of about 1.5 s, issue 17), both when
+    it compiles (cold) and when it reads its executables back (warm): the compass's reset solves
+    with LU. A library process imports them the ordinary way, and after the tables alone
+    ``scipy.linalg`` imports and solves as usual."""
+    env = {"GAITCYCLE_CACHE": str(tmp_path / "cache"), "GAITCYCLE_SERVE": "off"}
+    tables = ["scipy.linalg.cython_blas", "scipy.linalg.cython_lapack"]
+    outs = []
+    for _ in range(2):  # cold, then warm
+        code, out, loaded = _cli_in_process("cycle", "compass", "--json", env=env, modules=["scipy.linalg", *tables])
+        assert code == 0, out
+        assert loaded == tables
+        outs.append(json.loads(out))
+    assert outs[0] == outs[1]
+    r = _run("import sys, gaitcycle as gc\ngc.find_gait('compass')\nprint('scipy.linalg' in sys.modules)", env=env)
+    assert r.returncode == 0 and r.stdout.strip() == "True", r.stderr
+    r = _run("import sys\n"
+             "from gaitcycle._config import lapack_tables_alone, load_lapack_tables\n"
+             "lapack_tables_alone()\nload_lapack_tables()\n"
+             "assert 'scipy.linalg' not in sys.modules and 'scipy.linalg.cython_lapack' in sys.modules\n"
+             "import numpy as np, scipy.linalg\nfrom scipy.linalg import cython_blas\n"
+             "assert cython_blas is sys.modules['scipy.linalg.cython_blas']\n"
+             "print(scipy.linalg.solve(2 * np.eye(2), np.ones(2)).tolist())")
+    assert r.returncode == 0 and r.stdout.strip() == "[0.5, 0.5]", r.stderr

@@ -74,6 +74,61 @@ def relax_gc() -> None:
     gc.set_threshold(50_000, 20, 100)
 
 
+_LAPACK_TABLES = {"alone": False, "done": False}
+
+
+def lapack_tables_alone() -> None:
+    """Let this process load SciPy's two Cython BLAS/LAPACK modules by themselves (see
+    ``load_lapack_tables``), in a process that is gaitcycle's own: a CLI command. Never applied
+    on import: it leaves ``scipy.linalg`` without its ``cython_blas`` attribute until the
+    package is imported, which a library must not do to its host."""
+    _LAPACK_TABLES["alone"] = True
+
+
+def load_lapack_tables() -> None:
+    """Load ``scipy.linalg.cython_blas`` and ``scipy.linalg.cython_lapack`` without the
+    ``scipy.linalg`` package, once, where ``lapack_tables_alone`` allowed it.
+
+    jaxlib takes its LAPACK kernels' function pointers from these two modules (jaxlib's
+    ``_lapack.initialize``, called by every program with a linear solve, and by ``_kernels``
+    before it reads such a program back). Importing them by name runs ``scipy/linalg/
+    __init__.py`` first, which imports most of SciPy's linear algebra (and, through SciPy's
+    array-API shim, ``numpy.f2py``): 0.20-0.23 s on a 2-core machine, against 0.02-0.03 s for
+    the two extension modules alone (issue 17: a warm command runs in about 1.5 s). Once they
+    are in ``sys.modules``, jaxlib's import finds them there. A later ``import scipy.linalg``
+    works as usual; only the attribute ``scipy.linalg.cython_blas`` is missing (``from
+    scipy.linalg import cython_blas`` still finds the module).
+
+    This bypasses the import system's locks, so it runs before any other thread can import:
+    ``_kernels.disk_jit`` and ``_kernels.prefetch`` call it first, on the thread that starts
+    the prefetch worker, and each module enters ``sys.modules`` only once it is whole (a
+    module seen half-made by jaxlib's import on another thread had no ``__pyx_capi__``).
+    Anything unexpected (another layout of SciPy, a module that fails to load) leaves the
+    ordinary import to jaxlib."""
+    if _LAPACK_TABLES["done"] or not _LAPACK_TABLES["alone"]:
+        return
+    _LAPACK_TABLES["done"] = True
+    if "scipy.linalg" in sys.modules:
+        return
+    import importlib.machinery
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec("scipy")
+        folder = Path(next(iter(spec.submodule_search_locations))) / "linalg"
+        for name in ("cython_blas", "cython_lapack"):
+            full = f"scipy.linalg.{name}"
+            if full in sys.modules:
+                continue
+            path = next(folder / (name + s) for s in importlib.machinery.EXTENSION_SUFFIXES if (folder / (name + s)).exists())
+            mod_spec = importlib.util.spec_from_file_location(full, path)
+            module = importlib.util.module_from_spec(mod_spec)
+            mod_spec.loader.exec_module(module)
+            sys.modules[full] = module
+    except Exception:  # jaxlib imports them the ordinary way
+        pass
+
+
 def cache_dir() -> Path | None:
     """Where compiled and exported kernels are kept (None when disabled)."""
     where = os.environ.get("GAITCYCLE_CACHE", str(Path.home() / ".cache" / "gaitcycle" / "jax"))

@@ -33,7 +33,7 @@ from collections.abc import Callable
 
 import jax
 
-from ._config import cache_dir
+from ._config import cache_dir, load_lapack_tables
 from ._files import write_atomic
 from ._fingerprint import dependency_versions, engine_hash
 
@@ -324,6 +324,7 @@ def disk_jit(fn: Callable, static: tuple, args: tuple):
     integrator's tolerances) are runtime values (``_lift``). A kernel that ``prefetch`` is
     building is waited for, not built twice.
     """
+    load_lapack_tables()  # before anything lowers or reads back a program with a linear solve
     key, flat, flat_fn, specs = _keyed(fn, static, args)
     if key is None:  # no stable identity: an in-process cache keyed on the objects themselves
         key_local = (fn, flat_fn.args[1], flat_fn.args[2], tuple(map(str, specs)))
@@ -364,6 +365,7 @@ def prefetch(fn: Callable, static: tuple, args: tuple) -> None:
     in the environment.
     """
     global _worker
+    load_lapack_tables()  # here, before the worker thread exists (it bypasses the import locks)
     if _cores() < 2 or os.environ.get("GAITCYCLE_PREFETCH", "").strip().lower() == "off":
         return
     try:

@@ -61,9 +61,10 @@ def main() -> None:
     code = forward(sys.argv[1:])
     if code is not None:  # a running `gaitcycle serve` ran it
         sys.exit(code)
-    from .._config import relax_gc
+    from .._config import lapack_tables_alone, relax_gc
 
     relax_gc()  # this process is the command's: tracing allocates, the default collector rescans the heap
+    lapack_tables_alone()  # and jaxlib's LAPACK tables load without all of scipy.linalg
     from .app import app
 
     try:
