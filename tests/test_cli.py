@@ -121,11 +121,15 @@ def test_installed_script_runs():
     assert r.returncode == 0 and "cycle" in r.stdout
 
 
-def test_a_reader_that_closes_stdout_early_is_not_an_error():
-    # `gaitcycle models --json | head -c 5`: the pipe closes under the command's output
-    proc = subprocess.Popen([sys.executable, "-m", "gaitcycle", "models", "--json"], stdout=subprocess.PIPE,
+@pytest.mark.parametrize("args, read", [(["models", "--json"], 5), (["cycle", "simplest", "--json"], 0)])
+def test_a_reader_that_closes_stdout_early_is_not_an_error(args, read):
+    """`gaitcycle models --json | head -c 5`: the pipe closes under the command's output. The
+    computing command (JAX imported: it ends through ``cli.main._exit``'s flush and
+    ``os._exit``) finds its pipe closed before it writes anything."""
+    proc = subprocess.Popen([sys.executable, "-m", "gaitcycle", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
-    proc.stdout.read(5)
+    if read:
+        proc.stdout.read(read)
     proc.stdout.close()
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 0
